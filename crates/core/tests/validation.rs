@@ -1,0 +1,204 @@
+//! One test per validation rule: each broken rule gives its own typed error, naming the
+//! field and the track or lane id.
+
+use prospect_core::scenario::{HISTORY_STEPS, LaneSignal, Scenario, ScenarioError, SignalState};
+use prospect_core::synthetic::{SyntheticConfig, junction_scenario};
+
+fn scene() -> Scenario {
+    junction_scenario(42, &SyntheticConfig::default())
+}
+
+fn rejected(s: &Scenario) -> ScenarioError {
+    let via_struct = s.validate().expect_err("scenario must be rejected");
+    // The JSON path reports the same error (NaN travels as `null`).
+    let via_json = Scenario::from_json_str(&s.to_json_string()).expect_err("JSON must be rejected");
+    assert_eq!(via_struct, via_json);
+    via_struct
+}
+
+#[test]
+fn a_valid_scene_passes_and_round_trips_through_json_exactly() {
+    let s = scene();
+    s.validate().unwrap();
+    let back = Scenario::from_json_str(&s.to_json_string()).unwrap();
+    assert_eq!(back, s);
+    assert_eq!(back.to_json_string(), s.to_json_string());
+    let pretty = Scenario::from_json_str(&s.to_json_string_pretty()).unwrap();
+    assert_eq!(pretty, s);
+}
+
+#[test]
+fn non_finite_track_value_names_track_field_and_step() {
+    let mut s = scene();
+    let id = s.tracks[3].id;
+    s.tracks[3].vy[57] = f32::INFINITY;
+    let e = rejected(&s);
+    assert_eq!(e, ScenarioError::NonFiniteTrack { track_id: id, field: "vy", step: 57 });
+    assert!(e.to_string().contains(&format!("track {id}")) && e.to_string().contains("`vy`"));
+
+    let mut s = scene();
+    s.tracks[0].x[0] = f64::NAN;
+    assert_eq!(rejected(&s), ScenarioError::NonFiniteTrack { track_id: 1, field: "x", step: 0 });
+}
+
+#[test]
+fn json_null_is_reported_as_a_non_finite_value() {
+    let s = scene();
+    let mut v: serde_json::Value = serde_json::from_str(&s.to_json_string()).unwrap();
+    v["tracks"][1]["heading"][12] = serde_json::Value::Null;
+    let e = Scenario::from_json_str(&v.to_string()).unwrap_err();
+    assert_eq!(e, ScenarioError::NonFiniteTrack { track_id: 2, field: "heading", step: 12 });
+}
+
+#[test]
+fn wrong_step_count_names_the_field() {
+    let mut s = scene();
+    s.tracks[2].width.pop();
+    let id = s.tracks[2].id;
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::StepCount { track_id: id, field: "width", found: 90, expected: 91 }
+    );
+}
+
+#[test]
+fn history_only_scenes_need_eleven_steps() {
+    let mut s = scene();
+    s.has_future = false;
+    // 91 steps while has_future is false: rejected.
+    assert!(matches!(rejected(&s), ScenarioError::StepCount { expected: 11, found: 91, .. }));
+    for t in &mut s.tracks {
+        t.x.truncate(HISTORY_STEPS);
+        t.y.truncate(HISTORY_STEPS);
+        t.heading.truncate(HISTORY_STEPS);
+        t.vx.truncate(HISTORY_STEPS);
+        t.vy.truncate(HISTORY_STEPS);
+        t.length.truncate(HISTORY_STEPS);
+        t.width.truncate(HISTORY_STEPS);
+        t.valid.truncate(HISTORY_STEPS);
+    }
+    s.validate().unwrap();
+    assert_eq!(Scenario::from_json_str(&s.to_json_string()).unwrap(), s);
+}
+
+#[test]
+fn pair_track_missing() {
+    let mut s = scene();
+    s.interactive_pair[1] = 999;
+    assert_eq!(rejected(&s), ScenarioError::PairTrackMissing { track_id: 999 });
+}
+
+#[test]
+fn pair_of_one_track() {
+    let mut s = scene();
+    s.interactive_pair = [2, 2];
+    assert_eq!(rejected(&s), ScenarioError::PairSameTrack { track_id: 2 });
+}
+
+#[test]
+fn pair_track_invalid_at_current_step() {
+    let mut s = scene();
+    s.tracks[1].valid[10] = false;
+    let e = rejected(&s);
+    assert_eq!(e, ScenarioError::PairInvalidAtCurrent { track_id: 2 });
+    assert!(e.to_string().contains("current step (10)"));
+}
+
+#[test]
+fn tracks_to_predict_must_exist() {
+    let mut s = scene();
+    s.tracks_to_predict.push(-7);
+    assert_eq!(rejected(&s), ScenarioError::PredictTrackMissing { track_id: -7 });
+}
+
+#[test]
+fn empty_map() {
+    let mut s = scene();
+    s.map.lanes.clear();
+    s.map.stop_lines.clear();
+    assert_eq!(rejected(&s), ScenarioError::EmptyMap);
+}
+
+#[test]
+fn non_finite_lane_point_names_the_lane() {
+    let mut s = scene();
+    let id = s.map.lanes[4].id;
+    s.map.lanes[4].points[3][1] = f64::NEG_INFINITY;
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::NonFiniteMap { feature: "lane", id, field: "points", index: 3 }
+    );
+}
+
+#[test]
+fn lane_needs_two_points() {
+    let mut s = scene();
+    let id = s.map.lanes[0].id;
+    s.map.lanes[0].points.truncate(1);
+    assert_eq!(rejected(&s), ScenarioError::TooFewPoints { feature: "lane", id, found: 1, needed: 2 });
+}
+
+#[test]
+fn lane_topology_must_refer_to_known_lanes() {
+    let mut s = scene();
+    let id = s.map.lanes[0].id;
+    s.map.lanes[0].successors.push(4242);
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::UnknownLane { feature: "lane", id, field: "successors", target: 4242 }
+    );
+}
+
+#[test]
+fn duplicate_ids() {
+    let mut s = scene();
+    let dup = s.tracks[0].clone();
+    s.tracks.push(dup);
+    assert_eq!(rejected(&s), ScenarioError::DuplicateTrack { track_id: 1 });
+
+    let mut s = scene();
+    let dup = s.map.lanes[5].clone();
+    s.map.lanes.push(dup.clone());
+    assert_eq!(rejected(&s), ScenarioError::DuplicateMapId { feature: "lane", id: dup.id });
+}
+
+#[test]
+fn box_size_must_be_positive_where_valid() {
+    let mut s = scene();
+    s.tracks[0].length[20] = 0.0;
+    assert_eq!(rejected(&s), ScenarioError::NonPositiveSize { track_id: 1, field: "length", step: 20 });
+}
+
+#[test]
+fn traffic_lights_need_one_entry_per_step() {
+    let mut s = scene();
+    let lane_id = s.map.lanes[0].id;
+    let signal = LaneSignal { lane_id, state: SignalState::Go, stop_point: None };
+    s.map.traffic_lights = vec![vec![signal.clone()]; 90];
+    assert_eq!(rejected(&s), ScenarioError::SignalStepCount { found: 90, expected: 91 });
+    s.map.traffic_lights = vec![vec![signal]; 91];
+    s.validate().unwrap();
+    s.map.traffic_lights[30][0].lane_id = 77_777;
+    assert!(matches!(rejected(&s), ScenarioError::UnknownLane { target: 77_777, .. }));
+}
+
+#[test]
+fn unsupported_version_and_empty_id() {
+    let mut s = scene();
+    s.format_version = 9;
+    assert_eq!(rejected(&s), ScenarioError::UnsupportedVersion { found: 9, supported: 1 });
+    let mut s = scene();
+    s.scenario_id.clear();
+    assert_eq!(rejected(&s), ScenarioError::EmptyScenarioId);
+}
+
+#[test]
+fn malformed_json_reports_line_and_column() {
+    let e = Scenario::from_json_str("{\n  \"format_version\": 1,\n  oops").unwrap_err();
+    match e {
+        ScenarioError::Json { line, .. } => assert_eq!(line, 3),
+        other => panic!("expected a JSON error, got {other:?}"),
+    }
+    let e = Scenario::from_json_str(&scene().to_json_string().replace("\"has_future\"", "\"has_futur\"")).unwrap_err();
+    assert!(e.to_string().contains("has_futur"), "{e}");
+}

@@ -1,0 +1,254 @@
+//! Dataset directories: `{train,val,test}/*.shard` plus `manifest.json`.
+//!
+//! The manifest records what is in each split (scenario counts, shard files and sizes),
+//! where the scenarios came from (network and seeds per split), and which generator
+//! wrote them. Loading checks the shards against it.
+
+use crate::shard::{SHARD_EXTENSION, ShardError, read_shard, write_shard};
+use prospect_core::scenario::{Scenario, SourceKind};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+pub const MANIFEST_FILE: &str = "manifest.json";
+pub const MANIFEST_VERSION: u32 = 1;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Split {
+    Train,
+    Val,
+    Test,
+}
+
+impl Split {
+    pub const ALL: [Split; 3] = [Split::Train, Split::Val, Split::Test];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Split::Train => "train",
+            Split::Val => "val",
+            Split::Test => "test",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Split> {
+        Split::ALL.into_iter().find(|s| s.name() == name)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    pub manifest_version: u32,
+    /// Tool and version that wrote the dataset.
+    pub generator: String,
+    pub splits: BTreeMap<Split, SplitInfo>,
+    /// Scenario counts per (split, source kind, network), with the seeds seen.
+    pub sources: Vec<SourceCount>,
+}
+
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SplitInfo {
+    pub scenarios: u64,
+    pub shards: Vec<ShardInfo>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShardInfo {
+    /// Path relative to the dataset directory.
+    pub file: String,
+    pub scenarios: u64,
+    pub bytes: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SourceCount {
+    pub split: Split,
+    pub kind: SourceKind,
+    pub network: String,
+    pub seeds: Vec<u64>,
+    pub scenarios: u64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    #[error(transparent)]
+    Shard(#[from] ShardError),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: invalid manifest: {message}")]
+    BadManifest { path: PathBuf, message: String },
+    #[error("{path}: manifest version {found} is not supported (this build reads {supported})")]
+    UnsupportedManifest { path: PathBuf, found: u32, supported: u32 },
+    #[error("{path}: the manifest lists {expected} scenarios, the shard holds {found}")]
+    CountMismatch { path: PathBuf, expected: u64, found: u64 },
+    #[error("{dir}: the dataset has no `{split}` split")]
+    MissingSplit { dir: PathBuf, split: &'static str },
+}
+
+/// An opened dataset directory.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub dir: PathBuf,
+    pub manifest: Manifest,
+}
+
+impl Dataset {
+    pub fn open(dir: &Path) -> Result<Dataset, DatasetError> {
+        let path = dir.join(MANIFEST_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|source| DatasetError::Io { path: path.clone(), source })?;
+        let manifest: Manifest = serde_json::from_str(&text)
+            .map_err(|e| DatasetError::BadManifest { path: path.clone(), message: e.to_string() })?;
+        if manifest.manifest_version != MANIFEST_VERSION {
+            return Err(DatasetError::UnsupportedManifest {
+                path,
+                found: manifest.manifest_version,
+                supported: MANIFEST_VERSION,
+            });
+        }
+        Ok(Dataset { dir: dir.to_path_buf(), manifest })
+    }
+
+    pub fn has_split(&self, split: Split) -> bool {
+        self.manifest.splits.contains_key(&split)
+    }
+
+    /// Loads every scenario of `split`, shards in parallel, in manifest order.
+    pub fn load(&self, split: Split) -> Result<Vec<Scenario>, DatasetError> {
+        let info = self
+            .manifest
+            .splits
+            .get(&split)
+            .ok_or(DatasetError::MissingSplit { dir: self.dir.clone(), split: split.name() })?;
+        let parts: Vec<Vec<Scenario>> = info
+            .shards
+            .par_iter()
+            .map(|shard| {
+                let path = self.dir.join(&shard.file);
+                let scenarios = read_shard(&path)?;
+                if scenarios.len() as u64 != shard.scenarios {
+                    return Err(DatasetError::CountMismatch {
+                        path,
+                        expected: shard.scenarios,
+                        found: scenarios.len() as u64,
+                    });
+                }
+                Ok(scenarios)
+            })
+            .collect::<Result<_, DatasetError>>()?;
+        Ok(parts.into_iter().flatten().collect())
+    }
+
+    /// Loads every split there is.
+    pub fn load_all(&self) -> Result<Vec<(Split, Vec<Scenario>)>, DatasetError> {
+        self.manifest.splits.keys().map(|&split| Ok((split, self.load(split)?))).collect()
+    }
+}
+
+/// Writes a dataset directory: each split's scenarios in shards of at most
+/// `shard_size`, then the manifest. Existing shards of a written split are replaced.
+pub fn write_dataset(
+    dir: &Path,
+    splits: &[(Split, &[Scenario])],
+    shard_size: usize,
+    generator: &str,
+) -> Result<Manifest, DatasetError> {
+    let shard_size = shard_size.max(1);
+    let mut manifest = Manifest {
+        manifest_version: MANIFEST_VERSION,
+        generator: generator.to_string(),
+        splits: BTreeMap::new(),
+        sources: Vec::new(),
+    };
+    for &(split, scenarios) in splits {
+        let split_dir = dir.join(split.name());
+        std::fs::create_dir_all(&split_dir).map_err(|source| DatasetError::Io { path: split_dir.clone(), source })?;
+        remove_old_shards(&split_dir)?;
+        let mut info = SplitInfo::default();
+        for (i, chunk) in scenarios.chunks(shard_size).enumerate() {
+            let file = format!("{}/{}-{i:05}.{SHARD_EXTENSION}", split.name(), split.name());
+            let bytes = write_shard(&dir.join(&file), chunk)?;
+            info.scenarios += chunk.len() as u64;
+            info.shards.push(ShardInfo { file, scenarios: chunk.len() as u64, bytes });
+        }
+        manifest.splits.insert(split, info);
+        manifest.sources.extend(count_sources(split, scenarios));
+    }
+    let path = dir.join(MANIFEST_FILE);
+    let text = serde_json::to_string_pretty(&manifest).expect("a manifest always serialises");
+    std::fs::write(&path, text + "\n").map_err(|source| DatasetError::Io { path, source })?;
+    Ok(manifest)
+}
+
+fn remove_old_shards(split_dir: &Path) -> Result<(), DatasetError> {
+    let io = |source| DatasetError::Io { path: split_dir.to_path_buf(), source };
+    for entry in std::fs::read_dir(split_dir).map_err(io)? {
+        let path = entry.map_err(io)?.path();
+        if path.extension().is_some_and(|e| e == SHARD_EXTENSION) {
+            std::fs::remove_file(&path).map_err(|source| DatasetError::Io { path, source })?;
+        }
+    }
+    Ok(())
+}
+
+fn count_sources(split: Split, scenarios: &[Scenario]) -> Vec<SourceCount> {
+    let mut by_network: BTreeMap<(String, String), SourceCount> = BTreeMap::new();
+    for s in scenarios {
+        let key = (format!("{:?}", s.source.kind), s.source.network.clone());
+        let entry = by_network.entry(key).or_insert_with(|| SourceCount {
+            split,
+            kind: s.source.kind,
+            network: s.source.network.clone(),
+            seeds: Vec::new(),
+            scenarios: 0,
+        });
+        entry.scenarios += 1;
+        if let Some(seed) = s.source.seed {
+            if let Err(at) = entry.seeds.binary_search(&seed) {
+                entry.seeds.insert(at, seed);
+            }
+        }
+    }
+    by_network.into_values().collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use prospect_core::synthetic::{SyntheticConfig, junction_scenario};
+
+    #[test]
+    fn dataset_round_trip_and_manifest_counts() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = SyntheticConfig::default();
+        let train: Vec<Scenario> = (0..11).map(|s| junction_scenario(s, &config)).collect();
+        let test: Vec<Scenario> = (100..103).map(|s| junction_scenario(s, &config)).collect();
+        let manifest =
+            write_dataset(dir.path(), &[(Split::Train, &train), (Split::Test, &test)], 4, "test").unwrap();
+        assert_eq!(manifest.splits[&Split::Train].shards.len(), 3);
+        assert_eq!(manifest.splits[&Split::Train].scenarios, 11);
+        assert_eq!(manifest.sources[0].seeds.len(), 11);
+
+        let ds = Dataset::open(dir.path()).unwrap();
+        assert_eq!(ds.manifest, manifest);
+        assert_eq!(ds.load(Split::Train).unwrap(), train);
+        assert_eq!(ds.load(Split::Test).unwrap(), test);
+        assert!(matches!(ds.load(Split::Val), Err(DatasetError::MissingSplit { split: "val", .. })));
+    }
+
+    #[test]
+    fn a_shard_that_disagrees_with_the_manifest_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = SyntheticConfig::default();
+        let train: Vec<Scenario> = (0..3).map(|s| junction_scenario(s, &config)).collect();
+        write_dataset(dir.path(), &[(Split::Train, &train)], 10, "test").unwrap();
+        write_shard(&dir.path().join("train/train-00000.shard"), &train[..2]).unwrap();
+        let e = Dataset::open(dir.path()).unwrap().load(Split::Train).unwrap_err();
+        assert!(matches!(e, DatasetError::CountMismatch { expected: 3, found: 2, .. }), "{e}");
+    }
+}
