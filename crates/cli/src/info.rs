@@ -1,0 +1,167 @@
+//! `prospect info`: what a scenario file, shard, dataset or JSON directory holds.
+
+use crate::CliError;
+use crate::table::Table;
+use prospect_core::scenario::{CURRENT_STEP, ObjectType, Scenario};
+use prospect_data::dataset::{Dataset, Split};
+use prospect_data::files::{InputKind, read_json, read_scenarios};
+use prospect_data::shard::read_shard;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+pub fn run(path: &Path) -> Result<(), CliError> {
+    match InputKind::detect(path)? {
+        InputKind::JsonFile => print!("{}", scenario_table(&read_json(path)?).render()),
+        InputKind::Shard => {
+            let scenarios = read_shard(path)?;
+            let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+            println!("shard {}: {} scenarios, {}", path.display(), scenarios.len(), human_bytes(bytes));
+            print!("{}", group_table(&[("-", scenarios.as_slice())]).render());
+        }
+        InputKind::Dataset => {
+            let ds = Dataset::open(path)?;
+            println!("dataset {} (written by {})", path.display(), ds.manifest.generator);
+            let mut files = Table::new(["split", "scenarios", "shards", "size"]);
+            for (split, info) in &ds.manifest.splits {
+                let bytes: u64 = info.shards.iter().map(|s| s.bytes).sum();
+                files.row([split.name().to_string(), info.scenarios.to_string(), info.shards.len().to_string(), human_bytes(bytes)]);
+            }
+            print!("{}\n", files.render());
+            let loaded = ds.load_all()?;
+            let groups: Vec<(&str, &[Scenario])> = loaded.iter().map(|(s, v): &(Split, Vec<Scenario>)| (s.name(), v.as_slice())).collect();
+            print!("{}", group_table(&groups).render());
+        }
+        InputKind::JsonDir => {
+            let scenarios = read_scenarios(path)?;
+            println!("directory {}: {} scenario JSON files", path.display(), scenarios.len());
+            print!("{}", group_table(&[("-", scenarios.as_slice())]).render());
+        }
+    }
+    Ok(())
+}
+
+fn scenario_table(s: &Scenario) -> Table {
+    let mut t = Table::text(["field", "value"]);
+    let seed = s.source.seed.map(|v| format!(" · seed {v}")).unwrap_or_default();
+    t.row(["scenario".to_string(), s.scenario_id.clone()]);
+    t.row([
+        "source".to_string(),
+        format!(
+            "{} · {}{seed} · {:.1}–{:.1} s",
+            serde_json::to_value(s.source.kind).unwrap().as_str().unwrap_or("?"),
+            s.source.network,
+            s.source.window_s[0],
+            s.source.window_s[1]
+        ),
+    ]);
+    t.row(["generator".to_string(), s.source.generator.clone()]);
+    t.row([
+        "future".to_string(),
+        if s.has_future { format!("yes ({} steps)", s.num_steps()) } else { format!("no ({} history steps)", s.num_steps()) },
+    ]);
+    let describe = |id: i64| match s.track(id) {
+        Some(tr) => format!("track {id} ({})", tr.object_type.name()),
+        None => format!("track {id} (missing)"),
+    };
+    let kind = s.interaction.map(|k| format!(" · {}", serde_json::to_value(k).unwrap().as_str().unwrap_or("?"))).unwrap_or_default();
+    t.row(["pair".to_string(), format!("A = {}, B = {}{kind}", describe(s.interactive_pair[0]), describe(s.interactive_pair[1]))]);
+    t.row(["predict".to_string(), format!("{:?}", s.tracks_to_predict)]);
+    let mut by_type = BTreeMap::new();
+    for tr in &s.tracks {
+        *by_type.entry(tr.object_type).or_insert(0usize) += 1;
+    }
+    let types: Vec<String> = ObjectType::ALL
+        .iter()
+        .filter_map(|ty| by_type.get(ty).map(|n| format!("{} {n}", ty.name())))
+        .collect();
+    let now = s.tracks.iter().filter(|t| t.is_valid_at(CURRENT_STEP)).count();
+    t.row(["tracks".to_string(), format!("{} ({}) · {now} valid now", s.tracks.len(), types.join(", "))]);
+    let junction = s.map.lanes.iter().filter(|l| l.is_junction).count();
+    let signals = if s.map.traffic_lights.is_empty() {
+        "no signal states".to_string()
+    } else {
+        format!("signal states for {} lanes", s.map.traffic_lights.iter().map(Vec::len).max().unwrap_or(0))
+    };
+    t.row([
+        "map".to_string(),
+        format!(
+            "{} lanes ({junction} in junctions), {} road edges, {} road lines, {} stop lines, {signals}",
+            s.map.lanes.len(),
+            s.map.road_edges.len(),
+            s.map.road_lines.len(),
+            s.map.stop_lines.len()
+        ),
+    ]);
+    let (min, max) = extent(s);
+    t.row([
+        "extent".to_string(),
+        format!(
+            "{:.0} × {:.0} m, x {:.1}…{:.1}, y {:.1}…{:.1}",
+            max[0] - min[0],
+            max[1] - min[1],
+            min[0],
+            max[0],
+            min[1],
+            max[1]
+        ),
+    ]);
+    t
+}
+
+fn extent(s: &Scenario) -> ([f64; 2], [f64; 2]) {
+    let mut min = [f64::INFINITY; 2];
+    let mut max = [f64::NEG_INFINITY; 2];
+    for p in s.map.lanes.iter().flat_map(|l| l.points.iter()) {
+        for i in 0..2 {
+            min[i] = min[i].min(p[i]);
+            max[i] = max[i].max(p[i]);
+        }
+    }
+    (min, max)
+}
+
+/// One row per (group, source network): counts and means.
+fn group_table(groups: &[(&str, &[Scenario])]) -> Table {
+    let mut t = Table::new(["split", "network", "scenarios", "with future", "tracks/scn", "lanes/scn", "interactions"]);
+    for (name, scenarios) in groups {
+        let mut by_network: BTreeMap<&str, Vec<&Scenario>> = BTreeMap::new();
+        for s in *scenarios {
+            by_network.entry(s.source.network.as_str()).or_default().push(s);
+        }
+        for (network, list) in by_network {
+            let n = list.len() as f64;
+            let tracks: usize = list.iter().map(|s| s.tracks.len()).sum();
+            let lanes: usize = list.iter().map(|s| s.map.lanes.len()).sum();
+            let future = list.iter().filter(|s| s.has_future).count();
+            let mut kinds: BTreeMap<String, usize> = BTreeMap::new();
+            for s in &list {
+                let k = s.interaction.map(|k| serde_json::to_value(k).unwrap().as_str().unwrap_or("?").to_string());
+                *kinds.entry(k.unwrap_or_else(|| "unlabelled".into())).or_default() += 1;
+            }
+            let kinds: Vec<String> = kinds.iter().map(|(k, c)| format!("{k} {:.0}%", 100.0 * *c as f64 / n)).collect();
+            t.row([
+                name.to_string(),
+                network.to_string(),
+                list.len().to_string(),
+                future.to_string(),
+                format!("{:.1}", tracks as f64 / n),
+                format!("{:.1}", lanes as f64 / n),
+                kinds.join(", "),
+            ]);
+        }
+    }
+    t
+}
+
+pub fn human_bytes(bytes: u64) -> String {
+    let b = bytes as f64;
+    if b >= 1e9 {
+        format!("{:.2} GB", b / 1e9)
+    } else if b >= 1e6 {
+        format!("{:.1} MB", b / 1e6)
+    } else if b >= 1e3 {
+        format!("{:.1} kB", b / 1e3)
+    } else {
+        format!("{bytes} B")
+    }
+}

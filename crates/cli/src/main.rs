@@ -1,0 +1,161 @@
+//! `prospect`: the ProspectNet command line.
+
+mod bench;
+mod info;
+mod picture;
+mod table;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use prospect_core::render::{RenderOptions, ViewFrame};
+use prospect_core::scenario::Scenario;
+use prospect_data::files::{InputError, read_scenarios};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "prospect", version, about = "ProspectNet: joint motion prediction for interacting agent pairs")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Summarise a scenario JSON file, a shard, a dataset directory or a directory of JSON files.
+    Info {
+        path: PathBuf,
+    },
+    /// Convert between scenario JSON (file or directory) and binary shards, both ways.
+    ///
+    /// OUT ending in `.shard` writes one shard; OUT ending in `.json` (one scenario)
+    /// writes one JSON file; anything else is a directory of JSON files.
+    Convert {
+        input: PathBuf,
+        output: PathBuf,
+    },
+    /// Draw a scenario as SVG or PNG (by the output's extension), in the paper's look.
+    Render {
+        /// Scenario JSON, shard, dataset or JSON directory.
+        input: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Which scenario of a multi-scenario input (0-based).
+        #[arg(long, conflicts_with = "id")]
+        index: Option<usize>,
+        /// Which scenario of a multi-scenario input, by scenario id.
+        #[arg(long)]
+        id: Option<String>,
+        #[arg(long, value_enum, default_value_t = FrameArg::AgentA)]
+        frame: FrameArg,
+        #[arg(long, default_value_t = 960)]
+        width: u32,
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        /// Pixel density of PNG output (2 = print quality).
+        #[arg(long, default_value_t = 2.0)]
+        scale: f32,
+    },
+    /// Generate synthetic junction scenes (one agent yields to the other) as JSON files,
+    /// or as one shard when OUT ends in `.shard`.
+    Synthetic {
+        #[arg(long, default_value_t = 20)]
+        count: u64,
+        #[arg(long, default_value_t = 0)]
+        first_seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Benchmarks whose figures the docs quote.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum FrameArg {
+    /// Agent A's frame at the current step (A heads right), as in the paper's figures.
+    AgentA,
+    /// World axes.
+    World,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error(transparent)]
+    Scenario(#[from] prospect_core::ScenarioError),
+    #[error(transparent)]
+    Dataset(#[from] prospect_data::DatasetError),
+    #[error(transparent)]
+    Shard(#[from] prospect_data::ShardError),
+    #[error("{0}")]
+    Picture(String),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{0}")]
+    Usage(String),
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Info { path } => info::run(&path),
+        Command::Convert { input, output } => {
+            let spinner = table::spinner(format!("converting {}", input.display()));
+            let done = prospect_data::convert(&input, &output)?;
+            spinner.finish_and_clear();
+            println!("wrote {} scenario(s) to {}", done.scenarios, output.display());
+            Ok(())
+        }
+        Command::Render { input, output, index, id, frame, width, height, scale } => {
+            let scenario = pick(read_scenarios(&input)?, index, id.as_deref())?;
+            let frame = match frame {
+                FrameArg::AgentA => ViewFrame::AgentA,
+                FrameArg::World => ViewFrame::World,
+            };
+            let options = RenderOptions { frame, width, height, ..RenderOptions::default() };
+            let svg = prospect_core::render::render_svg(&scenario, &options)?;
+            picture::write(&svg, &output, scale)?;
+            println!("wrote {} ({})", output.display(), scenario.scenario_id);
+            Ok(())
+        }
+        Command::Synthetic { count, first_seed, out } => {
+            let config = prospect_core::synthetic::SyntheticConfig::default();
+            let scenarios: Vec<Scenario> = (first_seed..first_seed + count)
+                .map(|seed| prospect_core::synthetic::junction_scenario(seed, &config))
+                .collect();
+            if out.extension().is_some_and(|e| e == prospect_data::shard::SHARD_EXTENSION) {
+                prospect_data::write_shard(&out, &scenarios)?;
+            } else {
+                prospect_data::files::write_json_dir(&out, &scenarios)?;
+            }
+            println!("wrote {} synthetic scenario(s) to {}", scenarios.len(), out.display());
+            Ok(())
+        }
+        Command::Bench(command) => bench::run(command),
+    }
+}
+
+fn pick(scenarios: Vec<Scenario>, index: Option<usize>, id: Option<&str>) -> Result<Scenario, CliError> {
+    let count = scenarios.len();
+    if let Some(id) = id {
+        return scenarios
+            .into_iter()
+            .find(|s| s.scenario_id == id)
+            .ok_or_else(|| CliError::Usage(format!("no scenario with id {id:?} among {count}")));
+    }
+    let index = index.unwrap_or(0);
+    scenarios
+        .into_iter()
+        .nth(index)
+        .ok_or_else(|| CliError::Usage(format!("--index {index} is out of range: the input holds {count} scenario(s)")))
+}
