@@ -33,13 +33,29 @@ pub enum BenchCommand {
 
 pub fn run(command: BenchCommand) -> Result<(), CliError> {
     match command {
-        BenchCommand::Shards { scenarios, shard_size, background, out, repeat } => {
-            shards(scenarios, shard_size, (background[0], background[1].max(background[0])), out, repeat)
-        }
+        BenchCommand::Shards {
+            scenarios,
+            shard_size,
+            background,
+            out,
+            repeat,
+        } => shards(
+            scenarios,
+            shard_size,
+            (background[0], background[1].max(background[0])),
+            out,
+            repeat,
+        ),
     }
 }
 
-fn shards(count: u64, shard_size: usize, background: (usize, usize), out: Option<PathBuf>, repeat: u32) -> Result<(), CliError> {
+fn shards(
+    count: u64,
+    shard_size: usize,
+    background: (usize, usize),
+    out: Option<PathBuf>,
+    repeat: u32,
+) -> Result<(), CliError> {
     let config = SyntheticConfig { background };
     let progress = bar(count, "generating");
     let scenarios: Vec<Scenario> = (0..count)
@@ -54,15 +70,29 @@ fn shards(count: u64, shard_size: usize, background: (usize, usize), out: Option
     let dir = match out {
         Some(dir) => dir,
         None => {
-            temp = std::env::temp_dir().join(format!("prospect-bench-shards-{}", std::process::id()));
+            temp =
+                std::env::temp_dir().join(format!("prospect-bench-shards-{}", std::process::id()));
             temp
         }
     };
-    let json_bytes: u64 = scenarios.iter().map(|s| s.to_json_string().len() as u64).sum();
+    let json_bytes: u64 = scenarios
+        .iter()
+        .map(|s| s.to_json_string().len() as u64)
+        .sum();
     let started = Instant::now();
-    let manifest = write_dataset(&dir, &[(Split::Train, &scenarios)], shard_size, "prospect bench shards")?;
+    let manifest = write_dataset(
+        &dir,
+        &[(Split::Train, &scenarios)],
+        shard_size,
+        "prospect bench shards",
+    )?;
     let write_s = started.elapsed().as_secs_f64();
-    let bytes: u64 = manifest.splits.values().flat_map(|s| &s.shards).map(|s| s.bytes).sum();
+    let bytes: u64 = manifest
+        .splits
+        .values()
+        .flat_map(|s| &s.shards)
+        .map(|s| s.bytes)
+        .sum();
 
     let mut best = f64::INFINITY;
     for _ in 0..repeat.max(1) {
@@ -70,7 +100,9 @@ fn shards(count: u64, shard_size: usize, background: (usize, usize), out: Option
         let loaded = Dataset::open(&dir)?.load(Split::Train)?;
         best = best.min(started.elapsed().as_secs_f64());
         if loaded.len() as u64 != count || loaded != scenarios {
-            return Err(CliError::Usage("loaded scenarios differ from the written ones".into()));
+            return Err(CliError::Usage(
+                "loaded scenarios differ from the written ones".into(),
+            ));
         }
     }
     let tracks: usize = scenarios.iter().map(|s| s.tracks.len()).sum();
@@ -78,12 +110,31 @@ fn shards(count: u64, shard_size: usize, background: (usize, usize), out: Option
     let n = count.max(1) as f64;
 
     let mut t = Table::text(["measure", "value"]);
-    t.row(["scenarios".to_string(), format!("{count} in {} shards", manifest.splits[&Split::Train].shards.len())]);
-    t.row(["objects / lanes per scenario".to_string(), format!("{:.1} / {:.1}", tracks as f64 / n, lanes as f64 / n)]);
+    t.row([
+        "scenarios".to_string(),
+        format!(
+            "{count} in {} shards",
+            manifest.splits[&Split::Train].shards.len()
+        ),
+    ]);
+    t.row([
+        "objects / lanes per scenario".to_string(),
+        format!("{:.1} / {:.1}", tracks as f64 / n, lanes as f64 / n),
+    ]);
     t.row(["JSON size (compact)".to_string(), human_bytes(json_bytes)]);
-    t.row(["shard size".to_string(), format!("{} ({:.1} kB / scenario)", human_bytes(bytes), bytes as f64 / n / 1e3)]);
+    t.row([
+        "shard size".to_string(),
+        format!(
+            "{} ({:.1} kB / scenario)",
+            human_bytes(bytes),
+            bytes as f64 / n / 1e3
+        ),
+    ]);
     t.row(["write time".to_string(), format!("{write_s:.2} s")]);
-    t.row(["load time (validated, best of {repeat})".replace("{repeat}", &repeat.to_string()), format!("{best:.2} s")]);
+    t.row([
+        "load time (validated, best of {repeat})".replace("{repeat}", &repeat.to_string()),
+        format!("{best:.2} s"),
+    ]);
     t.row(["threads".to_string(), rayon_threads().to_string()]);
     print!("{}", t.render());
     if !dir.starts_with(std::env::temp_dir()) {
@@ -95,5 +146,7 @@ fn shards(count: u64, shard_size: usize, background: (usize, usize), out: Option
 }
 
 fn rayon_threads() -> usize {
-    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
 }

@@ -15,25 +15,46 @@ pub fn run(path: &Path) -> Result<(), CliError> {
         InputKind::Shard => {
             let scenarios = read_shard(path)?;
             let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-            println!("shard {}: {} scenarios, {}", path.display(), scenarios.len(), human_bytes(bytes));
+            println!(
+                "shard {}: {} scenarios, {}",
+                path.display(),
+                scenarios.len(),
+                human_bytes(bytes)
+            );
             print!("{}", group_table(&[("-", scenarios.as_slice())]).render());
         }
         InputKind::Dataset => {
             let ds = Dataset::open(path)?;
-            println!("dataset {} (written by {})", path.display(), ds.manifest.generator);
+            println!(
+                "dataset {} (written by {})",
+                path.display(),
+                ds.manifest.generator
+            );
             let mut files = Table::new(["split", "scenarios", "shards", "size"]);
             for (split, info) in &ds.manifest.splits {
                 let bytes: u64 = info.shards.iter().map(|s| s.bytes).sum();
-                files.row([split.name().to_string(), info.scenarios.to_string(), info.shards.len().to_string(), human_bytes(bytes)]);
+                files.row([
+                    split.name().to_string(),
+                    info.scenarios.to_string(),
+                    info.shards.len().to_string(),
+                    human_bytes(bytes),
+                ]);
             }
             print!("{}\n", files.render());
             let loaded = ds.load_all()?;
-            let groups: Vec<(&str, &[Scenario])> = loaded.iter().map(|(s, v): &(Split, Vec<Scenario>)| (s.name(), v.as_slice())).collect();
+            let groups: Vec<(&str, &[Scenario])> = loaded
+                .iter()
+                .map(|(s, v): &(Split, Vec<Scenario>)| (s.name(), v.as_slice()))
+                .collect();
             print!("{}", group_table(&groups).render());
         }
         InputKind::JsonDir => {
             let scenarios = read_scenarios(path)?;
-            println!("directory {}: {} scenario JSON files", path.display(), scenarios.len());
+            println!(
+                "directory {}: {} scenario JSON files",
+                path.display(),
+                scenarios.len()
+            );
             print!("{}", group_table(&[("-", scenarios.as_slice())]).render());
         }
     }
@@ -42,13 +63,20 @@ pub fn run(path: &Path) -> Result<(), CliError> {
 
 fn scenario_table(s: &Scenario) -> Table {
     let mut t = Table::text(["field", "value"]);
-    let seed = s.source.seed.map(|v| format!(" · seed {v}")).unwrap_or_default();
+    let seed = s
+        .source
+        .seed
+        .map(|v| format!(" · seed {v}"))
+        .unwrap_or_default();
     t.row(["scenario".to_string(), s.scenario_id.clone()]);
     t.row([
         "source".to_string(),
         format!(
             "{} · {}{seed} · {:.1}–{:.1} s",
-            serde_json::to_value(s.source.kind).unwrap().as_str().unwrap_or("?"),
+            serde_json::to_value(s.source.kind)
+                .unwrap()
+                .as_str()
+                .unwrap_or("?"),
             s.source.network,
             s.source.window_s[0],
             s.source.window_s[1]
@@ -57,14 +85,33 @@ fn scenario_table(s: &Scenario) -> Table {
     t.row(["generator".to_string(), s.source.generator.clone()]);
     t.row([
         "future".to_string(),
-        if s.has_future { format!("yes ({} steps)", s.num_steps()) } else { format!("no ({} history steps)", s.num_steps()) },
+        if s.has_future {
+            format!("yes ({} steps)", s.num_steps())
+        } else {
+            format!("no ({} history steps)", s.num_steps())
+        },
     ]);
     let describe = |id: i64| match s.track(id) {
         Some(tr) => format!("track {id} ({})", tr.object_type.name()),
         None => format!("track {id} (missing)"),
     };
-    let kind = s.interaction.map(|k| format!(" · {}", serde_json::to_value(k).unwrap().as_str().unwrap_or("?"))).unwrap_or_default();
-    t.row(["pair".to_string(), format!("A = {}, B = {}{kind}", describe(s.interactive_pair[0]), describe(s.interactive_pair[1]))]);
+    let kind = s
+        .interaction
+        .map(|k| {
+            format!(
+                " · {}",
+                serde_json::to_value(k).unwrap().as_str().unwrap_or("?")
+            )
+        })
+        .unwrap_or_default();
+    t.row([
+        "pair".to_string(),
+        format!(
+            "A = {}, B = {}{kind}",
+            describe(s.interactive_pair[0]),
+            describe(s.interactive_pair[1])
+        ),
+    ]);
     t.row(["predict".to_string(), format!("{:?}", s.tracks_to_predict)]);
     let mut by_type = BTreeMap::new();
     for tr in &s.tracks {
@@ -74,13 +121,27 @@ fn scenario_table(s: &Scenario) -> Table {
         .iter()
         .filter_map(|ty| by_type.get(ty).map(|n| format!("{} {n}", ty.name())))
         .collect();
-    let now = s.tracks.iter().filter(|t| t.is_valid_at(CURRENT_STEP)).count();
-    t.row(["tracks".to_string(), format!("{} ({}) · {now} valid now", s.tracks.len(), types.join(", "))]);
+    let now = s
+        .tracks
+        .iter()
+        .filter(|t| t.is_valid_at(CURRENT_STEP))
+        .count();
+    t.row([
+        "tracks".to_string(),
+        format!(
+            "{} ({}) · {now} valid now",
+            s.tracks.len(),
+            types.join(", ")
+        ),
+    ]);
     let junction = s.map.lanes.iter().filter(|l| l.is_junction).count();
     let signals = if s.map.traffic_lights.is_empty() {
         "no signal states".to_string()
     } else {
-        format!("signal states for {} lanes", s.map.traffic_lights.iter().map(Vec::len).max().unwrap_or(0))
+        format!(
+            "signal states for {} lanes",
+            s.map.traffic_lights.iter().map(Vec::len).max().unwrap_or(0)
+        )
     };
     t.row([
         "map".to_string(),
@@ -122,11 +183,22 @@ fn extent(s: &Scenario) -> ([f64; 2], [f64; 2]) {
 
 /// One row per (group, source network): counts and means.
 fn group_table(groups: &[(&str, &[Scenario])]) -> Table {
-    let mut t = Table::new(["split", "network", "scenarios", "with future", "tracks/scn", "lanes/scn", "interactions"]);
+    let mut t = Table::new([
+        "split",
+        "network",
+        "scenarios",
+        "with future",
+        "tracks/scn",
+        "lanes/scn",
+        "interactions",
+    ]);
     for (name, scenarios) in groups {
         let mut by_network: BTreeMap<&str, Vec<&Scenario>> = BTreeMap::new();
         for s in *scenarios {
-            by_network.entry(s.source.network.as_str()).or_default().push(s);
+            by_network
+                .entry(s.source.network.as_str())
+                .or_default()
+                .push(s);
         }
         for (network, list) in by_network {
             let n = list.len() as f64;
@@ -135,10 +207,21 @@ fn group_table(groups: &[(&str, &[Scenario])]) -> Table {
             let future = list.iter().filter(|s| s.has_future).count();
             let mut kinds: BTreeMap<String, usize> = BTreeMap::new();
             for s in &list {
-                let k = s.interaction.map(|k| serde_json::to_value(k).unwrap().as_str().unwrap_or("?").to_string());
-                *kinds.entry(k.unwrap_or_else(|| "unlabelled".into())).or_default() += 1;
+                let k = s.interaction.map(|k| {
+                    serde_json::to_value(k)
+                        .unwrap()
+                        .as_str()
+                        .unwrap_or("?")
+                        .to_string()
+                });
+                *kinds
+                    .entry(k.unwrap_or_else(|| "unlabelled".into()))
+                    .or_default() += 1;
             }
-            let kinds: Vec<String> = kinds.iter().map(|(k, c)| format!("{k} {:.0}%", 100.0 * *c as f64 / n)).collect();
+            let kinds: Vec<String> = kinds
+                .iter()
+                .map(|(k, c)| format!("{k} {:.0}%", 100.0 * *c as f64 / n))
+                .collect();
             t.row([
                 name.to_string(),
                 network.to_string(),

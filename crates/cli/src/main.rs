@@ -13,7 +13,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "prospect", version, about = "ProspectNet: joint motion prediction for interacting agent pairs")]
+#[command(
+    name = "prospect",
+    version,
+    about = "ProspectNet: joint motion prediction for interacting agent pairs"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -22,17 +26,12 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Summarise a scenario JSON file, a shard, a dataset directory or a directory of JSON files.
-    Info {
-        path: PathBuf,
-    },
+    Info { path: PathBuf },
     /// Convert between scenario JSON (file or directory) and binary shards, both ways.
     ///
     /// OUT ending in `.shard` writes one shard; OUT ending in `.json` (one scenario)
     /// writes one JSON file; anything else is a directory of JSON files.
-    Convert {
-        input: PathBuf,
-        output: PathBuf,
-    },
+    Convert { input: PathBuf, output: PathBuf },
     /// Draw a scenario as SVG or PNG (by the output's extension), in the paper's look.
     Render {
         /// Scenario JSON, shard, dataset or JSON directory.
@@ -91,7 +90,10 @@ pub enum CliError {
     #[error("{0}")]
     Picture(String),
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{0}")]
     Usage(String),
 }
@@ -113,39 +115,72 @@ fn run(cli: Cli) -> Result<(), CliError> {
             let spinner = table::spinner(format!("converting {}", input.display()));
             let done = prospect_data::convert(&input, &output)?;
             spinner.finish_and_clear();
-            println!("wrote {} scenario(s) to {}", done.scenarios, output.display());
+            println!(
+                "wrote {} scenario(s) to {}",
+                done.scenarios,
+                output.display()
+            );
             Ok(())
         }
-        Command::Render { input, output, index, id, frame, width, height, scale } => {
+        Command::Render {
+            input,
+            output,
+            index,
+            id,
+            frame,
+            width,
+            height,
+            scale,
+        } => {
             let scenario = pick(read_scenarios(&input)?, index, id.as_deref())?;
             let frame = match frame {
                 FrameArg::AgentA => ViewFrame::AgentA,
                 FrameArg::World => ViewFrame::World,
             };
-            let options = RenderOptions { frame, width, height, ..RenderOptions::default() };
+            let options = RenderOptions {
+                frame,
+                width,
+                height,
+                ..RenderOptions::default()
+            };
             let svg = prospect_core::render::render_svg(&scenario, &options)?;
             picture::write(&svg, &output, scale)?;
             println!("wrote {} ({})", output.display(), scenario.scenario_id);
             Ok(())
         }
-        Command::Synthetic { count, first_seed, out } => {
+        Command::Synthetic {
+            count,
+            first_seed,
+            out,
+        } => {
             let config = prospect_core::synthetic::SyntheticConfig::default();
             let scenarios: Vec<Scenario> = (first_seed..first_seed + count)
                 .map(|seed| prospect_core::synthetic::junction_scenario(seed, &config))
                 .collect();
-            if out.extension().is_some_and(|e| e == prospect_data::shard::SHARD_EXTENSION) {
+            if out
+                .extension()
+                .is_some_and(|e| e == prospect_data::shard::SHARD_EXTENSION)
+            {
                 prospect_data::write_shard(&out, &scenarios)?;
             } else {
                 prospect_data::files::write_json_dir(&out, &scenarios)?;
             }
-            println!("wrote {} synthetic scenario(s) to {}", scenarios.len(), out.display());
+            println!(
+                "wrote {} synthetic scenario(s) to {}",
+                scenarios.len(),
+                out.display()
+            );
             Ok(())
         }
         Command::Bench(command) => bench::run(command),
     }
 }
 
-fn pick(scenarios: Vec<Scenario>, index: Option<usize>, id: Option<&str>) -> Result<Scenario, CliError> {
+fn pick(
+    scenarios: Vec<Scenario>,
+    index: Option<usize>,
+    id: Option<&str>,
+) -> Result<Scenario, CliError> {
     let count = scenarios.len();
     if let Some(id) = id {
         return scenarios
@@ -154,8 +189,9 @@ fn pick(scenarios: Vec<Scenario>, index: Option<usize>, id: Option<&str>) -> Res
             .ok_or_else(|| CliError::Usage(format!("no scenario with id {id:?} among {count}")));
     }
     let index = index.unwrap_or(0);
-    scenarios
-        .into_iter()
-        .nth(index)
-        .ok_or_else(|| CliError::Usage(format!("--index {index} is out of range: the input holds {count} scenario(s)")))
+    scenarios.into_iter().nth(index).ok_or_else(|| {
+        CliError::Usage(format!(
+            "--index {index} is out of range: the input holds {count} scenario(s)"
+        ))
+    })
 }

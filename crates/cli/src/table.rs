@@ -13,16 +13,24 @@ pub struct Table {
 
 impl Table {
     pub fn new<S: ToString>(header: impl IntoIterator<Item = S>) -> Table {
-        Table { header: header.into_iter().map(|h| h.to_string()).collect(), rows: Vec::new(), numeric: true }
+        Table {
+            header: header.into_iter().map(|h| h.to_string()).collect(),
+            rows: Vec::new(),
+            numeric: true,
+        }
     }
 
     /// A table of text: every column left-aligned.
     pub fn text<S: ToString>(header: impl IntoIterator<Item = S>) -> Table {
-        Table { numeric: false, ..Table::new(header) }
+        Table {
+            numeric: false,
+            ..Table::new(header)
+        }
     }
 
     pub fn row<S: ToString>(&mut self, cells: impl IntoIterator<Item = S>) {
-        self.rows.push(cells.into_iter().map(|c| c.to_string()).collect());
+        self.rows
+            .push(cells.into_iter().map(|c| c.to_string()).collect());
     }
 
     pub fn render(&self) -> String {
@@ -37,13 +45,21 @@ impl Table {
             let cells: Vec<String> = (0..cols)
                 .map(|i| {
                     let cell = row.get(i).map(String::as_str).unwrap_or("");
-                    if i == 0 || !self.numeric { format!("{cell:<w$}", w = width[i]) } else { format!("{cell:>w$}", w = width[i]) }
+                    if i == 0 || !self.numeric {
+                        format!("{cell:<w$}", w = width[i])
+                    } else {
+                        format!("{cell:>w$}", w = width[i])
+                    }
                 })
                 .collect();
             cells.join("  ").trim_end().to_string()
         };
         let mut out = line(&self.header) + "\n";
-        out += &width.iter().map(|&w| "─".repeat(w)).collect::<Vec<_>>().join("  ");
+        out += &width
+            .iter()
+            .map(|&w| "─".repeat(w))
+            .collect::<Vec<_>>()
+            .join("  ");
         out += "\n";
         for row in &self.rows {
             out += &line(row);

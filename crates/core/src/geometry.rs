@@ -18,7 +18,12 @@ pub struct Frame {
 impl Frame {
     pub fn new(origin: Point, heading: f64) -> Frame {
         let (sin, cos) = heading.sin_cos();
-        Frame { origin, heading, cos, sin }
+        Frame {
+            origin,
+            heading,
+            cos,
+            sin,
+        }
     }
 
     /// The world frame itself.
@@ -35,7 +40,10 @@ impl Frame {
     pub fn to_local(&self, p: Point) -> Point {
         let dx = p[0] - self.origin[0];
         let dy = p[1] - self.origin[1];
-        [self.cos * dx + self.sin * dy, -self.sin * dx + self.cos * dy]
+        [
+            self.cos * dx + self.sin * dy,
+            -self.sin * dx + self.cos * dy,
+        ]
     }
 
     /// This frame → world point.
@@ -64,7 +72,12 @@ pub fn box_corners(center: Point, heading: f64, length: f64, width: f64) -> [Poi
     let (s, c) = heading.sin_cos();
     let (hl, hw) = (length / 2.0, width / 2.0);
     let corner = |l: f64, w: f64| [center[0] + c * l - s * w, center[1] + s * l + c * w];
-    [corner(hl, hw), corner(-hl, hw), corner(-hl, -hw), corner(hl, -hw)]
+    [
+        corner(hl, hw),
+        corner(-hl, hw),
+        corner(-hl, -hw),
+        corner(hl, -hw),
+    ]
 }
 
 #[cfg(test)]
@@ -84,16 +97,27 @@ mod tests {
         let f = Frame::new([10.0, -3.0], std::f64::consts::FRAC_PI_2);
         let ahead = f.to_local([10.0, 2.0]);
         assert!((ahead[0] - 5.0).abs() < 1e-12 && ahead[1].abs() < 1e-12);
-        assert!((f.local_heading(std::f64::consts::PI) - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert!(
+            (f.local_heading(std::f64::consts::PI) - std::f64::consts::FRAC_PI_2).abs() < 1e-12
+        );
     }
 
     #[test]
     fn wrap_angle_range() {
-        for a in [-10.0, -std::f64::consts::PI, 0.0, 3.0, std::f64::consts::PI, 7.5] {
+        for a in [
+            -10.0,
+            -std::f64::consts::PI,
+            0.0,
+            3.0,
+            std::f64::consts::PI,
+            7.5,
+        ] {
             let w = wrap_angle(a);
             assert!(w > -std::f64::consts::PI - 1e-12 && w <= std::f64::consts::PI + 1e-12);
-            assert!(((w - a) / std::f64::consts::TAU).fract().abs() < 1e-9
-                || ((w - a) / std::f64::consts::TAU).fract().abs() > 1.0 - 1e-9);
+            assert!(
+                ((w - a) / std::f64::consts::TAU).fract().abs() < 1e-9
+                    || ((w - a) / std::f64::consts::TAU).fract().abs() > 1.0 - 1e-9
+            );
         }
     }
 }

@@ -38,7 +38,12 @@ pub struct RenderOptions {
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        RenderOptions { frame: ViewFrame::AgentA, width: 960, height: 720, margin_m: 18.0 }
+        RenderOptions {
+            frame: ViewFrame::AgentA,
+            width: 960,
+            height: 720,
+            margin_m: 18.0,
+        }
     }
 }
 
@@ -53,7 +58,10 @@ struct Viewport {
 impl Viewport {
     fn px(&self, world: Point) -> (f64, f64) {
         let p = self.frame.to_local(world);
-        ((p[0] - self.min[0]) * self.scale, (self.max[1] - p[1]) * self.scale)
+        (
+            (p[0] - self.min[0]) * self.scale,
+            (self.max[1] - p[1]) * self.scale,
+        )
     }
 
     fn contains(&self, world: Point, slack: f64) -> bool {
@@ -128,11 +136,35 @@ pub fn render_svg(scenario: &Scenario, options: &RenderOptions) -> Result<String
     let pair = scenario.interactive_pair;
     for track in scenario.tracks.iter().filter(|t| !pair.contains(&t.id)) {
         if track.is_valid_at(CURRENT_STEP) && view.contains(track.position(CURRENT_STEP), 5.0) {
-            draw_track(&mut svg, &view, track, COLOR_OTHER, scenario.has_future, 1.5, false);
+            draw_track(
+                &mut svg,
+                &view,
+                track,
+                COLOR_OTHER,
+                scenario.has_future,
+                1.5,
+                false,
+            );
         }
     }
-    draw_track(&mut svg, &view, b, COLOR_AGENT_B, scenario.has_future, 2.6, true);
-    draw_track(&mut svg, &view, a, COLOR_AGENT_A, scenario.has_future, 2.6, true);
+    draw_track(
+        &mut svg,
+        &view,
+        b,
+        COLOR_AGENT_B,
+        scenario.has_future,
+        2.6,
+        true,
+    );
+    draw_track(
+        &mut svg,
+        &view,
+        a,
+        COLOR_AGENT_A,
+        scenario.has_future,
+        2.6,
+        true,
+    );
 
     draw_legend(&mut svg, scenario.has_future);
     draw_scale_bar(&mut svg, &view, w, h);
@@ -165,22 +197,41 @@ fn fit(frame: Frame, tracks: &[&Track], options: &RenderOptions) -> Viewport {
     // At least 40 m across; then widen the short side to the picture's aspect.
     let span = [(max[0] - min[0]).max(40.0), (max[1] - min[1]).max(40.0)];
     let scale = (w / span[0]).min(h / span[1]);
-    let extra = [(w / scale - (max[0] - min[0])) / 2.0, (h / scale - (max[1] - min[1])) / 2.0];
+    let extra = [
+        (w / scale - (max[0] - min[0])) / 2.0,
+        (h / scale - (max[1] - min[1])) / 2.0,
+    ];
     for i in 0..2 {
         min[i] -= extra[i];
         max[i] += extra[i];
     }
-    Viewport { frame, min, max, scale }
+    Viewport {
+        frame,
+        min,
+        max,
+        scale,
+    }
 }
 
-fn draw_track(svg: &mut String, view: &Viewport, track: &Track, color: &str, has_future: bool, width: f64, agent: bool) {
+fn draw_track(
+    svg: &mut String,
+    view: &Viewport,
+    track: &Track,
+    color: &str,
+    has_future: bool,
+    width: f64,
+    agent: bool,
+) {
     let steps = track.valid.len();
     let history: Vec<Point> = (0..=CURRENT_STEP.min(steps - 1))
         .filter(|&s| track.valid[s])
         .map(|s| track.position(s))
         .collect();
     let future: Vec<Point> = if has_future {
-        (CURRENT_STEP..steps).filter(|&s| track.valid[s]).map(|s| track.position(s)).collect()
+        (CURRENT_STEP..steps)
+            .filter(|&s| track.valid[s])
+            .map(|s| track.position(s))
+            .collect()
     } else {
         Vec::new()
     };
@@ -203,9 +254,16 @@ fn draw_track(svg: &mut String, view: &Viewport, track: &Track, color: &str, has
     }
     if track.is_valid_at(CURRENT_STEP) {
         let heading = f64::from(track.heading[CURRENT_STEP]);
-        let (len, wid) = (f64::from(track.length[CURRENT_STEP]), f64::from(track.width[CURRENT_STEP]));
+        let (len, wid) = (
+            f64::from(track.length[CURRENT_STEP]),
+            f64::from(track.width[CURRENT_STEP]),
+        );
         let corners = box_corners(track.position(CURRENT_STEP), heading, len, wid);
-        let pts: Vec<String> = corners.iter().map(|&c| view.px(c)).map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
+        let pts: Vec<String> = corners
+            .iter()
+            .map(|&c| view.px(c))
+            .map(|(x, y)| format!("{x:.1},{y:.1}"))
+            .collect();
         let (fill_opacity, stroke) = if agent { (0.55, 1.6) } else { (0.35, 1.0) };
         let _ = write!(
             svg,
@@ -237,9 +295,18 @@ fn star(svg: &mut String, x: f64, y: f64, r: f64, color: &str) {
     for k in 0..10 {
         let radius = if k % 2 == 0 { r } else { r * 0.45 };
         let a = -std::f64::consts::FRAC_PI_2 + k as f64 * std::f64::consts::PI / 5.0;
-        let _ = write!(pts, "{:.1},{:.1} ", x + radius * a.cos(), y + radius * a.sin());
+        let _ = write!(
+            pts,
+            "{:.1},{:.1} ",
+            x + radius * a.cos(),
+            y + radius * a.sin()
+        );
     }
-    let _ = write!(svg, r#"<polygon points="{}" fill="{color}" stroke="black" stroke-width="0.8"/>"#, pts.trim_end());
+    let _ = write!(
+        svg,
+        r#"<polygon points="{}" fill="{color}" stroke="black" stroke-width="0.8"/>"#,
+        pts.trim_end()
+    );
 }
 
 fn draw_legend(svg: &mut String, has_future: bool) {
@@ -261,7 +328,11 @@ fn draw_legend(svg: &mut String, has_future: bool) {
     );
     let mut y = 10.0 + row_h;
     for (label, color, dashed) in rows {
-        let dash = if dashed { r#" stroke-dasharray="7 4""# } else { "" };
+        let dash = if dashed {
+            r#" stroke-dasharray="7 4""#
+        } else {
+            ""
+        };
         let _ = write!(
             svg,
             r##"<line x1="22" y1="{:.1}" x2="58" y2="{:.1}" stroke="{color}" stroke-width="2.6"{dash}/><text x="68" y="{:.1}" font-size="14" fill="#222">{label}</text>"##,
@@ -273,7 +344,10 @@ fn draw_legend(svg: &mut String, has_future: bool) {
     }
     if has_future {
         star(svg, 40.0, y - 5.0, 8.0, "#777");
-        let _ = write!(svg, r##"<text x="68" y="{y:.1}" font-size="14" fill="#222">Final position</text>"##);
+        let _ = write!(
+            svg,
+            r##"<text x="68" y="{y:.1}" font-size="14" fill="#222">Final position</text>"##
+        );
         y += row_h;
     }
     let _ = write!(
@@ -303,7 +377,10 @@ fn draw_scale_bar(svg: &mut String, view: &Viewport, w: u32, h: u32) {
 }
 
 fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 #[cfg(test)]
@@ -325,7 +402,11 @@ mod tests {
     fn agent_a_faces_right_in_its_frame() {
         let s = junction_scenario(11, &SyntheticConfig::default());
         let a = s.track(1).unwrap();
-        let view = fit(Frame::of_track(a, CURRENT_STEP), &[a], &RenderOptions::default());
+        let view = fit(
+            Frame::of_track(a, CURRENT_STEP),
+            &[a],
+            &RenderOptions::default(),
+        );
         let now = view.px(a.position(CURRENT_STEP));
         let before = view.px(a.position(CURRENT_STEP - 5));
         assert!(now.0 > before.0, "A moves to the right");

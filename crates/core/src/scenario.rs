@@ -98,8 +98,12 @@ pub enum ObjectType {
 }
 
 impl ObjectType {
-    pub const ALL: [ObjectType; 4] =
-        [ObjectType::Vehicle, ObjectType::Pedestrian, ObjectType::Cyclist, ObjectType::Other];
+    pub const ALL: [ObjectType; 4] = [
+        ObjectType::Vehicle,
+        ObjectType::Pedestrian,
+        ObjectType::Cyclist,
+        ObjectType::Other,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -286,7 +290,11 @@ pub enum SignalState {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScenarioError {
     #[error("invalid scenario JSON at line {line}, column {column}: {message}")]
-    Json { line: usize, column: usize, message: String },
+    Json {
+        line: usize,
+        column: usize,
+        message: String,
+    },
     #[error("format_version {found} is not supported (this build reads version {supported})")]
     UnsupportedVersion { found: u32, supported: u32 },
     #[error("scenario_id is empty")]
@@ -297,23 +305,51 @@ pub enum ScenarioError {
         "track {track_id}: `{field}` has {found} steps, expected {expected} \
          (91 with a future, 11 when has_future is false)"
     )]
-    StepCount { track_id: i64, field: &'static str, found: usize, expected: usize },
+    StepCount {
+        track_id: i64,
+        field: &'static str,
+        found: usize,
+        expected: usize,
+    },
     #[error("track {track_id}: `{field}` at step {step} is not a finite number")]
-    NonFiniteTrack { track_id: i64, field: &'static str, step: usize },
+    NonFiniteTrack {
+        track_id: i64,
+        field: &'static str,
+        step: usize,
+    },
     #[error("track {track_id}: `{field}` at step {step} must be positive where the track is valid")]
-    NonPositiveSize { track_id: i64, field: &'static str, step: usize },
+    NonPositiveSize {
+        track_id: i64,
+        field: &'static str,
+        step: usize,
+    },
     #[error("track id {track_id} appears more than once")]
     DuplicateTrack { track_id: i64 },
     #[error("map.lanes is empty: a scenario needs at least one lane")]
     EmptyMap,
     #[error("{feature} {id}: `{field}` entry {index} is not a finite number")]
-    NonFiniteMap { feature: &'static str, id: i64, field: &'static str, index: usize },
+    NonFiniteMap {
+        feature: &'static str,
+        id: i64,
+        field: &'static str,
+        index: usize,
+    },
     #[error("{feature} {id}: has {found} points, needs at least {needed}")]
-    TooFewPoints { feature: &'static str, id: i64, found: usize, needed: usize },
+    TooFewPoints {
+        feature: &'static str,
+        id: i64,
+        found: usize,
+        needed: usize,
+    },
     #[error("{feature} id {id} appears more than once")]
     DuplicateMapId { feature: &'static str, id: i64 },
     #[error("{feature} {id}: `{field}` refers to lane {target}, which is not in the map")]
-    UnknownLane { feature: &'static str, id: i64, field: &'static str, target: i64 },
+    UnknownLane {
+        feature: &'static str,
+        id: i64,
+        field: &'static str,
+        target: i64,
+    },
     #[error("map.traffic_lights has {found} steps, expected {expected}")]
     SignalStepCount { found: usize, expected: usize },
     #[error("interactive_pair: track {track_id} does not exist")]
@@ -350,7 +386,11 @@ impl Scenario {
 
     /// Steps every per-step array must have: 91, or 11 without a future.
     pub fn num_steps(&self) -> usize {
-        if self.has_future { NUM_STEPS } else { HISTORY_STEPS }
+        if self.has_future {
+            NUM_STEPS
+        } else {
+            HISTORY_STEPS
+        }
     }
 
     pub fn track(&self, id: i64) -> Option<&Track> {
@@ -359,8 +399,14 @@ impl Scenario {
 
     /// The two tracks of the interactive pair, `[A, B]`.
     pub fn pair_tracks(&self) -> Result<[&Track; 2], ScenarioError> {
-        let get = |id| self.track(id).ok_or(ScenarioError::PairTrackMissing { track_id: id });
-        Ok([get(self.interactive_pair[0])?, get(self.interactive_pair[1])?])
+        let get = |id| {
+            self.track(id)
+                .ok_or(ScenarioError::PairTrackMissing { track_id: id })
+        };
+        Ok([
+            get(self.interactive_pair[0])?,
+            get(self.interactive_pair[1])?,
+        ])
     }
 
     /// Checks every rule of the format; the first broken one is returned.
@@ -397,7 +443,10 @@ impl Scenario {
         let mut lane_ids = HashSet::with_capacity(map.lanes.len());
         for lane in &map.lanes {
             if !lane_ids.insert(lane.id) {
-                return Err(ScenarioError::DuplicateMapId { feature: "lane", id: lane.id });
+                return Err(ScenarioError::DuplicateMapId {
+                    feature: "lane",
+                    id: lane.id,
+                });
             }
             check_points("lane", lane.id, &lane.points, 2)?;
             if let Some(limit) = lane.speed_limit_mps {
@@ -411,11 +460,17 @@ impl Scenario {
                 }
             }
         }
-        let known = |feature, id, field, targets: &[i64]| {
-            match targets.iter().find(|t| !lane_ids.contains(t)) {
-                Some(&target) => Err(ScenarioError::UnknownLane { feature, id, field, target }),
-                None => Ok(()),
-            }
+        let known = |feature, id, field, targets: &[i64]| match targets
+            .iter()
+            .find(|t| !lane_ids.contains(t))
+        {
+            Some(&target) => Err(ScenarioError::UnknownLane {
+                feature,
+                id,
+                field,
+                target,
+            }),
+            None => Ok(()),
         };
         for lane in &map.lanes {
             known("lane", lane.id, "predecessors", &lane.predecessors)?;
@@ -473,7 +528,11 @@ impl Scenario {
                 return Err(ScenarioError::PairInvalidAtCurrent { track_id: track.id });
             }
         }
-        if let Some(&missing) = self.tracks_to_predict.iter().find(|&&id| self.track(id).is_none()) {
+        if let Some(&missing) = self
+            .tracks_to_predict
+            .iter()
+            .find(|&&id| self.track(id).is_none())
+        {
             return Err(ScenarioError::PredictTrackMissing { track_id: missing });
         }
         Ok(())
@@ -486,7 +545,12 @@ fn validate_track(track: &Track, steps: usize) -> Result<(), ScenarioError> {
         if found == steps {
             Ok(())
         } else {
-            Err(ScenarioError::StepCount { track_id: id, field, found, expected: steps })
+            Err(ScenarioError::StepCount {
+                track_id: id,
+                field,
+                found,
+                expected: steps,
+            })
         }
     };
     count("x", track.x.len())?;
@@ -497,9 +561,18 @@ fn validate_track(track: &Track, steps: usize) -> Result<(), ScenarioError> {
     count("length", track.length.len())?;
     count("width", track.width.len())?;
     count("valid", track.valid.len())?;
-    fn finite<T: Copy>(id: i64, field: &'static str, values: &[T], ok: fn(T) -> bool) -> Result<(), ScenarioError> {
+    fn finite<T: Copy>(
+        id: i64,
+        field: &'static str,
+        values: &[T],
+        ok: fn(T) -> bool,
+    ) -> Result<(), ScenarioError> {
         match values.iter().position(|&v| !ok(v)) {
-            Some(step) => Err(ScenarioError::NonFiniteTrack { track_id: id, field, step }),
+            Some(step) => Err(ScenarioError::NonFiniteTrack {
+                track_id: id,
+                field,
+                step,
+            }),
             None => Ok(()),
         }
     }
@@ -512,7 +585,11 @@ fn validate_track(track: &Track, steps: usize) -> Result<(), ScenarioError> {
     finite(id, "width", &track.width, f32::is_finite)?;
     for (field, sizes) in [("length", &track.length), ("width", &track.width)] {
         if let Some(step) = (0..steps).find(|&s| track.valid[s] && sizes[s] <= 0.0) {
-            return Err(ScenarioError::NonPositiveSize { track_id: id, field, step });
+            return Err(ScenarioError::NonPositiveSize {
+                track_id: id,
+                field,
+                step,
+            });
         }
     }
     Ok(())
@@ -525,10 +602,23 @@ fn check_points(
     needed: usize,
 ) -> Result<(), ScenarioError> {
     if points.len() < needed {
-        return Err(ScenarioError::TooFewPoints { feature, id, found: points.len(), needed });
+        return Err(ScenarioError::TooFewPoints {
+            feature,
+            id,
+            found: points.len(),
+            needed,
+        });
     }
-    match points.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
-        Some(index) => Err(ScenarioError::NonFiniteMap { feature, id, field: "points", index }),
+    match points
+        .iter()
+        .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+    {
+        Some(index) => Err(ScenarioError::NonFiniteMap {
+            feature,
+            id,
+            field: "points",
+            index,
+        }),
         None => Ok(()),
     }
 }

@@ -7,8 +7,8 @@
 //! `prospect dataset sumo`.
 
 use crate::scenario::{
-    FORMAT_VERSION, InteractionKind, Lane, LaneType, Map, NUM_STEPS, ObjectType, Point,
-    RoadEdge, RoadEdgeKind, Scenario, Source, SourceKind, StopLine, Track,
+    FORMAT_VERSION, InteractionKind, Lane, LaneType, Map, NUM_STEPS, ObjectType, Point, RoadEdge,
+    RoadEdgeKind, Scenario, Source, SourceKind, StopLine, Track,
 };
 use std::f64::consts::{FRAC_PI_2, TAU};
 
@@ -29,7 +29,9 @@ pub struct SyntheticConfig {
 
 impl Default for SyntheticConfig {
     fn default() -> Self {
-        SyntheticConfig { background: (4, 12) }
+        SyntheticConfig {
+            background: (4, 12),
+        }
     }
 }
 
@@ -81,7 +83,10 @@ impl Path {
         let seg = self.cumulative[i + 1] - self.cumulative[i];
         let t = (s - self.cumulative[i]) / seg;
         let heading = (b[1] - a[1]).atan2(b[0] - a[0]);
-        ([a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t], heading)
+        (
+            [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t],
+            heading,
+        )
     }
 }
 
@@ -99,14 +104,26 @@ impl Junction {
         let mut outbound = Vec::new();
         for arm in 0..4 {
             let (u, n) = Self::axes(rotation, arm);
-            let at = |r: f64, off: f64| [center[0] + u[0] * r + n[0] * off, center[1] + u[1] * r + n[1] * off];
+            let at = |r: f64, off: f64| {
+                [
+                    center[0] + u[0] * r + n[0] * off,
+                    center[1] + u[1] * r + n[1] * off,
+                ]
+            };
             let steps = ((ARM_LENGTH - JUNCTION_RADIUS) / 2.0) as usize;
-            let radii = (0..=steps).map(|k| JUNCTION_RADIUS + (ARM_LENGTH - JUNCTION_RADIUS) * k as f64 / steps as f64);
+            let radii = (0..=steps).map(|k| {
+                JUNCTION_RADIUS + (ARM_LENGTH - JUNCTION_RADIUS) * k as f64 / steps as f64
+            });
             // Right-hand traffic: inbound lanes on the +n side, travelling towards the centre.
             inbound.push(radii.clone().rev().map(|r| at(r, LANE_OFFSET)).collect());
             outbound.push(radii.map(|r| at(r, -LANE_OFFSET)).collect());
         }
-        Junction { center, rotation, inbound, outbound }
+        Junction {
+            center,
+            rotation,
+            inbound,
+            outbound,
+        }
     }
 
     /// Outward unit vector of `arm` and its left normal.
@@ -133,7 +150,10 @@ impl Junction {
             .map(|k| {
                 let t = k as f64 / 12.0;
                 let (a, b, c) = ((1.0 - t) * (1.0 - t), 2.0 * (1.0 - t) * t, t * t);
-                [a * p0[0] + b * control[0] + c * p2[0], a * p0[1] + b * control[1] + c * p2[1]]
+                [
+                    a * p0[0] + b * control[0] + c * p2[0],
+                    a * p0[1] + b * control[1] + c * p2[1],
+                ]
             })
             .collect()
     }
@@ -170,10 +190,28 @@ impl Junction {
         let mut road_edges = Vec::new();
         let mut stop_lines = Vec::new();
         for arm in 0..4 {
-            let exits: Vec<i64> = (0..4).filter(|&to| to != arm).map(|to| connector_id(arm, to)).collect();
-            let entries: Vec<i64> = (0..4).filter(|&from| from != arm).map(|from| connector_id(from, arm)).collect();
-            lanes.push(lane(inbound_id(arm), self.inbound[arm].clone(), vec![], exits, false));
-            lanes.push(lane(outbound_id(arm), self.outbound[arm].clone(), entries, vec![], false));
+            let exits: Vec<i64> = (0..4)
+                .filter(|&to| to != arm)
+                .map(|to| connector_id(arm, to))
+                .collect();
+            let entries: Vec<i64> = (0..4)
+                .filter(|&from| from != arm)
+                .map(|from| connector_id(from, arm))
+                .collect();
+            lanes.push(lane(
+                inbound_id(arm),
+                self.inbound[arm].clone(),
+                vec![],
+                exits,
+                false,
+            ));
+            lanes.push(lane(
+                outbound_id(arm),
+                self.outbound[arm].clone(),
+                entries,
+                vec![],
+                false,
+            ));
             for to in (0..4).filter(|&to| to != arm) {
                 lanes.push(lane(
                     connector_id(arm, to),
@@ -185,8 +223,16 @@ impl Junction {
             }
             let (u, n) = Self::axes(self.rotation, arm);
             let c = self.center;
-            for (side, offset) in [(0, 2.0 * LANE_OFFSET + 0.25), (1, -(2.0 * LANE_OFFSET + 0.25))] {
-                let at = |r: f64| [c[0] + u[0] * r + n[0] * offset, c[1] + u[1] * r + n[1] * offset];
+            for (side, offset) in [
+                (0, 2.0 * LANE_OFFSET + 0.25),
+                (1, -(2.0 * LANE_OFFSET + 0.25)),
+            ] {
+                let at = |r: f64| {
+                    [
+                        c[0] + u[0] * r + n[0] * offset,
+                        c[1] + u[1] * r + n[1] * offset,
+                    ]
+                };
                 road_edges.push(RoadEdge {
                     id: 10 * arm as i64 + side,
                     kind: RoadEdgeKind::Boundary,
@@ -203,7 +249,13 @@ impl Junction {
                 points: vec![at(0.0), at(2.0 * LANE_OFFSET)],
             });
         }
-        Map { lanes, road_edges, road_lines: vec![], stop_lines, traffic_lights: vec![] }
+        Map {
+            lanes,
+            road_edges,
+            road_lines: vec![],
+            stop_lines,
+            traffic_lights: vec![],
+        }
     }
 }
 
@@ -252,7 +304,13 @@ fn vehicle_size(rng: &mut Rng) -> (ObjectType, f32, f32) {
 }
 
 /// Samples a plan along a path into a track (valid from `first_valid` on).
-fn track_on(id: i64, kind: (ObjectType, f32, f32), path: &Path, plan: &[f64], first_valid: usize) -> Track {
+fn track_on(
+    id: i64,
+    kind: (ObjectType, f32, f32),
+    path: &Path,
+    plan: &[f64],
+    first_valid: usize,
+) -> Track {
     let mut track = Track {
         id,
         object_type: kind.0,
@@ -267,7 +325,11 @@ fn track_on(id: i64, kind: (ObjectType, f32, f32), path: &Path, plan: &[f64], fi
     };
     for k in 0..NUM_STEPS {
         let (p, h) = path.sample(plan[k]);
-        let ds = if k + 1 < NUM_STEPS { plan[k + 1] - plan[k] } else { plan[k] - plan[k - 1] };
+        let ds = if k + 1 < NUM_STEPS {
+            plan[k + 1] - plan[k]
+        } else {
+            plan[k] - plan[k - 1]
+        };
         let speed = ds / DT;
         // Round positions to the centimetre, as simulator output is.
         track.x.push((p[0] * 100.0).round() / 100.0);
@@ -282,7 +344,10 @@ fn track_on(id: i64, kind: (ObjectType, f32, f32), path: &Path, plan: &[f64], fi
 /// One synthetic scene; the same seed always gives the same scene.
 pub fn junction_scenario(seed: u64, config: &SyntheticConfig) -> Scenario {
     let mut rng = Rng(seed ^ 0x5EED_0F_F00D);
-    let center = [386_000.0 + rng.uniform(-800.0, 800.0), 5_818_000.0 + rng.uniform(-800.0, 800.0)];
+    let center = [
+        386_000.0 + rng.uniform(-800.0, 800.0),
+        5_818_000.0 + rng.uniform(-800.0, 800.0),
+    ];
     let junction = Junction::new(center, rng.uniform(0.0, TAU));
     let entry = junction.entry_s();
 
@@ -303,12 +368,20 @@ pub fn junction_scenario(seed: u64, config: &SyntheticConfig) -> Scenario {
     let speed_b = rng.uniform(8.0, 12.0);
     let pass_time = rng.uniform(3.0, 5.0); // when the priority agent enters the junction
     let go_time = pass_time + rng.uniform(1.2, 2.2);
-    let (yielder_path_speed, priority_speed) = if a_yields { (speed_a, speed_b) } else { (speed_b, speed_a) };
+    let (yielder_path_speed, priority_speed) = if a_yields {
+        (speed_a, speed_b)
+    } else {
+        (speed_b, speed_a)
+    };
     let priority_plan = cruise(entry - priority_speed * pass_time, priority_speed);
     let stop_s = entry - rng.uniform(0.5, 2.0);
     let yielder_start = stop_s - rng.uniform(28.0, 40.0);
     let yielder_plan = yield_plan(yielder_start, yielder_path_speed, stop_s, go_time, 2.5, 1.8);
-    let (plan_a, plan_b) = if a_yields { (yielder_plan, priority_plan) } else { (priority_plan, yielder_plan) };
+    let (plan_a, plan_b) = if a_yields {
+        (yielder_plan, priority_plan)
+    } else {
+        (priority_plan, yielder_plan)
+    };
 
     let mut tracks = vec![
         track_on(1, (ObjectType::Vehicle, 4.6, 1.85), &a_path, &plan_a, 0),
@@ -323,7 +396,11 @@ pub fn junction_scenario(seed: u64, config: &SyntheticConfig) -> Scenario {
         let track = match rng.below(3) {
             // Queued behind one of the agents: the leader's plan, shifted back.
             0 => {
-                let (path, plan) = if rng.below(2) == 0 { (&a_path, &plan_a) } else { (&b_path, &plan_b) };
+                let (path, plan) = if rng.below(2) == 0 {
+                    (&a_path, &plan_a)
+                } else {
+                    (&b_path, &plan_b)
+                };
                 let back = gap * (1 + i / 3) as f64;
                 let shifted: Vec<f64> = plan.iter().map(|s| s - back).collect();
                 track_on(id, size, path, &shifted, 0)
@@ -334,7 +411,13 @@ pub fn junction_scenario(seed: u64, config: &SyntheticConfig) -> Scenario {
                 let to = (from + 1 + rng.below(3)) % 4;
                 let path = junction.route(from, to);
                 let v = rng.uniform(6.0, 13.0);
-                track_on(id, size, &path, &cruise(entry + 30.0 + 12.0 * i as f64 % 60.0, v), rng.below(2) * 30)
+                track_on(
+                    id,
+                    size,
+                    &path,
+                    &cruise(entry + 30.0 + 12.0 * i as f64 % 60.0, v),
+                    rng.below(2) * 30,
+                )
             }
             // Approaching slowly far upstream on an arm neither agent uses.
             _ => {
@@ -390,8 +473,13 @@ mod tests {
                 assert!(d < 2.0, "track {} jumps {d} m at step {k}", t.id);
                 if d > 0.3 {
                     let motion = (t.y[k] - t.y[k - 1]).atan2(t.x[k] - t.x[k - 1]);
-                    let err = crate::geometry::wrap_angle(motion - f64::from(t.heading[k - 1])).abs();
-                    assert!(err < 0.35, "track {} heading off by {err} rad at step {k}", t.id);
+                    let err =
+                        crate::geometry::wrap_angle(motion - f64::from(t.heading[k - 1])).abs();
+                    assert!(
+                        err < 0.35,
+                        "track {} heading off by {err} rad at step {k}",
+                        t.id
+                    );
                 }
             }
         }

@@ -33,12 +33,26 @@ fn non_finite_track_value_names_track_field_and_step() {
     let id = s.tracks[3].id;
     s.tracks[3].vy[57] = f32::INFINITY;
     let e = rejected(&s);
-    assert_eq!(e, ScenarioError::NonFiniteTrack { track_id: id, field: "vy", step: 57 });
+    assert_eq!(
+        e,
+        ScenarioError::NonFiniteTrack {
+            track_id: id,
+            field: "vy",
+            step: 57
+        }
+    );
     assert!(e.to_string().contains(&format!("track {id}")) && e.to_string().contains("`vy`"));
 
     let mut s = scene();
     s.tracks[0].x[0] = f64::NAN;
-    assert_eq!(rejected(&s), ScenarioError::NonFiniteTrack { track_id: 1, field: "x", step: 0 });
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::NonFiniteTrack {
+            track_id: 1,
+            field: "x",
+            step: 0
+        }
+    );
 }
 
 #[test]
@@ -47,7 +61,14 @@ fn json_null_is_reported_as_a_non_finite_value() {
     let mut v: serde_json::Value = serde_json::from_str(&s.to_json_string()).unwrap();
     v["tracks"][1]["heading"][12] = serde_json::Value::Null;
     let e = Scenario::from_json_str(&v.to_string()).unwrap_err();
-    assert_eq!(e, ScenarioError::NonFiniteTrack { track_id: 2, field: "heading", step: 12 });
+    assert_eq!(
+        e,
+        ScenarioError::NonFiniteTrack {
+            track_id: 2,
+            field: "heading",
+            step: 12
+        }
+    );
 }
 
 #[test]
@@ -57,7 +78,12 @@ fn wrong_step_count_names_the_field() {
     let id = s.tracks[2].id;
     assert_eq!(
         rejected(&s),
-        ScenarioError::StepCount { track_id: id, field: "width", found: 90, expected: 91 }
+        ScenarioError::StepCount {
+            track_id: id,
+            field: "width",
+            found: 90,
+            expected: 91
+        }
     );
 }
 
@@ -66,7 +92,14 @@ fn history_only_scenes_need_eleven_steps() {
     let mut s = scene();
     s.has_future = false;
     // 91 steps while has_future is false: rejected.
-    assert!(matches!(rejected(&s), ScenarioError::StepCount { expected: 11, found: 91, .. }));
+    assert!(matches!(
+        rejected(&s),
+        ScenarioError::StepCount {
+            expected: 11,
+            found: 91,
+            ..
+        }
+    ));
     for t in &mut s.tracks {
         t.x.truncate(HISTORY_STEPS);
         t.y.truncate(HISTORY_STEPS);
@@ -85,7 +118,10 @@ fn history_only_scenes_need_eleven_steps() {
 fn pair_track_missing() {
     let mut s = scene();
     s.interactive_pair[1] = 999;
-    assert_eq!(rejected(&s), ScenarioError::PairTrackMissing { track_id: 999 });
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::PairTrackMissing { track_id: 999 }
+    );
 }
 
 #[test]
@@ -108,7 +144,10 @@ fn pair_track_invalid_at_current_step() {
 fn tracks_to_predict_must_exist() {
     let mut s = scene();
     s.tracks_to_predict.push(-7);
-    assert_eq!(rejected(&s), ScenarioError::PredictTrackMissing { track_id: -7 });
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::PredictTrackMissing { track_id: -7 }
+    );
 }
 
 #[test]
@@ -126,7 +165,12 @@ fn non_finite_lane_point_names_the_lane() {
     s.map.lanes[4].points[3][1] = f64::NEG_INFINITY;
     assert_eq!(
         rejected(&s),
-        ScenarioError::NonFiniteMap { feature: "lane", id, field: "points", index: 3 }
+        ScenarioError::NonFiniteMap {
+            feature: "lane",
+            id,
+            field: "points",
+            index: 3
+        }
     );
 }
 
@@ -135,7 +179,15 @@ fn lane_needs_two_points() {
     let mut s = scene();
     let id = s.map.lanes[0].id;
     s.map.lanes[0].points.truncate(1);
-    assert_eq!(rejected(&s), ScenarioError::TooFewPoints { feature: "lane", id, found: 1, needed: 2 });
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::TooFewPoints {
+            feature: "lane",
+            id,
+            found: 1,
+            needed: 2
+        }
+    );
 }
 
 #[test]
@@ -145,7 +197,12 @@ fn lane_topology_must_refer_to_known_lanes() {
     s.map.lanes[0].successors.push(4242);
     assert_eq!(
         rejected(&s),
-        ScenarioError::UnknownLane { feature: "lane", id, field: "successors", target: 4242 }
+        ScenarioError::UnknownLane {
+            feature: "lane",
+            id,
+            field: "successors",
+            target: 4242
+        }
     );
 }
 
@@ -159,34 +216,66 @@ fn duplicate_ids() {
     let mut s = scene();
     let dup = s.map.lanes[5].clone();
     s.map.lanes.push(dup.clone());
-    assert_eq!(rejected(&s), ScenarioError::DuplicateMapId { feature: "lane", id: dup.id });
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::DuplicateMapId {
+            feature: "lane",
+            id: dup.id
+        }
+    );
 }
 
 #[test]
 fn box_size_must_be_positive_where_valid() {
     let mut s = scene();
     s.tracks[0].length[20] = 0.0;
-    assert_eq!(rejected(&s), ScenarioError::NonPositiveSize { track_id: 1, field: "length", step: 20 });
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::NonPositiveSize {
+            track_id: 1,
+            field: "length",
+            step: 20
+        }
+    );
 }
 
 #[test]
 fn traffic_lights_need_one_entry_per_step() {
     let mut s = scene();
     let lane_id = s.map.lanes[0].id;
-    let signal = LaneSignal { lane_id, state: SignalState::Go, stop_point: None };
+    let signal = LaneSignal {
+        lane_id,
+        state: SignalState::Go,
+        stop_point: None,
+    };
     s.map.traffic_lights = vec![vec![signal.clone()]; 90];
-    assert_eq!(rejected(&s), ScenarioError::SignalStepCount { found: 90, expected: 91 });
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::SignalStepCount {
+            found: 90,
+            expected: 91
+        }
+    );
     s.map.traffic_lights = vec![vec![signal]; 91];
     s.validate().unwrap();
     s.map.traffic_lights[30][0].lane_id = 77_777;
-    assert!(matches!(rejected(&s), ScenarioError::UnknownLane { target: 77_777, .. }));
+    assert!(matches!(
+        rejected(&s),
+        ScenarioError::UnknownLane { target: 77_777, .. }
+    ));
 }
 
 #[test]
 fn unsupported_version_and_empty_id() {
     let mut s = scene();
     s.format_version = 9;
-    assert_eq!(rejected(&s), ScenarioError::UnsupportedVersion { found: 9, supported: 1 });
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::UnsupportedVersion {
+            found: 9,
+            supported: 1
+        }
+    );
     let mut s = scene();
     s.scenario_id.clear();
     assert_eq!(rejected(&s), ScenarioError::EmptyScenarioId);
@@ -199,6 +288,11 @@ fn malformed_json_reports_line_and_column() {
         ScenarioError::Json { line, .. } => assert_eq!(line, 3),
         other => panic!("expected a JSON error, got {other:?}"),
     }
-    let e = Scenario::from_json_str(&scene().to_json_string().replace("\"has_future\"", "\"has_futur\"")).unwrap_err();
+    let e = Scenario::from_json_str(
+        &scene()
+            .to_json_string()
+            .replace("\"has_future\"", "\"has_futur\""),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("has_futur"), "{e}");
 }

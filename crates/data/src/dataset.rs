@@ -80,13 +80,24 @@ pub enum DatasetError {
     #[error(transparent)]
     Shard(#[from] ShardError),
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: invalid manifest: {message}")]
     BadManifest { path: PathBuf, message: String },
     #[error("{path}: manifest version {found} is not supported (this build reads {supported})")]
-    UnsupportedManifest { path: PathBuf, found: u32, supported: u32 },
+    UnsupportedManifest {
+        path: PathBuf,
+        found: u32,
+        supported: u32,
+    },
     #[error("{path}: the manifest lists {expected} scenarios, the shard holds {found}")]
-    CountMismatch { path: PathBuf, expected: u64, found: u64 },
+    CountMismatch {
+        path: PathBuf,
+        expected: u64,
+        found: u64,
+    },
     #[error("{dir}: the dataset has no `{split}` split")]
     MissingSplit { dir: PathBuf, split: &'static str },
 }
@@ -101,9 +112,15 @@ pub struct Dataset {
 impl Dataset {
     pub fn open(dir: &Path) -> Result<Dataset, DatasetError> {
         let path = dir.join(MANIFEST_FILE);
-        let text = std::fs::read_to_string(&path).map_err(|source| DatasetError::Io { path: path.clone(), source })?;
-        let manifest: Manifest = serde_json::from_str(&text)
-            .map_err(|e| DatasetError::BadManifest { path: path.clone(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(&path).map_err(|source| DatasetError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let manifest: Manifest =
+            serde_json::from_str(&text).map_err(|e| DatasetError::BadManifest {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
         if manifest.manifest_version != MANIFEST_VERSION {
             return Err(DatasetError::UnsupportedManifest {
                 path,
@@ -111,7 +128,10 @@ impl Dataset {
                 supported: MANIFEST_VERSION,
             });
         }
-        Ok(Dataset { dir: dir.to_path_buf(), manifest })
+        Ok(Dataset {
+            dir: dir.to_path_buf(),
+            manifest,
+        })
     }
 
     pub fn has_split(&self, split: Split) -> bool {
@@ -124,7 +144,10 @@ impl Dataset {
             .manifest
             .splits
             .get(&split)
-            .ok_or(DatasetError::MissingSplit { dir: self.dir.clone(), split: split.name() })?;
+            .ok_or(DatasetError::MissingSplit {
+                dir: self.dir.clone(),
+                split: split.name(),
+            })?;
         let parts: Vec<Vec<Scenario>> = info
             .shards
             .par_iter()
@@ -146,7 +169,11 @@ impl Dataset {
 
     /// Loads every split there is.
     pub fn load_all(&self) -> Result<Vec<(Split, Vec<Scenario>)>, DatasetError> {
-        self.manifest.splits.keys().map(|&split| Ok((split, self.load(split)?))).collect()
+        self.manifest
+            .splits
+            .keys()
+            .map(|&split| Ok((split, self.load(split)?)))
+            .collect()
     }
 }
 
@@ -167,14 +194,21 @@ pub fn write_dataset(
     };
     for &(split, scenarios) in splits {
         let split_dir = dir.join(split.name());
-        std::fs::create_dir_all(&split_dir).map_err(|source| DatasetError::Io { path: split_dir.clone(), source })?;
+        std::fs::create_dir_all(&split_dir).map_err(|source| DatasetError::Io {
+            path: split_dir.clone(),
+            source,
+        })?;
         remove_old_shards(&split_dir)?;
         let mut info = SplitInfo::default();
         for (i, chunk) in scenarios.chunks(shard_size).enumerate() {
             let file = format!("{}/{}-{i:05}.{SHARD_EXTENSION}", split.name(), split.name());
             let bytes = write_shard(&dir.join(&file), chunk)?;
             info.scenarios += chunk.len() as u64;
-            info.shards.push(ShardInfo { file, scenarios: chunk.len() as u64, bytes });
+            info.shards.push(ShardInfo {
+                file,
+                scenarios: chunk.len() as u64,
+                bytes,
+            });
         }
         manifest.splits.insert(split, info);
         manifest.sources.extend(count_sources(split, scenarios));
@@ -186,7 +220,10 @@ pub fn write_dataset(
 }
 
 fn remove_old_shards(split_dir: &Path) -> Result<(), DatasetError> {
-    let io = |source| DatasetError::Io { path: split_dir.to_path_buf(), source };
+    let io = |source| DatasetError::Io {
+        path: split_dir.to_path_buf(),
+        source,
+    };
     for entry in std::fs::read_dir(split_dir).map_err(io)? {
         let path = entry.map_err(io)?.path();
         if path.extension().is_some_and(|e| e == SHARD_EXTENSION) {
@@ -228,8 +265,13 @@ mod tests {
         let config = SyntheticConfig::default();
         let train: Vec<Scenario> = (0..11).map(|s| junction_scenario(s, &config)).collect();
         let test: Vec<Scenario> = (100..103).map(|s| junction_scenario(s, &config)).collect();
-        let manifest =
-            write_dataset(dir.path(), &[(Split::Train, &train), (Split::Test, &test)], 4, "test").unwrap();
+        let manifest = write_dataset(
+            dir.path(),
+            &[(Split::Train, &train), (Split::Test, &test)],
+            4,
+            "test",
+        )
+        .unwrap();
         assert_eq!(manifest.splits[&Split::Train].shards.len(), 3);
         assert_eq!(manifest.splits[&Split::Train].scenarios, 11);
         assert_eq!(manifest.sources[0].seeds.len(), 11);
@@ -238,7 +280,10 @@ mod tests {
         assert_eq!(ds.manifest, manifest);
         assert_eq!(ds.load(Split::Train).unwrap(), train);
         assert_eq!(ds.load(Split::Test).unwrap(), test);
-        assert!(matches!(ds.load(Split::Val), Err(DatasetError::MissingSplit { split: "val", .. })));
+        assert!(matches!(
+            ds.load(Split::Val),
+            Err(DatasetError::MissingSplit { split: "val", .. })
+        ));
     }
 
     #[test]
@@ -248,7 +293,20 @@ mod tests {
         let train: Vec<Scenario> = (0..3).map(|s| junction_scenario(s, &config)).collect();
         write_dataset(dir.path(), &[(Split::Train, &train)], 10, "test").unwrap();
         write_shard(&dir.path().join("train/train-00000.shard"), &train[..2]).unwrap();
-        let e = Dataset::open(dir.path()).unwrap().load(Split::Train).unwrap_err();
-        assert!(matches!(e, DatasetError::CountMismatch { expected: 3, found: 2, .. }), "{e}");
+        let e = Dataset::open(dir.path())
+            .unwrap()
+            .load(Split::Train)
+            .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DatasetError::CountMismatch {
+                    expected: 3,
+                    found: 2,
+                    ..
+                }
+            ),
+            "{e}"
+        );
     }
 }

@@ -9,14 +9,22 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: {source}")]
-    Scenario { path: PathBuf, source: ScenarioError },
+    Scenario {
+        path: PathBuf,
+        source: ScenarioError,
+    },
     #[error(transparent)]
     Shard(#[from] ShardError),
     #[error(transparent)]
     Dataset(#[from] DatasetError),
-    #[error("{path}: not a scenario JSON file, shard, dataset directory or directory of JSON files")]
+    #[error(
+        "{path}: not a scenario JSON file, shard, dataset directory or directory of JSON files"
+    )]
     Unrecognised { path: PathBuf },
     #[error("{path}: two scenarios share the id {scenario_id}; a JSON directory needs unique ids")]
     DuplicateId { path: PathBuf, scenario_id: String },
@@ -34,34 +42,55 @@ pub enum InputKind {
 impl InputKind {
     pub fn detect(path: &Path) -> Result<InputKind, InputError> {
         if path.is_dir() {
-            return Ok(if path.join(MANIFEST_FILE).is_file() { InputKind::Dataset } else { InputKind::JsonDir });
+            return Ok(if path.join(MANIFEST_FILE).is_file() {
+                InputKind::Dataset
+            } else {
+                InputKind::JsonDir
+            });
         }
         if !path.exists() {
             return Err(InputError::Io {
                 path: path.to_path_buf(),
-                source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or directory"),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    "no such file or directory",
+                ),
             });
         }
         match path.extension().and_then(|e| e.to_str()) {
             Some("json") => Ok(InputKind::JsonFile),
             Some(SHARD_EXTENSION) => Ok(InputKind::Shard),
-            _ => Err(InputError::Unrecognised { path: path.to_path_buf() }),
+            _ => Err(InputError::Unrecognised {
+                path: path.to_path_buf(),
+            }),
         }
     }
 }
 
 pub fn read_json(path: &Path) -> Result<Scenario, InputError> {
-    let text = std::fs::read_to_string(path).map_err(|source| InputError::Io { path: path.to_path_buf(), source })?;
-    Scenario::from_json_str(&text).map_err(|source| InputError::Scenario { path: path.to_path_buf(), source })
+    let text = std::fs::read_to_string(path).map_err(|source| InputError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Scenario::from_json_str(&text).map_err(|source| InputError::Scenario {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// The `*.json` files of a directory, sorted by name.
 pub fn json_files(dir: &Path) -> Result<Vec<PathBuf>, InputError> {
-    let io = |source| InputError::Io { path: dir.to_path_buf(), source };
+    let io = |source| InputError::Io {
+        path: dir.to_path_buf(),
+        source,
+    };
     let mut files = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(io)? {
         let path = entry.map_err(io)?.path();
-        if path.is_file() && path.extension().is_some_and(|e| e == "json") && !path.ends_with(MANIFEST_FILE) {
+        if path.is_file()
+            && path.extension().is_some_and(|e| e == "json")
+            && !path.ends_with(MANIFEST_FILE)
+        {
             files.push(path);
         }
     }
@@ -82,26 +111,42 @@ pub fn read_scenarios(path: &Path) -> Result<Vec<Scenario>, InputError> {
             }
             all
         }
-        InputKind::JsonDir => json_files(path)?.iter().map(|f| read_json(f)).collect::<Result<_, _>>()?,
+        InputKind::JsonDir => json_files(path)?
+            .iter()
+            .map(|f| read_json(f))
+            .collect::<Result<_, _>>()?,
     })
 }
 
 /// Writes one indented JSON file per scenario, named after its id.
 pub fn write_json_dir(dir: &Path, scenarios: &[Scenario]) -> Result<Vec<PathBuf>, InputError> {
-    std::fs::create_dir_all(dir).map_err(|source| InputError::Io { path: dir.to_path_buf(), source })?;
+    std::fs::create_dir_all(dir).map_err(|source| InputError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let mut seen = std::collections::HashSet::new();
     for s in scenarios {
         if !seen.insert(s.scenario_id.as_str()) {
-            return Err(InputError::DuplicateId { path: dir.to_path_buf(), scenario_id: s.scenario_id.clone() });
+            return Err(InputError::DuplicateId {
+                path: dir.to_path_buf(),
+                scenario_id: s.scenario_id.clone(),
+            });
         }
-        s.validate().map_err(|source| InputError::Scenario { path: dir.to_path_buf(), source })?;
+        s.validate().map_err(|source| InputError::Scenario {
+            path: dir.to_path_buf(),
+            source,
+        })?;
     }
     scenarios
         .iter()
         .map(|s| {
             let path = dir.join(format!("{}.json", sanitize(&s.scenario_id)));
-            std::fs::write(&path, s.to_json_string_pretty() + "\n")
-                .map_err(|source| InputError::Io { path: path.clone(), source })?;
+            std::fs::write(&path, s.to_json_string_pretty() + "\n").map_err(|source| {
+                InputError::Io {
+                    path: path.clone(),
+                    source,
+                }
+            })?;
             Ok(path)
         })
         .collect()
@@ -109,7 +154,15 @@ pub fn write_json_dir(dir: &Path, scenarios: &[Scenario]) -> Result<Vec<PathBuf>
 
 /// A file name from a scenario id (ids are free text).
 fn sanitize(id: &str) -> String {
-    id.chars().map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect()
+    id.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
 }
 
 /// What a conversion produced.
@@ -128,16 +181,26 @@ pub fn convert(input: &Path, output: &Path) -> Result<Converted, InputError> {
     let to_json_file = output.extension().is_some_and(|e| e == "json");
     let outputs = if to_shard {
         if let Some(parent) = output.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|source| InputError::Io { path: parent.to_path_buf(), source })?;
+            std::fs::create_dir_all(parent).map_err(|source| InputError::Io {
+                path: parent.to_path_buf(),
+                source,
+            })?;
         }
         write_shard(output, &scenarios)?;
         vec![output.to_path_buf()]
     } else if to_json_file && scenarios.len() == 1 {
-        std::fs::write(output, scenarios[0].to_json_string_pretty() + "\n")
-            .map_err(|source| InputError::Io { path: output.to_path_buf(), source })?;
+        std::fs::write(output, scenarios[0].to_json_string_pretty() + "\n").map_err(|source| {
+            InputError::Io {
+                path: output.to_path_buf(),
+                source,
+            }
+        })?;
         vec![output.to_path_buf()]
     } else {
         write_json_dir(output, &scenarios)?
     };
-    Ok(Converted { scenarios: scenarios.len(), outputs })
+    Ok(Converted {
+        scenarios: scenarios.len(),
+        outputs,
+    })
 }

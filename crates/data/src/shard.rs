@@ -31,25 +31,60 @@ const HEADER_LEN: usize = 24;
 #[derive(Debug, thiserror::Error)]
 pub enum ShardError {
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not a scenario shard (bad magic bytes)")]
     BadMagic { path: PathBuf },
-    #[error("{path}: shard container version {found} is not supported (this build reads {supported})")]
-    UnsupportedContainer { path: PathBuf, found: u32, supported: u32 },
-    #[error("{path}: scenario format version {found} is not supported (this build reads {supported})")]
-    UnsupportedFormat { path: PathBuf, found: u32, supported: u32 },
+    #[error(
+        "{path}: shard container version {found} is not supported (this build reads {supported})"
+    )]
+    UnsupportedContainer {
+        path: PathBuf,
+        found: u32,
+        supported: u32,
+    },
+    #[error(
+        "{path}: scenario format version {found} is not supported (this build reads {supported})"
+    )]
+    UnsupportedFormat {
+        path: PathBuf,
+        found: u32,
+        supported: u32,
+    },
     #[error("{path}: truncated at record {record} of {count}")]
-    Truncated { path: PathBuf, record: u64, count: u64 },
+    Truncated {
+        path: PathBuf,
+        record: u64,
+        count: u64,
+    },
     #[error("{path}: {extra} bytes after the last of {count} records")]
-    TrailingBytes { path: PathBuf, count: u64, extra: usize },
+    TrailingBytes {
+        path: PathBuf,
+        count: u64,
+        extra: usize,
+    },
     #[error("{path}: record {record} is corrupt: {message}")]
-    Corrupt { path: PathBuf, record: u64, message: String },
+    Corrupt {
+        path: PathBuf,
+        record: u64,
+        message: String,
+    },
     #[error("{path}: record {record} (scenario {scenario_id}): {source}")]
-    Invalid { path: PathBuf, record: u64, scenario_id: String, source: ScenarioError },
+    Invalid {
+        path: PathBuf,
+        record: u64,
+        scenario_id: String,
+        source: ScenarioError,
+    },
 }
 
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ShardError + '_ {
-    move |source| ShardError::Io { path: path.to_path_buf(), source }
+    move |source| ShardError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// Encodes one scenario as a shard record body (compressed).
@@ -63,7 +98,11 @@ fn encode_record(scenario: &Scenario) -> Vec<u8> {
 }
 
 fn decode_record(path: &Path, record: u64, body: &[u8]) -> Result<Scenario, ShardError> {
-    let corrupt = |message: String| ShardError::Corrupt { path: path.to_path_buf(), record, message };
+    let corrupt = |message: String| ShardError::Corrupt {
+        path: path.to_path_buf(),
+        record,
+        message,
+    };
     let raw = zstd::decode_all(body).map_err(|e| corrupt(format!("decompression failed: {e}")))?;
     let scenario: Scenario =
         postcard::from_bytes(&raw).map_err(|e| corrupt(format!("decoding failed: {e}")))?;
@@ -87,7 +126,9 @@ fn header(count: u64) -> [u8; HEADER_LEN] {
 
 fn parse_header(path: &Path, h: &[u8]) -> Result<u64, ShardError> {
     if h.len() < HEADER_LEN || &h[..8] != SHARD_MAGIC {
-        return Err(ShardError::BadMagic { path: path.to_path_buf() });
+        return Err(ShardError::BadMagic {
+            path: path.to_path_buf(),
+        });
     }
     let word = |i: usize| u32::from_le_bytes(h[i..i + 4].try_into().unwrap());
     if word(8) != SHARD_VERSION {
@@ -121,7 +162,8 @@ pub fn write_shard(path: &Path, scenarios: &[Scenario]) -> Result<u64, ShardErro
     let bodies: Vec<Vec<u8>> = scenarios.par_iter().map(encode_record).collect();
     let file = File::create(path).map_err(io_error(path))?;
     let mut out = BufWriter::new(file);
-    out.write_all(&header(scenarios.len() as u64)).map_err(io_error(path))?;
+    out.write_all(&header(scenarios.len() as u64))
+        .map_err(io_error(path))?;
     let mut size = HEADER_LEN as u64;
     for body in &bodies {
         let len = u32::try_from(body.len()).expect("a scenario compresses below 4 GiB");
@@ -140,7 +182,11 @@ pub fn read_shard(path: &Path) -> Result<Vec<Scenario>, ShardError> {
     let mut bodies = Vec::with_capacity(count.min(1 << 20) as usize);
     let mut at = HEADER_LEN;
     for record in 0..count {
-        let truncated = || ShardError::Truncated { path: path.to_path_buf(), record, count };
+        let truncated = || ShardError::Truncated {
+            path: path.to_path_buf(),
+            record,
+            count,
+        };
         let len_bytes = bytes.get(at..at + 4).ok_or_else(truncated)?;
         let len = u32::from_le_bytes(len_bytes.try_into().unwrap()) as usize;
         let body = bytes.get(at + 4..at + 4 + len).ok_or_else(truncated)?;
@@ -148,7 +194,11 @@ pub fn read_shard(path: &Path) -> Result<Vec<Scenario>, ShardError> {
         at += 4 + len;
     }
     if at != bytes.len() {
-        return Err(ShardError::TrailingBytes { path: path.to_path_buf(), count, extra: bytes.len() - at });
+        return Err(ShardError::TrailingBytes {
+            path: path.to_path_buf(),
+            count,
+            extra: bytes.len() - at,
+        });
     }
     bodies
         .par_iter()
@@ -169,9 +219,16 @@ impl ShardReader {
     pub fn open(path: &Path) -> Result<ShardReader, ShardError> {
         let mut input = BufReader::new(File::open(path).map_err(io_error(path))?);
         let mut h = [0u8; HEADER_LEN];
-        input.read_exact(&mut h).map_err(|_| ShardError::BadMagic { path: path.to_path_buf() })?;
+        input.read_exact(&mut h).map_err(|_| ShardError::BadMagic {
+            path: path.to_path_buf(),
+        })?;
         let count = parse_header(path, &h)?;
-        Ok(ShardReader { path: path.to_path_buf(), input, count, next: 0 })
+        Ok(ShardReader {
+            path: path.to_path_buf(),
+            input,
+            count,
+            next: 0,
+        })
     }
 
     /// Number of scenarios the header announces.
@@ -193,7 +250,11 @@ impl Iterator for ShardReader {
         }
         let record = self.next;
         self.next += 1;
-        let truncated = || ShardError::Truncated { path: self.path.clone(), record, count: self.count };
+        let truncated = || ShardError::Truncated {
+            path: self.path.clone(),
+            record,
+            count: self.count,
+        };
         let mut len = [0u8; 4];
         if self.input.read_exact(&mut len).is_err() {
             self.next = self.count;
@@ -214,7 +275,9 @@ mod tests {
     use prospect_core::synthetic::{SyntheticConfig, junction_scenario};
 
     fn scenes(n: u64) -> Vec<Scenario> {
-        (0..n).map(|s| junction_scenario(s, &SyntheticConfig::default())).collect()
+        (0..n)
+            .map(|s| junction_scenario(s, &SyntheticConfig::default()))
+            .collect()
     }
 
     #[test]
@@ -224,7 +287,10 @@ mod tests {
         let original = scenes(7);
         write_shard(&path, &original).unwrap();
         assert_eq!(read_shard(&path).unwrap(), original);
-        let streamed: Vec<Scenario> = ShardReader::open(&path).unwrap().map(Result::unwrap).collect();
+        let streamed: Vec<Scenario> = ShardReader::open(&path)
+            .unwrap()
+            .map(Result::unwrap)
+            .collect();
         assert_eq!(streamed, original);
     }
 
@@ -246,7 +312,10 @@ mod tests {
 
         let cut = dir.path().join("cut.shard");
         std::fs::write(&cut, &good[..good.len() - 10]).unwrap();
-        assert!(matches!(read_shard(&cut), Err(ShardError::Truncated { record: 2, .. })));
+        assert!(matches!(
+            read_shard(&cut),
+            Err(ShardError::Truncated { record: 2, .. })
+        ));
         let last = ShardReader::open(&cut).unwrap().last().unwrap();
         assert!(matches!(last, Err(ShardError::Truncated { record: 2, .. })));
 
@@ -255,12 +324,18 @@ mod tests {
         flipped[mid] ^= 0x55;
         let bad = dir.path().join("flipped.shard");
         std::fs::write(&bad, &flipped).unwrap();
-        assert!(matches!(read_shard(&bad), Err(ShardError::Corrupt { record: 0, .. })));
+        assert!(matches!(
+            read_shard(&bad),
+            Err(ShardError::Corrupt { record: 0, .. })
+        ));
 
         let mut extra = good.clone();
         extra.extend_from_slice(b"junk");
         std::fs::write(&bad, &extra).unwrap();
-        assert!(matches!(read_shard(&bad), Err(ShardError::TrailingBytes { extra: 4, .. })));
+        assert!(matches!(
+            read_shard(&bad),
+            Err(ShardError::TrailingBytes { extra: 4, .. })
+        ));
 
         std::fs::write(&bad, b"{\"format_version\": 1}").unwrap();
         assert!(matches!(read_shard(&bad), Err(ShardError::BadMagic { .. })));
@@ -268,7 +343,10 @@ mod tests {
         let mut future = good.clone();
         future[8] = 99;
         std::fs::write(&bad, &future).unwrap();
-        assert!(matches!(read_shard(&bad), Err(ShardError::UnsupportedContainer { found: 99, .. })));
+        assert!(matches!(
+            read_shard(&bad),
+            Err(ShardError::UnsupportedContainer { found: 99, .. })
+        ));
     }
 
     #[test]

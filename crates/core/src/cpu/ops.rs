@@ -32,7 +32,11 @@ pub fn linear(
     activation: Activation,
 ) -> Vec<f32> {
     assert_eq!(x.len(), rows * in_dim, "x must be [rows, in_dim]");
-    assert_eq!(weight.len(), in_dim * out_dim, "weight must be [in_dim, out_dim]");
+    assert_eq!(
+        weight.len(),
+        in_dim * out_dim,
+        "weight must be [in_dim, out_dim]"
+    );
     assert_eq!(bias.len(), out_dim, "bias must be [out_dim]");
     let mut y = vec![0.0f32; rows * out_dim];
     for r in 0..rows {
@@ -59,9 +63,25 @@ mod tests {
     #[test]
     fn linear_by_hand() {
         // x = [[1, 2]], W = [[1, -1, 0], [2, 0, 1]], b = [0.5, 0, -3]
-        let y = linear(&[1.0, 2.0], 1, 2, &[1.0, -1.0, 0.0, 2.0, 0.0, 1.0], &[0.5, 0.0, -3.0], 3, Activation::Identity);
+        let y = linear(
+            &[1.0, 2.0],
+            1,
+            2,
+            &[1.0, -1.0, 0.0, 2.0, 0.0, 1.0],
+            &[0.5, 0.0, -3.0],
+            3,
+            Activation::Identity,
+        );
         assert_eq!(y, vec![5.5, -1.0, -1.0]);
-        let y = linear(&[1.0, 2.0], 1, 2, &[1.0, -1.0, 0.0, 2.0, 0.0, 1.0], &[0.5, 0.0, -3.0], 3, Activation::Relu);
+        let y = linear(
+            &[1.0, 2.0],
+            1,
+            2,
+            &[1.0, -1.0, 0.0, 2.0, 0.0, 1.0],
+            &[0.5, 0.0, -3.0],
+            3,
+            Activation::Relu,
+        );
         assert_eq!(y, vec![5.5, 0.0, 0.0]);
     }
 

@@ -1,0 +1,3 @@
+//! One module per op; each compiles its kernel once per [`crate::GpuContext`].
+
+pub mod linear;
