@@ -1,0 +1,137 @@
+//! `cargo xtask <command>`: the project's automation, in Rust so it runs wherever cargo
+//! does.
+//!
+//! - `demo [--port P]`: installs what the demo needs, builds the wasm binding, serves
+//!   the web demo on 127.0.0.1 and prints its URL.
+//! - `test`: installs what the tests need (idempotently), then runs every test — the
+//!   workspace's Rust tests (GPU kernels on lavapipe included) and the browser tests —
+//!   with `CI=true`, so a missing GPU adapter or browser fails instead of skipping.
+
+mod serve;
+mod setup;
+mod wasm;
+
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "cargo xtask")]
+struct Cli {
+    #[command(subcommand)]
+    command: Task,
+}
+
+#[derive(Subcommand)]
+enum Task {
+    /// Serve the web demo on 127.0.0.1 (installs what it needs first).
+    Demo {
+        #[arg(long, default_value_t = 8080)]
+        port: u16,
+    },
+    /// Install test prerequisites, then run every test with CI=true.
+    Test,
+    /// Build the wasm binding into target/web/pkg.
+    Wasm,
+}
+
+pub type Result<T> = std::result::Result<T, String>;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let outcome = match cli.command {
+        Task::Demo { port } => demo(port),
+        Task::Test => test(),
+        Task::Wasm => setup::for_wasm().and_then(|()| wasm::build(&root())),
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The workspace root (xtask's manifest sits one level below it).
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask lives in the workspace").to_path_buf()
+}
+
+/// Runs a command, failing with its name if it fails.
+pub fn run(cmd: &mut Command) -> Result<()> {
+    let shown = format!("{cmd:?}");
+    let status = cmd.status().map_err(|e| format!("cannot start {shown}: {e}"))?;
+    if status.success() { Ok(()) } else { Err(format!("{shown} failed ({status})")) }
+}
+
+/// Times named phases and prints a summary at the end.
+struct Phases {
+    started: Instant,
+    done: Vec<(String, f64)>,
+}
+
+impl Phases {
+    fn new() -> Phases {
+        Phases { started: Instant::now(), done: Vec::new() }
+    }
+
+    fn run(&mut self, name: &str, f: impl FnOnce() -> Result<()>) -> Result<()> {
+        eprintln!("\n==> {name}");
+        let t = Instant::now();
+        let outcome = f();
+        let secs = t.elapsed().as_secs_f64();
+        eprintln!("<== {name}: {} in {secs:.1} s", if outcome.is_ok() { "ok" } else { "FAILED" });
+        self.done.push((name.to_string(), secs));
+        outcome
+    }
+
+    fn summary(&self) {
+        eprintln!("\nphase times:");
+        for (name, secs) in &self.done {
+            eprintln!("  {secs:>8.1} s  {name}");
+        }
+        eprintln!("  {:>8.1} s  total", self.started.elapsed().as_secs_f64());
+    }
+}
+
+fn demo(port: u16) -> Result<()> {
+    let root = root();
+    setup::for_wasm()?;
+    wasm::build(&root)?;
+    let server = serve::Server::bind(&root, port)?;
+    println!("\nProspectNet demo: http://{}/  (Ctrl-C to stop)", server.addr());
+    server.serve_forever();
+    Ok(())
+}
+
+fn test() -> Result<()> {
+    let root = root();
+    let mut phases = Phases::new();
+    let outcome = (|| {
+        phases.run("setup: system packages, wasm toolchain, npm packages", setup::for_tests)?;
+        phases.run("cargo test (workspace, GPU kernels on the system Vulkan adapter)", || {
+            let mut cmd = Command::new(env!("CARGO"));
+            cmd.current_dir(&root).args(["test", "--workspace", "--exclude", "prospect-wasm"]);
+            setup::test_env(&mut cmd);
+            run(&mut cmd)
+        })?;
+        phases.run("wasm binding (wasm32 build + wasm-bindgen)", || wasm::build(&root))?;
+        phases.run("browser tests (headless Chromium, WebGPU)", || {
+            let server = serve::Server::bind(&root, 0)?;
+            let addr = server.addr();
+            let handle = std::thread::spawn(move || server.serve_forever());
+            let mut cmd = Command::new("node");
+            cmd.current_dir(root.join("web"))
+                .args(["--test", "--test-concurrency=1", "tests/"])
+                .env("DEMO_URL", format!("http://{addr}/"));
+            setup::test_env(&mut cmd);
+            let result = run(&mut cmd);
+            drop(handle); // the server thread ends with the process
+            result
+        })
+    })();
+    phases.summary();
+    outcome
+}
