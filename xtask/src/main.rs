@@ -56,14 +56,23 @@ fn main() -> ExitCode {
 
 /// The workspace root (xtask's manifest sits one level below it).
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask lives in the workspace").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask lives in the workspace")
+        .to_path_buf()
 }
 
 /// Runs a command, failing with its name if it fails.
 pub fn run(cmd: &mut Command) -> Result<()> {
     let shown = format!("{cmd:?}");
-    let status = cmd.status().map_err(|e| format!("cannot start {shown}: {e}"))?;
-    if status.success() { Ok(()) } else { Err(format!("{shown} failed ({status})")) }
+    let status = cmd
+        .status()
+        .map_err(|e| format!("cannot start {shown}: {e}"))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("{shown} failed ({status})"))
+    }
 }
 
 /// Times named phases and prints a summary at the end.
@@ -74,7 +83,10 @@ struct Phases {
 
 impl Phases {
     fn new() -> Phases {
-        Phases { started: Instant::now(), done: Vec::new() }
+        Phases {
+            started: Instant::now(),
+            done: Vec::new(),
+        }
     }
 
     fn run(&mut self, name: &str, f: impl FnOnce() -> Result<()>) -> Result<()> {
@@ -82,7 +94,10 @@ impl Phases {
         let t = Instant::now();
         let outcome = f();
         let secs = t.elapsed().as_secs_f64();
-        eprintln!("<== {name}: {} in {secs:.1} s", if outcome.is_ok() { "ok" } else { "FAILED" });
+        eprintln!(
+            "<== {name}: {} in {secs:.1} s",
+            if outcome.is_ok() { "ok" } else { "FAILED" }
+        );
         self.done.push((name.to_string(), secs));
         outcome
     }
@@ -101,7 +116,10 @@ fn demo(port: u16) -> Result<()> {
     setup::for_wasm()?;
     wasm::build(&root)?;
     let server = serve::Server::bind(&root, port)?;
-    println!("\nProspectNet demo: http://{}/  (Ctrl-C to stop)", server.addr());
+    println!(
+        "\nProspectNet demo: http://{}/  (Ctrl-C to stop)",
+        server.addr()
+    );
     server.serve_forever();
     Ok(())
 }
@@ -110,14 +128,23 @@ fn test() -> Result<()> {
     let root = root();
     let mut phases = Phases::new();
     let outcome = (|| {
-        phases.run("setup: system packages, wasm toolchain, npm packages", setup::for_tests)?;
-        phases.run("cargo test (workspace, GPU kernels on the system Vulkan adapter)", || {
-            let mut cmd = Command::new(env!("CARGO"));
-            cmd.current_dir(&root).args(["test", "--workspace", "--exclude", "prospect-wasm"]);
-            setup::test_env(&mut cmd);
-            run(&mut cmd)
+        phases.run(
+            "setup: system packages, wasm toolchain, npm packages",
+            setup::for_tests,
+        )?;
+        phases.run(
+            "cargo test (workspace, GPU kernels on the system Vulkan adapter)",
+            || {
+                let mut cmd = Command::new(env!("CARGO"));
+                cmd.current_dir(&root)
+                    .args(["test", "--workspace", "--exclude", "prospect-wasm"]);
+                setup::test_env(&mut cmd);
+                run(&mut cmd)
+            },
+        )?;
+        phases.run("wasm binding (wasm32 build + wasm-bindgen)", || {
+            wasm::build(&root)
         })?;
-        phases.run("wasm binding (wasm32 build + wasm-bindgen)", || wasm::build(&root))?;
         phases.run("browser tests (headless Chromium, WebGPU)", || {
             let server = serve::Server::bind(&root, 0)?;
             let addr = server.addr();

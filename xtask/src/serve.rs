@@ -31,7 +31,12 @@ impl Server {
 
     pub fn serve_forever(self) {
         for request in self.http.incoming_requests() {
-            let url = request.url().split(['?', '#']).next().unwrap_or("/").to_string();
+            let url = request
+                .url()
+                .split(['?', '#'])
+                .next()
+                .unwrap_or("/")
+                .to_string();
             let response = self.respond(&url);
             let _ = request.respond(response);
         }
@@ -55,7 +60,9 @@ impl Server {
         };
         match file.and_then(|f| std::fs::read(&f).ok().map(|data| (f, data))) {
             Some((f, data)) => with_type(Response::from_data(data), content_type(&f)),
-            None => Response::from_string(format!("not found: {url}")).with_status_code(StatusCode(404)),
+            None => {
+                Response::from_string(format!("not found: {url}")).with_status_code(StatusCode(404))
+            }
         }
     }
 
@@ -76,7 +83,9 @@ impl Server {
 /// `base/rest`, refusing anything that would climb out of `base`.
 fn safe_join(base: &Path, rest: &str) -> Option<PathBuf> {
     let rest = Path::new(rest);
-    rest.components().all(|c| matches!(c, Component::Normal(_))).then(|| base.join(rest))
+    rest.components()
+        .all(|c| matches!(c, Component::Normal(_)))
+        .then(|| base.join(rest))
 }
 
 fn content_type(path: &Path) -> &'static str {

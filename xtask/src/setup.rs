@@ -45,20 +45,30 @@ pub fn test_env(cmd: &mut Command) {
 }
 
 fn found(program: &str, args: &[&str]) -> bool {
-    Command::new(program).args(args).output().is_ok_and(|o| o.status.success())
+    Command::new(program)
+        .args(args)
+        .output()
+        .is_ok_and(|o| o.status.success())
 }
 
 fn output(program: &str, args: &[&str]) -> Option<String> {
     let out = Command::new(program).args(args).output().ok()?;
-    out.status.success().then(|| String::from_utf8_lossy(&out.stdout).into_owned())
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).into_owned())
 }
 
 fn installed_deb(package: &str) -> bool {
-    output("dpkg-query", &["-W", "-f=${Status}", package]).is_some_and(|s| s.trim() == "install ok installed")
+    output("dpkg-query", &["-W", "-f=${Status}", package])
+        .is_some_and(|s| s.trim() == "install ok installed")
 }
 
 fn ensure_apt(packages: &[&str]) -> Result<()> {
-    let missing: Vec<&str> = packages.iter().copied().filter(|p| !installed_deb(p)).collect();
+    let missing: Vec<&str> = packages
+        .iter()
+        .copied()
+        .filter(|p| !installed_deb(p))
+        .collect();
     if missing.is_empty() {
         eprintln!("system packages present: {}", packages.join(", "));
         return Ok(());
@@ -99,18 +109,26 @@ fn ensure_wasm_bindgen() -> Result<()> {
     // The CLI must match the crate's version exactly; `--locked` is left out on purpose
     // (one locked dependency is missing from some registry mirrors).
     eprintln!("installing wasm-bindgen-cli {WASM_BINDGEN_VERSION} (a few minutes, once)");
-    run(Command::new(env!("CARGO")).args(["install", "wasm-bindgen-cli", "--version", WASM_BINDGEN_VERSION]))
+    run(Command::new(env!("CARGO")).args([
+        "install",
+        "wasm-bindgen-cli",
+        "--version",
+        WASM_BINDGEN_VERSION,
+    ]))
 }
 
 /// `npm ci` from the committed lock file, unless node_modules already matches it.
 fn ensure_npm_packages() -> Result<()> {
     let web = root().join("web");
-    let lock = std::fs::read(web.join("package-lock.json")).map_err(|e| format!("web/package-lock.json: {e}"))?;
+    let lock = std::fs::read(web.join("package-lock.json"))
+        .map_err(|e| format!("web/package-lock.json: {e}"))?;
     let stamp = web.join("node_modules/.prospect-lock-stamp");
     if std::fs::read(&stamp).is_ok_and(|s| s == lock) {
         return Ok(());
     }
     eprintln!("installing npm packages from web/package-lock.json");
-    run(Command::new("npm").current_dir(&web).args(["ci", "--no-audit", "--no-fund"]))?;
+    run(Command::new("npm")
+        .current_dir(&web)
+        .args(["ci", "--no-audit", "--no-fund"]))?;
     std::fs::write(&stamp, lock).map_err(|e| format!("{}: {e}", stamp.display()))
 }

@@ -23,7 +23,9 @@ pub fn build(root: &Path) -> Result<()> {
         .arg("--out-dir")
         .arg(&out)
         .arg(&module))?;
-    let size = std::fs::metadata(out.join("prospect_wasm_bg.wasm")).map(|m| m.len()).unwrap_or(0);
+    let size = std::fs::metadata(out.join("prospect_wasm_bg.wasm"))
+        .map(|m| m.len())
+        .unwrap_or(0);
     eprintln!("wasm binding: {} ({} kB)", out.display(), size / 1024);
     Ok(())
 }

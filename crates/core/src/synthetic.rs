@@ -388,43 +388,51 @@ pub fn junction_scenario(seed: u64, config: &SyntheticConfig) -> Scenario {
         track_on(2, (ObjectType::Vehicle, 4.8, 1.9), &b_path, &plan_b, 0),
     ];
 
+    // Background traffic, placed so that nobody overlaps: followers queue behind the
+    // yielding agent, others leave on an outbound lane or approach on an arm no agent uses, each
+    // lane's vehicles stacked at one shared speed.
     let background = config.background.0 + rng.below(config.background.1 - config.background.0 + 1);
+    let mut queue_back = [
+        f64::from(tracks[0].length[0]) / 2.0,
+        f64::from(tracks[1].length[0]) / 2.0,
+    ];
+    let mut outbound_next = [0.0f64; 4];
+    let mut upstream_next = [0.0f64; 4];
+    let upstream_arms: Vec<usize> = [1, 2, 3].into_iter().filter(|&arm| arm != b_from).collect();
     for i in 0..background {
         let id = 10 + i as i64;
         let size = vehicle_size(&mut rng);
-        let gap = 8.0 + f64::from(size.1) + rng.uniform(0.0, 10.0);
+        let half = f64::from(size.1) / 2.0;
         let track = match rng.below(3) {
-            // Queued behind one of the agents: the leader's plan, shifted back.
+            // Queued behind the yielding agent (its plan, shifted back): a queue behind
+            // the priority agent would cross the yielder's path after it goes.
             0 => {
-                let (path, plan) = if rng.below(2) == 0 {
+                let leader = if a_yields { 0 } else { 1 };
+                let (path, plan) = if leader == 0 {
                     (&a_path, &plan_a)
                 } else {
                     (&b_path, &plan_b)
                 };
-                let back = gap * (1 + i / 3) as f64;
+                let back = queue_back[leader] + rng.uniform(2.5, 9.0) + half;
+                queue_back[leader] = back + half;
                 let shifted: Vec<f64> = plan.iter().map(|s| s - back).collect();
                 track_on(id, size, path, &shifted, 0)
             }
-            // Leaving the junction on an outbound lane.
+            // Leaving the junction straight on, ahead of everyone.
             1 => {
-                let from = rng.below(4);
-                let to = (from + 1 + rng.below(3)) % 4;
-                let path = junction.route(from, to);
-                let v = rng.uniform(6.0, 13.0);
-                track_on(
-                    id,
-                    size,
-                    &path,
-                    &cruise(entry + 30.0 + 12.0 * i as f64 % 60.0, v),
-                    rng.below(2) * 30,
-                )
+                let to = rng.below(4);
+                let path = junction.route((to + 2) % 4, to);
+                let s0 = entry + 2.0 * JUNCTION_RADIUS + 25.0 + outbound_next[to] + half;
+                outbound_next[to] += f64::from(size.1) + rng.uniform(8.0, 16.0);
+                track_on(id, size, &path, &cruise(s0, 12.5), 0)
             }
-            // Approaching slowly far upstream on an arm neither agent uses.
+            // Approaching slowly far upstream on an arm no agent uses.
             _ => {
-                let from = [1, 2, 3][rng.below(3)];
+                let from = upstream_arms[rng.below(upstream_arms.len())];
                 let path = junction.route(from, (from + 2) % 4);
-                let v = rng.uniform(3.0, 7.0);
-                track_on(id, size, &path, &cruise(rng.uniform(0.0, 30.0), v), 0)
+                let s0 = 25.0 - upstream_next[from] - half;
+                upstream_next[from] += f64::from(size.1) + rng.uniform(6.0, 12.0);
+                track_on(id, size, &path, &cruise(s0, 3.0 + from as f64), 0)
             }
         };
         tracks.push(track);
@@ -480,6 +488,30 @@ mod tests {
                         "track {} heading off by {err} rad at step {k}",
                         t.id
                     );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn no_two_objects_overlap() {
+        let config = SyntheticConfig {
+            background: (20, 40),
+        };
+        for seed in 0..30 {
+            let s = junction_scenario(seed, &config);
+            for k in (0..NUM_STEPS).step_by(5) {
+                for (i, a) in s.tracks.iter().enumerate() {
+                    for b in &s.tracks[i + 1..] {
+                        let d = ((a.x[k] - b.x[k]).powi(2) + (a.y[k] - b.y[k]).powi(2)).sqrt();
+                        let reach = f64::from(a.width[k] + b.width[k]) / 2.0;
+                        assert!(
+                            d > reach,
+                            "seed {seed}: tracks {} and {} overlap at step {k} ({d:.2} m)",
+                            a.id,
+                            b.id
+                        );
+                    }
                 }
             }
         }

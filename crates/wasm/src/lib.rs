@@ -44,7 +44,9 @@ impl WasmScenario {
     /// the scenario is invalid.
     #[wasm_bindgen(constructor)]
     pub fn new(json: &str) -> Result<WasmScenario, JsError> {
-        CoreScenario::from_json_str(json).map(|inner| WasmScenario { inner }).map_err(|e| JsError::new(&e.to_string()))
+        CoreScenario::from_json_str(json)
+            .map(|inner| WasmScenario { inner })
+            .map_err(|e| JsError::new(&e.to_string()))
     }
 
     #[wasm_bindgen(getter, js_name = scenarioId)]
@@ -67,21 +69,39 @@ impl WasmScenario {
             has_future: s.has_future,
             steps: s.num_steps(),
             tracks: s.tracks.len(),
-            tracks_valid_now: s.tracks.iter().filter(|t| t.is_valid_at(CURRENT_STEP)).count(),
+            tracks_valid_now: s
+                .tracks
+                .iter()
+                .filter(|t| t.is_valid_at(CURRENT_STEP))
+                .count(),
             lanes: s.map.lanes.len(),
             interactive_pair: s.interactive_pair,
-            interaction: s.interaction.map(|k| serde_json::to_value(k).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()),
+            interaction: s.interaction.map(|k| {
+                serde_json::to_value(k)
+                    .ok()
+                    .and_then(|v| v.as_str().map(String::from))
+                    .unwrap_or_default()
+            }),
         };
         serde_json::to_string(&summary).expect("a summary always serialises")
     }
 
     /// The scenario as an SVG document. `frame` is `"agent-a"` (default) or `"world"`.
     #[wasm_bindgen(js_name = renderSvg)]
-    pub fn render_svg(&self, frame: Option<String>, width: Option<u32>, height: Option<u32>) -> Result<String, JsError> {
+    pub fn render_svg(
+        &self,
+        frame: Option<String>,
+        width: Option<u32>,
+        height: Option<u32>,
+    ) -> Result<String, JsError> {
         let frame = match frame.as_deref() {
             None | Some("agent-a") => ViewFrame::AgentA,
             Some("world") => ViewFrame::World,
-            Some(other) => return Err(JsError::new(&format!("unknown frame {other:?}: use \"agent-a\" or \"world\""))),
+            Some(other) => {
+                return Err(JsError::new(&format!(
+                    "unknown frame {other:?}: use \"agent-a\" or \"world\""
+                )));
+            }
         };
         let defaults = RenderOptions::default();
         let options = RenderOptions {

@@ -1,0 +1,170 @@
+//! The `prospect` binary as a user runs it.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn prospect(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_prospect"));
+    for a in args {
+        cmd.arg(a);
+    }
+    cmd.output().expect("the prospect binary runs")
+}
+
+fn ok(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "prospect failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn demo_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/demo")
+}
+
+fn first_demo() -> PathBuf {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(demo_dir())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    files.remove(0)
+}
+
+#[test]
+fn json_to_shard_and_back_is_bit_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = first_demo();
+    let shard = dir.path().join("one.shard");
+    let back = dir.path().join("back");
+    ok(&prospect(&[&"convert", &json, &shard]));
+    ok(&prospect(&[&"convert", &shard, &back]));
+    let name = json.file_name().unwrap();
+    assert_eq!(
+        std::fs::read(&json).unwrap(),
+        std::fs::read(back.join(name)).unwrap()
+    );
+}
+
+#[test]
+fn info_summarises_files_shards_and_directories() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = ok(&prospect(&[&"info", &first_demo()]));
+    assert!(
+        text.contains("pair") && text.contains("A = track 1"),
+        "{text}"
+    );
+    assert!(text.contains("91 steps"), "{text}");
+
+    let listing = ok(&prospect(&[&"info", &demo_dir()]));
+    let count = std::fs::read_dir(demo_dir()).unwrap().count();
+    assert!(
+        listing.contains(&format!("{count} scenario JSON files")),
+        "{listing}"
+    );
+
+    let shard = dir.path().join("demo.shard");
+    ok(&prospect(&[&"convert", &demo_dir(), &shard]));
+    let summary = ok(&prospect(&[&"info", &shard]));
+    assert!(summary.contains(&format!("{count} scenarios")), "{summary}");
+}
+
+#[test]
+fn render_writes_png_and_svg() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("x.png");
+    ok(&prospect(&[
+        &"render",
+        &first_demo(),
+        &"-o",
+        &png,
+        &"--width",
+        &"400",
+        &"--height",
+        &"300",
+    ]));
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // IHDR width and height at 2x scale.
+    assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 800);
+    assert_eq!(u32::from_be_bytes(bytes[20..24].try_into().unwrap()), 600);
+
+    let svg = dir.path().join("x.svg");
+    ok(&prospect(&[
+        &"render",
+        &demo_dir(),
+        &"--index",
+        &"2",
+        &"-o",
+        &svg,
+    ]));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg") && text.contains("Agent B ground truth"));
+
+    let out = prospect(&[&"render", &demo_dir(), &"--index", &"9999", &"-o", &svg]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("out of range"));
+}
+
+#[test]
+fn bad_input_is_a_readable_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut value: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(first_demo()).unwrap()).unwrap();
+    value["interactive_pair"][0] = serde_json::json!(31337);
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, value.to_string()).unwrap();
+    for args in [vec!["info"], vec!["render", "-o", "/dev/null.png"]] {
+        let mut all: Vec<&dyn AsRef<std::ffi::OsStr>> = args
+            .iter()
+            .map(|a| a as &dyn AsRef<std::ffi::OsStr>)
+            .collect();
+        all.insert(1, &bad);
+        let out = prospect(&all);
+        assert_eq!(out.status.code(), Some(1));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("interactive_pair: track 31337 does not exist"),
+            "{err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let out = prospect(&[&"info", &dir.path().join("missing.json")]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no such file"));
+}
+
+#[test]
+fn synthetic_scenes_are_reproducible() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a");
+    let b = dir.path().join("b.shard");
+    ok(&prospect(&[
+        &"synthetic",
+        &"--count",
+        &"3",
+        &"--first-seed",
+        &"5",
+        &"--out",
+        &a,
+    ]));
+    ok(&prospect(&[
+        &"synthetic",
+        &"--count",
+        &"3",
+        &"--first-seed",
+        &"5",
+        &"--out",
+        &b,
+    ]));
+    let back = dir.path().join("back");
+    ok(&prospect(&[&"convert", &b, &back]));
+    for entry in std::fs::read_dir(&a).unwrap() {
+        let p = entry.unwrap().path();
+        assert_eq!(
+            std::fs::read(&p).unwrap(),
+            std::fs::read(back.join(p.file_name().unwrap())).unwrap()
+        );
+    }
+}
