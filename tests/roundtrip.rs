@@ -12,8 +12,10 @@ fn float_bits(s: &Scenario) -> Vec<u64> {
     let mut bits = Vec::new();
     bits.extend(s.source.window_s.iter().map(|v| v.to_bits()));
     for t in &s.tracks {
-        bits.extend(t.x.iter().chain(&t.y).map(|v| v.to_bits()));
-        for column in [&t.heading, &t.vx, &t.vy, &t.length, &t.width] {
+        for (_, column) in t.f64_columns() {
+            bits.extend(column.iter().map(|v| v.to_bits()));
+        }
+        for (_, column) in t.f32_columns() {
             bits.extend(column.iter().map(|v| u64::from(v.to_bits())));
         }
     }

@@ -140,24 +140,17 @@ fn synthetic_scenes_are_reproducible() {
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a");
     let b = dir.path().join("b.shard");
-    ok(&prospect(&[
-        &"synthetic",
-        &"--count",
-        &"3",
-        &"--first-seed",
-        &"5",
-        &"--out",
-        &a,
-    ]));
-    ok(&prospect(&[
-        &"synthetic",
-        &"--count",
-        &"3",
-        &"--first-seed",
-        &"5",
-        &"--out",
-        &b,
-    ]));
+    for out in [&a, &b] {
+        ok(&prospect(&[
+            &"synthetic",
+            &"--count",
+            &"3",
+            &"--first-seed",
+            &"5",
+            &"--out",
+            out,
+        ]));
+    }
     let back = dir.path().join("back");
     ok(&prospect(&[&"convert", &b, &back]));
     for entry in std::fs::read_dir(&a).unwrap() {

@@ -157,6 +157,38 @@ impl Track {
     pub fn last_valid_step(&self) -> Option<usize> {
         self.valid.iter().rposition(|&v| v)
     }
+
+    /// The `f64` per-step columns, by field name.
+    pub fn f64_columns(&self) -> [(&'static str, &[f64]); 2] {
+        [("x", &self.x), ("y", &self.y)]
+    }
+
+    /// The `f32` per-step columns, by field name.
+    pub fn f32_columns(&self) -> [(&'static str, &[f32]); 5] {
+        [
+            ("heading", &self.heading),
+            ("vx", &self.vx),
+            ("vy", &self.vy),
+            ("length", &self.length),
+            ("width", &self.width),
+        ]
+    }
+
+    /// Keeps only the first `steps` steps (e.g. the 11 history steps of a test split).
+    pub fn truncate(&mut self, steps: usize) {
+        self.x.truncate(steps);
+        self.y.truncate(steps);
+        for column in [
+            &mut self.heading,
+            &mut self.vx,
+            &mut self.vy,
+            &mut self.length,
+            &mut self.width,
+        ] {
+            column.truncate(steps);
+        }
+        self.valid.truncate(steps);
+    }
 }
 
 /// The road map around the scene.
@@ -553,36 +585,28 @@ fn validate_track(track: &Track, steps: usize) -> Result<(), ScenarioError> {
             })
         }
     };
-    count("x", track.x.len())?;
-    count("y", track.y.len())?;
-    count("heading", track.heading.len())?;
-    count("vx", track.vx.len())?;
-    count("vy", track.vy.len())?;
-    count("length", track.length.len())?;
-    count("width", track.width.len())?;
+    let non_finite = |field, step| ScenarioError::NonFiniteTrack {
+        track_id: id,
+        field,
+        step,
+    };
+    for (field, column) in track.f64_columns() {
+        count(field, column.len())?;
+    }
+    for (field, column) in track.f32_columns() {
+        count(field, column.len())?;
+    }
     count("valid", track.valid.len())?;
-    fn finite<T: Copy>(
-        id: i64,
-        field: &'static str,
-        values: &[T],
-        ok: fn(T) -> bool,
-    ) -> Result<(), ScenarioError> {
-        match values.iter().position(|&v| !ok(v)) {
-            Some(step) => Err(ScenarioError::NonFiniteTrack {
-                track_id: id,
-                field,
-                step,
-            }),
-            None => Ok(()),
+    for (field, column) in track.f64_columns() {
+        if let Some(step) = column.iter().position(|v| !v.is_finite()) {
+            return Err(non_finite(field, step));
         }
     }
-    finite(id, "x", &track.x, f64::is_finite)?;
-    finite(id, "y", &track.y, f64::is_finite)?;
-    finite(id, "heading", &track.heading, f32::is_finite)?;
-    finite(id, "vx", &track.vx, f32::is_finite)?;
-    finite(id, "vy", &track.vy, f32::is_finite)?;
-    finite(id, "length", &track.length, f32::is_finite)?;
-    finite(id, "width", &track.width, f32::is_finite)?;
+    for (field, column) in track.f32_columns() {
+        if let Some(step) = column.iter().position(|v| !v.is_finite()) {
+            return Err(non_finite(field, step));
+        }
+    }
     for (field, sizes) in [("length", &track.length), ("width", &track.width)] {
         if let Some(step) = (0..steps).find(|&s| track.valid[s] && sizes[s] <= 0.0) {
             return Err(ScenarioError::NonPositiveSize {

@@ -101,14 +101,7 @@ fn history_only_scenes_need_eleven_steps() {
         }
     ));
     for t in &mut s.tracks {
-        t.x.truncate(HISTORY_STEPS);
-        t.y.truncate(HISTORY_STEPS);
-        t.heading.truncate(HISTORY_STEPS);
-        t.vx.truncate(HISTORY_STEPS);
-        t.vy.truncate(HISTORY_STEPS);
-        t.length.truncate(HISTORY_STEPS);
-        t.width.truncate(HISTORY_STEPS);
-        t.valid.truncate(HISTORY_STEPS);
+        t.truncate(HISTORY_STEPS);
     }
     s.validate().unwrap();
     assert_eq!(Scenario::from_json_str(&s.to_json_string()).unwrap(), s);
