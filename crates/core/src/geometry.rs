@@ -80,6 +80,55 @@ pub fn box_corners(center: Point, heading: f64, length: f64, width: f64) -> [Poi
     ]
 }
 
+/// Euclidean distance.
+pub fn distance(a: Point, b: Point) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// Distance from `p` to segment `a–b`.
+pub fn point_segment(p: Point, a: Point, b: Point) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 > 0.0 {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    distance(p, [a[0] + t * dx, a[1] + t * dy])
+}
+
+fn cross(o: Point, a: Point, b: Point) -> f64 {
+    (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+}
+
+/// Distance between segments `a0–a1` and `b0–b1` (zero when they cross).
+fn segment_segment(a0: Point, a1: Point, b0: Point, b1: Point) -> f64 {
+    let (d1, d2) = (cross(b0, b1, a0), cross(b0, b1, a1));
+    let (d3, d4) = (cross(a0, a1, b0), cross(a0, a1, b1));
+    if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
+        return 0.0;
+    }
+    point_segment(a0, b0, b1)
+        .min(point_segment(a1, b0, b1))
+        .min(point_segment(b0, a0, a1))
+        .min(point_segment(b1, a0, a1))
+}
+
+/// Closest approach of two polylines ignoring time: (gap, segment index on `a`,
+/// segment index on `b`).
+pub fn path_gap(a: &[Point], b: &[Point]) -> (f64, usize, usize) {
+    let mut best = (f64::INFINITY, 0, 0);
+    for i in 0..a.len().saturating_sub(1) {
+        for j in 0..b.len().saturating_sub(1) {
+            let d = segment_segment(a[i], a[i + 1], b[j], b[j + 1]);
+            if d < best.0 {
+                best = (d, i, j);
+            }
+        }
+    }
+    best
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -100,6 +149,18 @@ mod tests {
         assert!(
             (f.local_heading(std::f64::consts::PI) - std::f64::consts::FRAC_PI_2).abs() < 1e-12
         );
+    }
+
+    #[test]
+    fn path_gap_of_crossing_and_parallel_paths() {
+        let a = [[-1.0, 0.0], [1.0, 0.0]];
+        let b = [[0.0, -1.0], [0.0, 1.0]];
+        assert!(path_gap(&a, &b).0 < 1e-12);
+        let c = [[-1.0, 2.0], [1.0, 2.0]];
+        assert!((path_gap(&a, &c).0 - 2.0).abs() < 1e-12);
+        let d = [[5.0, 0.5], [6.0, 0.5], [7.0, -3.0]];
+        let (gap, i, j) = path_gap(&a, &d);
+        assert!((gap - (16.0f64 + 0.25).sqrt()).abs() < 1e-12 && (i, j) == (0, 0));
     }
 
     #[test]

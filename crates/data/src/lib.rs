@@ -5,6 +5,7 @@
 pub mod dataset;
 pub mod files;
 pub mod shard;
+pub mod sumo;
 
 pub use dataset::{Dataset, DatasetError, Manifest, Split, write_dataset};
 pub use files::{InputError, InputKind, convert, read_scenarios};
