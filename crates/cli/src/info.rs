@@ -47,6 +47,8 @@ pub fn run(path: &Path) -> Result<(), CliError> {
                 .map(|(s, v): &(Split, Vec<Scenario>)| (s.name(), v.as_slice()))
                 .collect();
             print!("{}", group_table(&groups).render());
+            println!();
+            print!("{}", quality_table(&ds.manifest, &loaded).render());
         }
         InputKind::JsonDir => {
             let scenarios = read_scenarios(path)?;
@@ -230,6 +232,60 @@ fn group_table(groups: &[(&str, &[Scenario])]) -> Table {
                 format!("{:.1}", tracks as f64 / n),
                 format!("{:.1}", lanes as f64 / n),
                 kinds.join(", "),
+            ]);
+        }
+    }
+    t
+}
+
+/// Per network: pairs per simulated hour, kinds, yielding, smoothness, teleports.
+fn quality_table(manifest: &prospect_data::Manifest, loaded: &[(Split, Vec<Scenario>)]) -> Table {
+    let mut t = Table::new([
+        "network",
+        "split",
+        "sim h",
+        "pairs",
+        "pairs/h",
+        "crossing",
+        "turn/oncoming",
+        "merge",
+        "following",
+        "yield",
+        "|jerk| p95",
+        "teleport splits",
+    ]);
+    for (split, scenarios) in loaded {
+        for (network, q) in prospect_data::quality::by_network(scenarios) {
+            let sims: Vec<_> = manifest
+                .simulations
+                .iter()
+                .filter(|r| r.network == network)
+                .collect();
+            let hours: f64 = sims.iter().map(|r| r.simulated_s).sum::<f64>() / 3600.0;
+            let teleports: u64 = sims.iter().map(|r| r.teleport_splits).sum();
+            let pct = |v: f64| format!("{:.0}%", 100.0 * v);
+            let (hours_text, rate, teleports) = if sims.is_empty() {
+                ("-".to_string(), "-".to_string(), "-".to_string())
+            } else {
+                (
+                    format!("{hours:.2}"),
+                    format!("{:.0}", q.pairs as f64 / hours.max(1e-9)),
+                    teleports.to_string(),
+                )
+            };
+            t.row([
+                network.clone(),
+                split.name().to_string(),
+                hours_text,
+                q.pairs.to_string(),
+                rate,
+                pct(q.share("crossing")),
+                pct(q.share("turn_vs_oncoming")),
+                pct(q.share("merge")),
+                pct(q.share("following")),
+                pct(q.yield_share()),
+                format!("{:.2}", q.jerk_p95()),
+                teleports,
             ]);
         }
     }

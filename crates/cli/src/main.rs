@@ -1,6 +1,7 @@
 //! `prospect`: the ProspectNet command line.
 
 mod bench;
+mod dataset;
 mod info;
 mod picture;
 mod table;
@@ -64,6 +65,9 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Build datasets (SUMO simulation and pair mining).
+    #[command(subcommand)]
+    Dataset(dataset::DatasetCommand),
     /// Benchmarks whose figures the docs quote.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -173,6 +177,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             Ok(())
         }
         Command::Bench(command) => bench::run(command),
+        Command::Dataset(command) => dataset::run_command(command),
     }
 }
 

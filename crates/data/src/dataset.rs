@@ -47,6 +47,28 @@ pub struct Manifest {
     pub splits: BTreeMap<Split, SplitInfo>,
     /// Scenario counts per (split, source kind, network), with the seeds seen.
     pub sources: Vec<SourceCount>,
+    /// The simulations the scenarios were mined from (SUMO datasets).
+    #[serde(default)]
+    pub simulations: Vec<SimulationRecord>,
+}
+
+/// One simulation run of a dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationRecord {
+    pub network: String,
+    pub seed: u64,
+    /// Simulated time mined for pairs (after the warm-up), seconds.
+    pub simulated_s: f64,
+    /// Vehicles inserted per second.
+    pub insertion_rate: f64,
+    pub vehicles: u64,
+    pub tracks: u64,
+    /// Tracks split at a position jump (SUMO teleports).
+    pub teleport_splits: u64,
+    /// Tracks split at missing steps.
+    pub gap_splits: u64,
+    pub pairs: u64,
 }
 
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -191,6 +213,7 @@ pub fn write_dataset(
         generator: generator.to_string(),
         splits: BTreeMap::new(),
         sources: Vec::new(),
+        simulations: Vec::new(),
     };
     for &(split, scenarios) in splits {
         let split_dir = dir.join(split.name());
@@ -217,6 +240,122 @@ pub fn write_dataset(
     let text = serde_json::to_string_pretty(&manifest).expect("a manifest always serialises");
     std::fs::write(&path, text + "\n").map_err(|source| DatasetError::Io { path, source })?;
     Ok(manifest)
+}
+
+/// Adds the scenarios of one simulation to the dataset at `dir` (created if missing) as
+/// shards of `split`. Running the same (network, seed) again replaces its shards, so a
+/// dataset can be rebuilt piece by piece.
+pub fn append_simulation(
+    dir: &Path,
+    split: Split,
+    scenarios: &[Scenario],
+    record: SimulationRecord,
+    shard_size: usize,
+    generator: &str,
+) -> Result<Manifest, DatasetError> {
+    let mut manifest = if dir.join(MANIFEST_FILE).is_file() {
+        Dataset::open(dir)?.manifest
+    } else {
+        Manifest {
+            manifest_version: MANIFEST_VERSION,
+            generator: generator.to_string(),
+            splits: BTreeMap::new(),
+            sources: Vec::new(),
+            simulations: Vec::new(),
+        }
+    };
+    let stem = format!("{}-s{}", record.network, record.seed);
+    // Forget what this (network, seed) contributed before, in whichever split it was.
+    for (old_split, info) in manifest.splits.iter_mut() {
+        let prefix = format!("{}/{stem}-", old_split.name());
+        for shard in info.shards.iter().filter(|s| s.file.starts_with(&prefix)) {
+            let _ = std::fs::remove_file(dir.join(&shard.file));
+        }
+        info.shards.retain(|s| !s.file.starts_with(&prefix));
+        info.scenarios = info.shards.iter().map(|s| s.scenarios).sum();
+    }
+    manifest
+        .simulations
+        .retain(|r| !(r.network == record.network && r.seed == record.seed));
+    for source in manifest
+        .sources
+        .iter_mut()
+        .filter(|s| s.network == record.network)
+    {
+        source.seeds.retain(|&seed| seed != record.seed);
+    }
+    let split_dir = dir.join(split.name());
+    std::fs::create_dir_all(&split_dir).map_err(|source| DatasetError::Io {
+        path: split_dir.clone(),
+        source,
+    })?;
+    let info = manifest.splits.entry(split).or_default();
+    for (i, chunk) in scenarios.chunks(shard_size.max(1)).enumerate() {
+        let file = format!("{}/{stem}-{i:05}.{SHARD_EXTENSION}", split.name());
+        let bytes = write_shard(&dir.join(&file), chunk)?;
+        info.scenarios += chunk.len() as u64;
+        info.shards.push(ShardInfo {
+            file,
+            scenarios: chunk.len() as u64,
+            bytes,
+        });
+    }
+    info.shards.sort_by(|a, b| a.file.cmp(&b.file));
+    manifest.simulations.push(record);
+    manifest
+        .simulations
+        .sort_by(|a, b| (&a.network, a.seed).cmp(&(&b.network, b.seed)));
+    manifest.generator = generator.to_string();
+    manifest.sources = sources_of_simulations(&manifest);
+    let path = dir.join(MANIFEST_FILE);
+    let text = serde_json::to_string_pretty(&manifest).expect("a manifest always serialises");
+    std::fs::write(&path, text + "\n").map_err(|source| DatasetError::Io { path, source })?;
+    Ok(manifest)
+}
+
+/// Source counts of a simulated dataset, from its simulation records (each record's
+/// pairs are its scenarios) and the split its shards are in.
+fn sources_of_simulations(manifest: &Manifest) -> Vec<SourceCount> {
+    let mut sources: Vec<SourceCount> = Vec::new();
+    for record in &manifest.simulations {
+        let Some(split_of) = manifest
+            .splits
+            .iter()
+            .find(|(s, info)| {
+                info.shards.iter().any(|f| {
+                    f.file.starts_with(&format!(
+                        "{}/{}-s{}-",
+                        s.name(),
+                        record.network,
+                        record.seed
+                    ))
+                })
+            })
+            .map(|(s, _)| *s)
+        else {
+            continue;
+        };
+        match sources
+            .iter_mut()
+            .find(|c| c.split == split_of && c.network == record.network)
+        {
+            Some(c) => {
+                c.scenarios += record.pairs;
+                if let Err(at) = c.seeds.binary_search(&record.seed) {
+                    c.seeds.insert(at, record.seed);
+                }
+            }
+            None => sources.push(SourceCount {
+                split: split_of,
+                kind: SourceKind::Sumo,
+                network: record.network.clone(),
+                seeds: vec![record.seed],
+                scenarios: record.pairs,
+            }),
+        }
+    }
+    sources.sort_by(|a, b| (a.split, &a.network).cmp(&(b.split, &b.network)));
+    sources
 }
 
 fn remove_old_shards(split_dir: &Path) -> Result<(), DatasetError> {
@@ -284,6 +423,74 @@ mod tests {
             ds.load(Split::Val),
             Err(DatasetError::MissingSplit { split: "val", .. })
         ));
+    }
+
+    #[test]
+    fn appending_simulations_replaces_a_rerun_and_keeps_the_rest() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = SyntheticConfig::default();
+        let scenes = |seeds: std::ops::Range<u64>| {
+            seeds
+                .map(|s| junction_scenario(s, &config))
+                .collect::<Vec<_>>()
+        };
+        let record = |network: &str, seed, pairs| SimulationRecord {
+            network: network.into(),
+            seed,
+            simulated_s: 3600.0,
+            insertion_rate: 1.0,
+            vehicles: 10,
+            tracks: 11,
+            teleport_splits: 1,
+            gap_splits: 0,
+            pairs,
+        };
+        // Synthetic scenes stand in for mined ones; the stem comes from the record.
+        append_simulation(
+            dir.path(),
+            Split::Train,
+            &scenes(0..5),
+            record("grid", 1, 5),
+            2,
+            "t",
+        )
+        .unwrap();
+        append_simulation(
+            dir.path(),
+            Split::Test,
+            &scenes(5..8),
+            record("city", 1, 3),
+            2,
+            "t",
+        )
+        .unwrap();
+        let m = append_simulation(
+            dir.path(),
+            Split::Train,
+            &scenes(10..14),
+            record("grid", 1, 4),
+            2,
+            "t",
+        )
+        .unwrap();
+        assert_eq!(
+            m.splits[&Split::Train].scenarios,
+            4,
+            "the rerun replaced the first run"
+        );
+        assert_eq!(m.splits[&Split::Test].scenarios, 3);
+        assert_eq!(m.simulations.len(), 2);
+        let ds = Dataset::open(dir.path()).unwrap();
+        assert_eq!(ds.load(Split::Train).unwrap(), scenes(10..14));
+        assert_eq!(
+            m.sources
+                .iter()
+                .map(|s| (s.split, s.network.as_str(), s.scenarios))
+                .collect::<Vec<_>>(),
+            [(Split::Train, "grid", 4), (Split::Test, "city", 3)]
+        );
+        let files = std::fs::read_dir(dir.path().join("train")).unwrap().count();
+        assert_eq!(files, 2, "old shards are removed");
     }
 
     #[test]

@@ -4,9 +4,12 @@
 
 pub mod dataset;
 pub mod files;
+pub mod quality;
 pub mod shard;
 pub mod sumo;
 
-pub use dataset::{Dataset, DatasetError, Manifest, Split, write_dataset};
+pub use dataset::{
+    Dataset, DatasetError, Manifest, SimulationRecord, Split, append_simulation, write_dataset,
+};
 pub use files::{InputError, InputKind, convert, read_scenarios};
 pub use shard::{ShardError, ShardReader, read_shard, write_shard};

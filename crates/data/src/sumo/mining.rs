@@ -28,8 +28,9 @@ pub struct MiningConfig {
     pub prefilter_m: f64,
     /// Agents must move: top speed in the window at least this, m/s.
     pub min_top_speed: f64,
-    /// Windows start every this many steps.
+    /// Windows start every this many steps, from `first_step` on.
     pub stride: u32,
+    pub first_step: u32,
     /// Preferred future step of the closest approach when a pair qualifies in several
     /// windows.
     pub target_closest_step: usize,
@@ -49,6 +50,7 @@ impl Default for MiningConfig {
             prefilter_m: 60.0,
             min_top_speed: 2.0,
             stride: 10,
+            first_step: 0,
             target_closest_step: 40,
             max_following_share: 0.2,
             yield_speed: 0.5,
@@ -178,7 +180,7 @@ pub fn mine(tracks: &[SimTrack], config: &MiningConfig) -> Vec<MinedPair> {
     let window = NUM_STEPS as u32;
     let last_step = tracks.iter().map(SimTrack::last_step).max().unwrap_or(0);
     let mut by_pair: HashMap<[i64; 2], Vec<MinedPair>> = HashMap::new();
-    let mut start = 0;
+    let mut start = config.first_step;
     while start + window <= last_step + 1 {
         let present: Vec<(i64, &[Sample])> = tracks
             .iter()

@@ -1,0 +1,200 @@
+//! From a mined pair to a [`Scenario`]: the window's tracks around the pair and the map
+//! cropped to a radius around it.
+
+use super::mining::MinedPair;
+use super::net::Net;
+use super::tracks::{DT, SimTrack};
+use prospect_core::geometry::distance;
+use prospect_core::scenario::{
+    CURRENT_STEP, FORMAT_VERSION, Lane, Map, NUM_STEPS, Point, Scenario, Source, SourceKind, Track,
+};
+use std::collections::HashMap;
+
+#[derive(Debug, Clone)]
+pub struct CropConfig {
+    /// Lanes with a point this close to either agent (now or at its final position) are kept.
+    pub map_radius_m: f64,
+    /// Objects seen this close to either agent's current position are kept.
+    pub track_radius_m: f64,
+    /// Lane centerlines are resampled to at most this spacing before cropping.
+    pub lane_spacing_m: f64,
+}
+
+impl Default for CropConfig {
+    fn default() -> Self {
+        CropConfig {
+            map_radius_m: 75.0,
+            track_radius_m: 60.0,
+            lane_spacing_m: 4.0,
+        }
+    }
+}
+
+/// The network's lanes, resampled once for cropping.
+pub struct CropMap<'a> {
+    net: &'a Net,
+    dense: Vec<Vec<Point>>,
+    config: CropConfig,
+}
+
+fn resample(points: &[Point], spacing: f64) -> Vec<Point> {
+    let mut out = vec![points[0]];
+    for w in points.windows(2) {
+        let n = (distance(w[0], w[1]) / spacing).ceil().max(1.0) as usize;
+        for k in 1..=n {
+            let t = k as f64 / n as f64;
+            out.push([
+                w[0][0] + (w[1][0] - w[0][0]) * t,
+                w[0][1] + (w[1][1] - w[0][1]) * t,
+            ]);
+        }
+    }
+    out
+}
+
+impl<'a> CropMap<'a> {
+    pub fn new(net: &'a Net, config: CropConfig) -> CropMap<'a> {
+        let dense = net
+            .lanes
+            .iter()
+            .map(|l| resample(&l.shape, config.lane_spacing_m))
+            .collect();
+        CropMap { net, dense, config }
+    }
+
+    /// Lanes near `centers`, each clipped to its part inside the radius (one point of
+    /// margin each side), with topology restricted to the kept lanes.
+    pub fn crop(&self, centers: &[Point]) -> Map {
+        let r = self.config.map_radius_m;
+        let mut kept: Vec<(usize, Vec<Point>)> = Vec::new();
+        for (i, points) in self.dense.iter().enumerate() {
+            let inside: Vec<usize> = (0..points.len())
+                .filter(|&k| centers.iter().any(|&c| distance(points[k], c) <= r))
+                .collect();
+            if let (Some(&first), Some(&last)) = (inside.first(), inside.last()) {
+                let from = first.saturating_sub(1);
+                let to = (last + 1).min(points.len() - 1);
+                if to > from {
+                    kept.push((i, points[from..=to].to_vec()));
+                }
+            }
+        }
+        let ids: HashMap<usize, i64> = kept.iter().map(|(i, _)| (*i, *i as i64)).collect();
+        let keep = |list: &[usize]| {
+            list.iter()
+                .filter_map(|j| ids.get(j).copied())
+                .collect::<Vec<i64>>()
+        };
+        let lanes = kept
+            .into_iter()
+            .map(|(i, points)| {
+                let l = &self.net.lanes[i];
+                Lane {
+                    id: i as i64,
+                    lane_type: l.lane_type,
+                    points,
+                    predecessors: keep(&l.predecessors),
+                    successors: keep(&l.successors),
+                    left_neighbors: keep(l.left.as_slice()),
+                    right_neighbors: keep(l.right.as_slice()),
+                    is_junction: l.internal,
+                    speed_limit_mps: Some(l.speed),
+                }
+            })
+            .collect();
+        Map {
+            lanes,
+            ..Map::default()
+        }
+    }
+}
+
+/// Where the scenarios of one simulation come from.
+#[derive(Debug, Clone)]
+pub struct Provenance {
+    pub network: String,
+    pub seed: u64,
+    pub generator: String,
+}
+
+/// One track's columns over the window `start..start + 91` (invalid outside its span).
+fn track_columns(t: &SimTrack, start: u32) -> Track {
+    let mut track = Track {
+        id: t.id,
+        object_type: t.class.object_type,
+        x: vec![0.0; NUM_STEPS],
+        y: vec![0.0; NUM_STEPS],
+        heading: vec![0.0; NUM_STEPS],
+        vx: vec![0.0; NUM_STEPS],
+        vy: vec![0.0; NUM_STEPS],
+        length: vec![t.class.length; NUM_STEPS],
+        width: vec![t.class.width; NUM_STEPS],
+        valid: vec![false; NUM_STEPS],
+    };
+    for k in 0..NUM_STEPS {
+        if let Some(s) = t.at(start + k as u32) {
+            track.x[k] = s.center[0];
+            track.y[k] = s.center[1];
+            track.heading[k] = s.heading as f32;
+            track.vx[k] = (s.speed * s.heading.cos()) as f32;
+            track.vy[k] = (s.speed * s.heading.sin()) as f32;
+            track.valid[k] = true;
+        }
+    }
+    track
+}
+
+/// Builds the scenario of `pair`. `tracks` must be indexed by id (as `split_tracks` makes them).
+pub fn assemble(
+    crop: &CropMap,
+    tracks: &[SimTrack],
+    pair: &MinedPair,
+    provenance: &Provenance,
+) -> Scenario {
+    let start = pair.window_start;
+    let end = start + NUM_STEPS as u32 - 1;
+    let [a, b] = pair.agents.map(|id| &tracks[id as usize]);
+    let now = start + CURRENT_STEP as u32;
+    let (a_now, b_now) = (
+        a.at(now).expect("agent").center,
+        b.at(now).expect("agent").center,
+    );
+    let (a_end, b_end) = (
+        a.at(end).expect("agent").center,
+        b.at(end).expect("agent").center,
+    );
+    let radius = crop.config.track_radius_m;
+    let mut scenario_tracks = vec![track_columns(a, start), track_columns(b, start)];
+    for t in tracks {
+        if t.id == a.id || t.id == b.id || t.last_step() < start || t.first_step > end {
+            continue;
+        }
+        let near = (start..=end)
+            .filter_map(|step| t.at(step))
+            .any(|s| distance(s.center, a_now) <= radius || distance(s.center, b_now) <= radius);
+        if near {
+            scenario_tracks.push(track_columns(t, start));
+        }
+    }
+    let window_s = [f64::from(start) * DT, f64::from(end) * DT];
+    Scenario {
+        format_version: FORMAT_VERSION,
+        scenario_id: format!(
+            "sumo-{}-s{}-{start:07}-{}-{}",
+            provenance.network, provenance.seed, a.id, b.id
+        ),
+        source: Source {
+            kind: SourceKind::Sumo,
+            network: provenance.network.clone(),
+            seed: Some(provenance.seed),
+            window_s,
+            generator: provenance.generator.clone(),
+        },
+        has_future: true,
+        tracks: scenario_tracks,
+        map: crop.crop(&[a_now, b_now, a_end, b_end]),
+        interactive_pair: [a.id, b.id],
+        tracks_to_predict: vec![a.id, b.id],
+        interaction: Some(pair.kind),
+    }
+}

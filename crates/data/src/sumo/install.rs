@@ -1,0 +1,138 @@
+//! A pinned SUMO, installed on first use into a Python venv under the cache directory,
+//! so a fresh machine needs no manual step.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub const SUMO_VERSION: &str = "1.28.0";
+
+#[derive(Debug, thiserror::Error)]
+pub enum InstallError {
+    #[error(
+        "cannot run {program}: {source} (SUMO needs Python 3 with venv: apt-get install python3-venv)"
+    )]
+    Spawn {
+        program: String,
+        source: std::io::Error,
+    },
+    #[error("{step} failed ({status}): {stderr}")]
+    Failed {
+        step: String,
+        status: String,
+        stderr: String,
+    },
+    #[error(
+        "{venv}: SUMO installed, but its package directory (lib/python3*/site-packages/sumo) is missing"
+    )]
+    NoSumoHome { venv: PathBuf },
+}
+
+/// Where the SUMO binaries and tools are.
+#[derive(Debug, Clone)]
+pub struct Sumo {
+    pub venv: PathBuf,
+    /// `SUMO_HOME`: holds `tools/` (randomTrips.py) and `data/`.
+    pub home: PathBuf,
+}
+
+/// The cache directory: `$PROSPECT_CACHE_DIR`, else `$XDG_CACHE_HOME/prospectnet`,
+/// else `~/.cache/prospectnet`.
+pub fn cache_dir() -> PathBuf {
+    if let Some(dir) = std::env::var_os("PROSPECT_CACHE_DIR") {
+        return PathBuf::from(dir);
+    }
+    let base = std::env::var_os("XDG_CACHE_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))
+        .unwrap_or_else(std::env::temp_dir);
+    base.join("prospectnet")
+}
+
+impl Sumo {
+    pub fn bin(&self, tool: &str) -> PathBuf {
+        self.venv.join("bin").join(tool)
+    }
+
+    pub fn python(&self) -> PathBuf {
+        self.bin("python3")
+    }
+
+    /// A command for a SUMO tool with `SUMO_HOME` and `PROJ_DATA` set.
+    pub fn command(&self, tool: &str) -> Command {
+        let mut cmd = Command::new(self.bin(tool));
+        cmd.env("SUMO_HOME", &self.home)
+            .env("PROJ_DATA", self.home.join("data/proj"));
+        cmd
+    }
+
+    /// A `randomTrips.py` invocation.
+    pub fn random_trips(&self) -> Command {
+        let mut cmd = self.command("python3");
+        cmd.arg(self.home.join("tools/randomTrips.py"));
+        cmd
+    }
+
+    /// The SUMO under `cache/sumo-<version>`, installing it first when missing.
+    /// `log` receives one line per installation step.
+    pub fn ensure(cache: &Path, log: &dyn Fn(&str)) -> Result<Sumo, InstallError> {
+        let venv = cache.join(format!("sumo-{SUMO_VERSION}"));
+        if let Some(sumo) = Self::found(&venv) {
+            return Ok(sumo);
+        }
+        log(&format!(
+            "installing SUMO {SUMO_VERSION} into {} (once)",
+            venv.display()
+        ));
+        let _ = std::fs::create_dir_all(cache);
+        run(
+            "python3 -m venv",
+            Command::new("python3").arg("-m").arg("venv").arg(&venv),
+        )?;
+        log("pip install eclipse-sumo");
+        run(
+            "pip install eclipse-sumo",
+            Command::new(venv.join("bin/pip"))
+                .args(["install", "--quiet", "--disable-pip-version-check"])
+                .arg(format!("eclipse-sumo=={SUMO_VERSION}")),
+        )?;
+        Self::found(&venv).ok_or(InstallError::NoSumoHome { venv })
+    }
+
+    fn found(venv: &Path) -> Option<Sumo> {
+        let version = Command::new(venv.join("bin/sumo"))
+            .arg("--version")
+            .output()
+            .ok()?;
+        if !String::from_utf8_lossy(&version.stdout).contains(SUMO_VERSION) {
+            return None;
+        }
+        let lib = std::fs::read_dir(venv.join("lib")).ok()?;
+        let home = lib
+            .filter_map(|e| e.ok())
+            .map(|e| e.path().join("site-packages/sumo"))
+            .find(|p| p.join("tools").is_dir())?;
+        Some(Sumo {
+            venv: venv.to_path_buf(),
+            home,
+        })
+    }
+}
+
+/// Runs a command to completion; a failure carries the tail of its stderr.
+pub fn run(step: &str, cmd: &mut Command) -> Result<std::process::Output, InstallError> {
+    let program = format!("{:?}", cmd.get_program());
+    let out = cmd
+        .output()
+        .map_err(|source| InstallError::Spawn { program, source })?;
+    if out.status.success() {
+        Ok(out)
+    } else {
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let tail: Vec<&str> = stderr.lines().rev().take(8).collect();
+        Err(InstallError::Failed {
+            step: step.to_string(),
+            status: out.status.to_string(),
+            stderr: tail.into_iter().rev().collect::<Vec<_>>().join("\n"),
+        })
+    }
+}
