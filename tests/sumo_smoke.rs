@@ -1,0 +1,85 @@
+//! The SUMO pipeline end to end on a small network: a 3×3 netgenerate grid simulated
+//! for 600 s (SUMO 1.28.0 is installed into the cache directory on first use).
+//!
+//! It needs no GPU and no browser, only Python's venv and the package registry; it
+//! fails, never skips, when SUMO cannot be installed.
+
+use prospect_core::geometry::{path_gap, wrap_angle};
+use prospect_core::scenario::{CURRENT_STEP, InteractionKind, Point};
+use prospect_data::sumo::simulate::{NetSource, SimulationConfig};
+use prospect_data::sumo::{RunConfig, run};
+
+#[test]
+fn grid_simulation_mines_clean_interactive_pairs() {
+    let work = tempfile::tempdir().unwrap();
+    let config = RunConfig {
+        simulation: SimulationConfig {
+            hours: 480.0 / 3600.0,
+            seed: 7,
+            warmup_s: 120.0,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let source = NetSource::parse("generated:grid-3x3").unwrap();
+    let done = run(&source, work.path(), &config, &|_| {}).expect("the SUMO pipeline runs");
+    assert!(
+        !done.scenarios.is_empty(),
+        "no pair mined in 600 s of a 3×3 grid"
+    );
+    eprintln!(
+        "{} pairs, {} teleport splits",
+        done.scenarios.len(),
+        done.record.teleport_splits
+    );
+
+    for s in &done.scenarios {
+        s.validate().unwrap();
+        for t in &s.tracks {
+            for k in 1..t.valid.len() {
+                if !(t.valid[k - 1] && t.valid[k]) {
+                    continue;
+                }
+                let (p, q) = (t.position(k - 1), t.position(k));
+                let step = ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt();
+                let speed = f64::from(t.vx[k - 1]).hypot(f64::from(t.vy[k - 1]));
+                assert!(
+                    step <= speed * 0.15 + 1.0,
+                    "{}: track {} jumps {step:.2} m at step {k}",
+                    s.scenario_id,
+                    t.id
+                );
+                // Heading follows the motion wherever the object really moves. In a turn
+                // the box centre slips sideways by up to atan(L/2 · ω / v) (SUMO steers
+                // the front bumper along the lane), which the tolerance allows for.
+                if step > 0.5 {
+                    let motion = (q[1] - p[1]).atan2(q[0] - p[0]);
+                    let (h0, h1) = (f64::from(t.heading[k - 1]), f64::from(t.heading[k]));
+                    let mid = h0 + wrap_angle(h1 - h0) / 2.0;
+                    let omega = wrap_angle(h1 - h0).abs() / 0.1;
+                    let slip = (f64::from(t.length[k]) / 2.0 * omega / (step / 0.1)).atan();
+                    let err = wrap_angle(motion - mid).abs();
+                    assert!(
+                        err < 0.15 + slip,
+                        "{}: track {} heading is {err:.2} rad off its motion at step {k} (turn slip {slip:.2})",
+                        s.scenario_id,
+                        t.id
+                    );
+                }
+            }
+        }
+        // Every mined pair (but `following`) passes the path-conflict rule.
+        if s.interaction != Some(InteractionKind::Following) {
+            let [a, b] = s.pair_tracks().unwrap();
+            let path = |t: &prospect_core::scenario::Track| -> Vec<Point> {
+                (CURRENT_STEP..91).map(|k| t.position(k)).collect()
+            };
+            let (gap, _, _) = path_gap(&path(a), &path(b));
+            assert!(
+                gap < 1.0,
+                "{}: future paths are {gap:.2} m apart",
+                s.scenario_id
+            );
+        }
+    }
+}
