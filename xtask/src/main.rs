@@ -7,6 +7,7 @@
 //!   workspace's Rust tests (GPU kernels on lavapipe included) and the browser tests —
 //!   with `CI=true`, so a missing GPU adapter or browser fails instead of skipping.
 
+mod dataset;
 mod serve;
 mod setup;
 mod wasm;
@@ -34,6 +35,14 @@ enum Task {
     Test,
     /// Build the wasm binding into target/web/pkg.
     Wasm,
+    /// Simulate and mine the full SUMO dataset (about half an hour on 2 cores).
+    Dataset {
+        #[arg(long, default_value = "datasets/sumo")]
+        out: PathBuf,
+        /// Also rewrite the shipped sets (data/test, data/demo) from its test split.
+        #[arg(long)]
+        ship: bool,
+    },
 }
 
 pub type Result<T> = std::result::Result<T, String>;
@@ -44,6 +53,10 @@ fn main() -> ExitCode {
         Task::Demo { port } => demo(port),
         Task::Test => test(),
         Task::Wasm => setup::for_wasm().and_then(|()| wasm::build(&root())),
+        Task::Dataset { out, ship } => {
+            let out = if out.is_absolute() { out } else { root().join(out) };
+            dataset::build(&root(), &out, ship)
+        }
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

@@ -12,6 +12,31 @@ use std::path::PathBuf;
 
 #[derive(Subcommand)]
 pub enum DatasetCommand {
+    /// Merge dataset directories made by `dataset sumo` into one (their shards move).
+    Merge {
+        #[arg(long)]
+        out: PathBuf,
+        /// A directory whose sub-directories are the datasets to merge.
+        #[arg(long)]
+        from: PathBuf,
+    },
+    /// Copy a deterministic selection of a dataset's scenarios (the shipped test and
+    /// demo sets are made this way).
+    Sample {
+        #[arg(long)]
+        from: PathBuf,
+        #[arg(long, default_value = "test", value_parser = ["train", "val", "test"])]
+        split: String,
+        #[arg(long)]
+        count: usize,
+        /// OUT ending in `.shard` writes a shard, anything else a directory of JSON files.
+        #[arg(long)]
+        out: PathBuf,
+        /// Take the interaction kinds in turn and, within a kind, the clearest pictures
+        /// first (an agent yields, long paths): for demos.
+        #[arg(long)]
+        balanced: bool,
+    },
     /// Simulate traffic on a road network with SUMO and mine interactive pairs.
     ///
     /// NET is a `.net.xml[.gz]` file, `shipped:NAME` (a real network inside the SUMO
@@ -49,6 +74,32 @@ pub enum DatasetCommand {
 
 pub fn run_command(command: DatasetCommand) -> Result<(), CliError> {
     match command {
+        DatasetCommand::Merge { out, from } => {
+            let mut parts: Vec<PathBuf> = std::fs::read_dir(&from)
+                .map_err(|source| CliError::Io { path: from.clone(), source })?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.join(prospect_data::dataset::MANIFEST_FILE).is_file())
+                .collect();
+            parts.sort();
+            let generator = format!("prospect dataset sumo {}", env!("CARGO_PKG_VERSION"));
+            let manifest = prospect_data::dataset::merge_simulations(&out, &parts, &generator)?;
+            let total: u64 = manifest.splits.values().map(|s| s.scenarios).sum();
+            println!("merged {} datasets ({total} scenarios) into {}", parts.len(), out.display());
+            Ok(())
+        }
+        DatasetCommand::Sample { from, split, count, out, balanced } => {
+            let ds = prospect_data::Dataset::open(&from)?;
+            let split = Split::parse(&split).expect("clap checked the value");
+            let scenarios = ds.load(split)?;
+            let picked = sample(scenarios, count, balanced);
+            if out.extension().is_some_and(|e| e == prospect_data::shard::SHARD_EXTENSION) {
+                prospect_data::write_shard(&out, &picked)?;
+            } else {
+                prospect_data::files::write_json_dir(&out, &picked)?;
+            }
+            println!("wrote {} scenario(s) to {}", picked.len(), out.display());
+            Ok(())
+        }
         DatasetCommand::Sumo {
             net,
             hours,
@@ -133,4 +184,52 @@ pub fn run_command(command: DatasetCommand) -> Result<(), CliError> {
             Ok(())
         }
     }
+}
+
+/// `count` scenarios: evenly spaced through the split, or (balanced) kinds in turn with
+/// the clearest first.
+fn sample(scenarios: Vec<prospect_core::Scenario>, count: usize, balanced: bool) -> Vec<prospect_core::Scenario> {
+    let n = scenarios.len();
+    if count >= n {
+        return scenarios;
+    }
+    if !balanced {
+        let step = n as f64 / count as f64;
+        let picks: std::collections::BTreeSet<usize> = (0..count).map(|i| (i as f64 * step) as usize).collect();
+        return scenarios.into_iter().enumerate().filter(|(i, _)| picks.contains(i)).map(|(_, s)| s).collect();
+    }
+    let clarity = |s: &prospect_core::Scenario| {
+        let mut q = prospect_data::quality::Quality::default();
+        q.add(s);
+        let travelled: f64 = s
+            .pair_tracks()
+            .map(|tracks| {
+                tracks
+                    .iter()
+                    .map(|t| prospect_core::geometry::distance(t.position(10), t.position(t.valid.len() - 1)))
+                    .sum()
+            })
+            .unwrap_or(0.0);
+        (q.yielding as f64) * 100.0 + travelled.min(100.0)
+    };
+    let mut by_kind: std::collections::BTreeMap<String, Vec<(f64, prospect_core::Scenario)>> = Default::default();
+    for s in scenarios {
+        let kind = format!("{:?}", s.interaction);
+        by_kind.entry(kind).or_default().push((clarity(&s), s));
+    }
+    for list in by_kind.values_mut() {
+        list.sort_by(|a, b| b.0.total_cmp(&a.0).then_with(|| a.1.scenario_id.cmp(&b.1.scenario_id)));
+        list.reverse(); // pop() takes the clearest
+    }
+    let mut picked = Vec::with_capacity(count);
+    while picked.len() < count {
+        for list in by_kind.values_mut() {
+            if picked.len() < count {
+                if let Some((_, s)) = list.pop() {
+                    picked.push(s);
+                }
+            }
+        }
+    }
+    picked
 }

@@ -313,6 +313,42 @@ pub fn append_simulation(
     Ok(manifest)
 }
 
+/// Merges simulated datasets (each made by [`append_simulation`]) into `out`, moving
+/// their shards. Parts must not share a (network, seed).
+pub fn merge_simulations(out: &Path, parts: &[PathBuf], generator: &str) -> Result<Manifest, DatasetError> {
+    let mut manifest = Manifest {
+        manifest_version: MANIFEST_VERSION,
+        generator: generator.to_string(),
+        splits: BTreeMap::new(),
+        sources: Vec::new(),
+        simulations: Vec::new(),
+    };
+    for part in parts {
+        let ds = Dataset::open(part)?;
+        for (split, info) in ds.manifest.splits {
+            let target = manifest.splits.entry(split).or_default();
+            for shard in info.shards {
+                let (from, to) = (part.join(&shard.file), out.join(&shard.file));
+                let io = |source| DatasetError::Io { path: to.clone(), source };
+                std::fs::create_dir_all(to.parent().expect("shards sit in a split directory")).map_err(io)?;
+                if std::fs::rename(&from, &to).is_err() {
+                    std::fs::copy(&from, &to).map_err(io)?;
+                }
+                target.scenarios += shard.scenarios;
+                target.shards.push(shard);
+            }
+            target.shards.sort_by(|a, b| a.file.cmp(&b.file));
+        }
+        manifest.simulations.extend(ds.manifest.simulations);
+    }
+    manifest.simulations.sort_by(|a, b| (&a.network, a.seed).cmp(&(&b.network, b.seed)));
+    manifest.sources = sources_of_simulations(&manifest);
+    let path = out.join(MANIFEST_FILE);
+    let text = serde_json::to_string_pretty(&manifest).expect("a manifest always serialises");
+    std::fs::write(&path, text + "\n").map_err(|source| DatasetError::Io { path, source })?;
+    Ok(manifest)
+}
+
 /// Source counts of a simulated dataset, from its simulation records (each record's
 /// pairs are its scenarios) and the split its shards are in.
 fn sources_of_simulations(manifest: &Manifest) -> Vec<SourceCount> {

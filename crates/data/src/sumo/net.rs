@@ -81,7 +81,7 @@ impl Net {
             source,
         })?;
         let reader: Box<dyn BufRead> = if path.extension().is_some_and(|e| e == "gz") {
-            Box::new(std::io::BufReader::new(flate2::read::GzDecoder::new(file)))
+            Box::new(std::io::BufReader::new(flate2::read::MultiGzDecoder::new(file)))
         } else {
             Box::new(std::io::BufReader::new(file))
         };
