@@ -12,7 +12,7 @@ use std::sync::Mutex;
 /// (network, seed, simulated hours, split).
 pub const PLAN: &[(&str, u64, f64, &str)] = &[
     // Largest jobs first, so the two workers finish together.
-    ("shipped:berlin", 1, 0.3, "test"),
+    ("shipped:berlin", 1, 0.5, "test"),
     ("generated:random", 1, 0.25, "train"),
     ("shipped:berlin-a10", 1, 0.25, "train"),
     ("shipped:braunschweig", 1, 0.5, "train"),
@@ -30,28 +30,39 @@ pub const PLAN: &[(&str, u64, f64, &str)] = &[
 ];
 
 pub fn build(root: &Path, out: &Path, ship: bool) -> Result<()> {
-    run(Command::new(env!("CARGO")).current_dir(root).args(["build", "--release", "--package", "prospect-cli"]))?;
+    run(Command::new(env!("CARGO")).current_dir(root).args([
+        "build",
+        "--release",
+        "--package",
+        "prospect-cli",
+    ]))?;
     let prospect = root.join("target/release/prospect");
     // Two simulations at a time (SUMO is single-threaded; the machine has 2 cores).
     let jobs = Mutex::new(PLAN.iter());
     let failures = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..2 {
-            scope.spawn(|| loop {
-                let Some(&(net, seed, hours, split)) = jobs.lock().unwrap().next() else { break };
-                eprintln!("[dataset] {net} seed {seed}: {hours} h → {split}");
-                // Each job writes its own dataset directory; they are merged below, so
-                // parallel jobs never write one manifest at once.
-                let part = out.join(".parts").join(format!("{}-s{seed}", net.replace(':', "-")));
-                let outcome = run(Command::new(&prospect)
-                    .args(["dataset", "sumo", "--net", net, "--seed", &seed.to_string()])
-                    .args(["--hours", &hours.to_string(), "--split", split])
-                    .arg("--out")
-                    .arg(&part)
-                    .arg("--work")
-                    .arg(out.join(".work")));
-                if let Err(e) = outcome {
-                    failures.lock().unwrap().push(e);
+            scope.spawn(|| {
+                loop {
+                    let Some(&(net, seed, hours, split)) = jobs.lock().unwrap().next() else {
+                        break;
+                    };
+                    eprintln!("[dataset] {net} seed {seed}: {hours} h → {split}");
+                    // Each job writes its own dataset directory; they are merged below, so
+                    // parallel jobs never write one manifest at once.
+                    let part = out
+                        .join(".parts")
+                        .join(format!("{}-s{seed}", net.replace(':', "-")));
+                    let outcome = run(Command::new(&prospect)
+                        .args(["dataset", "sumo", "--net", net, "--seed", &seed.to_string()])
+                        .args(["--hours", &hours.to_string(), "--split", split])
+                        .arg("--out")
+                        .arg(&part)
+                        .arg("--work")
+                        .arg(out.join(".work")));
+                    if let Err(e) = outcome {
+                        failures.lock().unwrap().push(e);
+                    }
                 }
             });
         }
@@ -60,7 +71,11 @@ pub fn build(root: &Path, out: &Path, ship: bool) -> Result<()> {
     if !failures.is_empty() {
         return Err(failures.join("\n"));
     }
-    run(Command::new(&prospect).args(["dataset", "merge", "--out"]).arg(out).arg("--from").arg(out.join(".parts")))?;
+    run(Command::new(&prospect)
+        .args(["dataset", "merge", "--out"])
+        .arg(out)
+        .arg("--from")
+        .arg(out.join(".parts")))?;
     run(Command::new(&prospect).arg("info").arg(out))?;
     if ship {
         ship_fixtures(root, &prospect, out)?;
@@ -74,7 +89,9 @@ fn ship_fixtures(root: &Path, prospect: &PathBuf, dataset: &Path) -> Result<()> 
     let test_shard = root.join("data/test/sumo-berlin-test-200.shard");
     std::fs::create_dir_all(test_shard.parent().unwrap()).map_err(|e| e.to_string())?;
     run(Command::new(prospect)
-        .args(["dataset", "sample", "--split", "test", "--count", "200", "--from"])
+        .args([
+            "dataset", "sample", "--split", "test", "--count", "200", "--from",
+        ])
         .arg(dataset)
         .arg("--out")
         .arg(&test_shard))?;
@@ -83,7 +100,16 @@ fn ship_fixtures(root: &Path, prospect: &PathBuf, dataset: &Path) -> Result<()> 
         std::fs::remove_dir_all(&demo).map_err(|e| e.to_string())?;
     }
     run(Command::new(prospect)
-        .args(["dataset", "sample", "--split", "test", "--count", "20", "--balanced", "--from"])
+        .args([
+            "dataset",
+            "sample",
+            "--split",
+            "test",
+            "--count",
+            "20",
+            "--balanced",
+            "--from",
+        ])
         .arg(dataset)
         .arg("--out")
         .arg(&demo))

@@ -54,7 +54,11 @@ fn main() -> ExitCode {
         Task::Test => test(),
         Task::Wasm => setup::for_wasm().and_then(|()| wasm::build(&root())),
         Task::Dataset { out, ship } => {
-            let out = if out.is_absolute() { out } else { root().join(out) };
+            let out = if out.is_absolute() {
+                out
+            } else {
+                root().join(out)
+            };
             dataset::build(&root(), &out, ship)
         }
     };

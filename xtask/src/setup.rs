@@ -6,7 +6,8 @@ use std::process::Command;
 
 const WASM_TARGET: &str = "wasm32-unknown-unknown";
 const WASM_BINDGEN_VERSION: &str = "0.2.130";
-/// lavapipe (software Vulkan) for the GPU tests, Chromium for the browser tests.
+/// lavapipe (software Vulkan) for the GPU tests, Chromium for the browser tests (SUMO
+/// for the data tests installs itself from PyPI on first use).
 const TEST_PACKAGES: &[&str] = &["mesa-vulkan-drivers", "libvulkan1", "chromium"];
 
 pub fn for_wasm() -> Result<()> {
@@ -18,6 +19,10 @@ pub fn for_tests() -> Result<()> {
     let mut packages = TEST_PACKAGES.to_vec();
     if !found("node", &["--version"]) {
         packages.extend(["nodejs", "npm"]);
+    }
+    // The SUMO smoke test installs SUMO into a Python venv.
+    if !found("python3", &["-m", "venv", "--help"]) {
+        packages.extend(["python3", "python3-venv"]);
     }
     ensure_apt(&packages)?;
     for_wasm()?;

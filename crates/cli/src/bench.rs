@@ -12,6 +12,12 @@ use std::time::Instant;
 
 #[derive(Subcommand)]
 pub enum BenchCommand {
+    /// Size on disk and load time (every split, validated) of an existing dataset.
+    Load {
+        dataset: PathBuf,
+        #[arg(long, default_value_t = 3)]
+        repeat: u32,
+    },
     /// Size on disk and load time of a dataset of synthetic scenarios in shards.
     Shards {
         #[arg(long, default_value_t = 10_000)]
@@ -33,6 +39,7 @@ pub enum BenchCommand {
 
 pub fn run(command: BenchCommand) -> Result<(), CliError> {
     match command {
+        BenchCommand::Load { dataset, repeat } => load(&dataset, repeat),
         BenchCommand::Shards {
             scenarios,
             shard_size,
@@ -142,6 +149,66 @@ fn shards(
     } else {
         let _ = std::fs::remove_dir_all(&dir);
     }
+    Ok(())
+}
+
+fn load(dir: &std::path::Path, repeat: u32) -> Result<(), CliError> {
+    let ds = Dataset::open(dir)?;
+    let bytes: u64 = ds
+        .manifest
+        .splits
+        .values()
+        .flat_map(|s| &s.shards)
+        .map(|s| s.bytes)
+        .sum();
+    let mut best = f64::INFINITY;
+    let mut count = 0usize;
+    let mut objects = 0usize;
+    let mut lanes = 0usize;
+    for _ in 0..repeat.max(1) {
+        let started = Instant::now();
+        let loaded = ds.load_all()?;
+        best = best.min(started.elapsed().as_secs_f64());
+        count = loaded.iter().map(|(_, v)| v.len()).sum();
+        objects = loaded
+            .iter()
+            .flat_map(|(_, v)| v)
+            .map(|s| s.tracks.len())
+            .sum();
+        lanes = loaded
+            .iter()
+            .flat_map(|(_, v)| v)
+            .map(|s| s.map.lanes.len())
+            .sum();
+    }
+    let n = count.max(1) as f64;
+    let mut t = Table::text(["measure", "value"]);
+    t.row(["scenarios".to_string(), count.to_string()]);
+    t.row([
+        "objects / lanes per scenario".to_string(),
+        format!("{:.1} / {:.1}", objects as f64 / n, lanes as f64 / n),
+    ]);
+    t.row([
+        "size".to_string(),
+        format!(
+            "{} ({:.1} kB / scenario)",
+            human_bytes(bytes),
+            bytes as f64 / n / 1e3
+        ),
+    ]);
+    t.row([
+        format!("load time (validated, best of {repeat})"),
+        format!("{best:.2} s"),
+    ]);
+    t.row([
+        "per 10,000 scenarios".to_string(),
+        format!(
+            "{}, {:.2} s",
+            human_bytes((bytes as f64 / n * 1e4) as u64),
+            best / n * 1e4
+        ),
+    ]);
+    print!("{}", t.render());
     Ok(())
 }
 

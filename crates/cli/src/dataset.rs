@@ -61,8 +61,8 @@ pub enum DatasetCommand {
         /// Seconds simulated before recording starts.
         #[arg(long, default_value_t = 120.0)]
         warmup: f64,
-        /// Vehicles inserted per second per km² (bounded to 0.45–4 veh/s).
-        #[arg(long, default_value_t = 0.75)]
+        /// Vehicles inserted per second per km² (bounded to 0.4–3 veh/s).
+        #[arg(long, default_value_t = 0.5)]
         demand: f64,
         #[arg(long, default_value_t = 500)]
         shard_size: usize,
@@ -76,7 +76,10 @@ pub fn run_command(command: DatasetCommand) -> Result<(), CliError> {
     match command {
         DatasetCommand::Merge { out, from } => {
             let mut parts: Vec<PathBuf> = std::fs::read_dir(&from)
-                .map_err(|source| CliError::Io { path: from.clone(), source })?
+                .map_err(|source| CliError::Io {
+                    path: from.clone(),
+                    source,
+                })?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|p| p.join(prospect_data::dataset::MANIFEST_FILE).is_file())
                 .collect();
@@ -84,15 +87,28 @@ pub fn run_command(command: DatasetCommand) -> Result<(), CliError> {
             let generator = format!("prospect dataset sumo {}", env!("CARGO_PKG_VERSION"));
             let manifest = prospect_data::dataset::merge_simulations(&out, &parts, &generator)?;
             let total: u64 = manifest.splits.values().map(|s| s.scenarios).sum();
-            println!("merged {} datasets ({total} scenarios) into {}", parts.len(), out.display());
+            println!(
+                "merged {} datasets ({total} scenarios) into {}",
+                parts.len(),
+                out.display()
+            );
             Ok(())
         }
-        DatasetCommand::Sample { from, split, count, out, balanced } => {
+        DatasetCommand::Sample {
+            from,
+            split,
+            count,
+            out,
+            balanced,
+        } => {
             let ds = prospect_data::Dataset::open(&from)?;
             let split = Split::parse(&split).expect("clap checked the value");
             let scenarios = ds.load(split)?;
             let picked = sample(scenarios, count, balanced);
-            if out.extension().is_some_and(|e| e == prospect_data::shard::SHARD_EXTENSION) {
+            if out
+                .extension()
+                .is_some_and(|e| e == prospect_data::shard::SHARD_EXTENSION)
+            {
                 prospect_data::write_shard(&out, &picked)?;
             } else {
                 prospect_data::files::write_json_dir(&out, &picked)?;
@@ -117,6 +133,7 @@ pub fn run_command(command: DatasetCommand) -> Result<(), CliError> {
             }
             let split = Split::parse(&split).expect("clap checked the value");
             let config = RunConfig {
+                split,
                 simulation: SimulationConfig {
                     hours,
                     seed,
@@ -188,15 +205,25 @@ pub fn run_command(command: DatasetCommand) -> Result<(), CliError> {
 
 /// `count` scenarios: evenly spaced through the split, or (balanced) kinds in turn with
 /// the clearest first.
-fn sample(scenarios: Vec<prospect_core::Scenario>, count: usize, balanced: bool) -> Vec<prospect_core::Scenario> {
+fn sample(
+    scenarios: Vec<prospect_core::Scenario>,
+    count: usize,
+    balanced: bool,
+) -> Vec<prospect_core::Scenario> {
     let n = scenarios.len();
     if count >= n {
         return scenarios;
     }
     if !balanced {
         let step = n as f64 / count as f64;
-        let picks: std::collections::BTreeSet<usize> = (0..count).map(|i| (i as f64 * step) as usize).collect();
-        return scenarios.into_iter().enumerate().filter(|(i, _)| picks.contains(i)).map(|(_, s)| s).collect();
+        let picks: std::collections::BTreeSet<usize> =
+            (0..count).map(|i| (i as f64 * step) as usize).collect();
+        return scenarios
+            .into_iter()
+            .enumerate()
+            .filter(|(i, _)| picks.contains(i))
+            .map(|(_, s)| s)
+            .collect();
     }
     let clarity = |s: &prospect_core::Scenario| {
         let mut q = prospect_data::quality::Quality::default();
@@ -206,29 +233,55 @@ fn sample(scenarios: Vec<prospect_core::Scenario>, count: usize, balanced: bool)
             .map(|tracks| {
                 tracks
                     .iter()
-                    .map(|t| prospect_core::geometry::distance(t.position(10), t.position(t.valid.len() - 1)))
+                    .map(|t| {
+                        prospect_core::geometry::distance(
+                            t.position(10),
+                            t.position(t.valid.len() - 1),
+                        )
+                    })
                     .sum()
             })
             .unwrap_or(0.0);
         (q.yielding as f64) * 100.0 + travelled.min(100.0)
     };
-    let mut by_kind: std::collections::BTreeMap<String, Vec<(f64, prospect_core::Scenario)>> = Default::default();
+    let mut by_kind: std::collections::BTreeMap<String, Vec<(f64, prospect_core::Scenario)>> =
+        Default::default();
     for s in scenarios {
         let kind = format!("{:?}", s.interaction);
         by_kind.entry(kind).or_default().push((clarity(&s), s));
     }
     for list in by_kind.values_mut() {
-        list.sort_by(|a, b| b.0.total_cmp(&a.0).then_with(|| a.1.scenario_id.cmp(&b.1.scenario_id)));
+        list.sort_by(|a, b| {
+            b.0.total_cmp(&a.0)
+                .then_with(|| a.1.scenario_id.cmp(&b.1.scenario_id))
+        });
         list.reverse(); // pop() takes the clearest
     }
-    let mut picked = Vec::with_capacity(count);
+    // Kinds in turn; an agent already shown is not shown again while others remain.
+    let mut picked: Vec<prospect_core::Scenario> = Vec::with_capacity(count);
+    let mut shown = std::collections::HashSet::new();
+    let agent_keys = |s: &prospect_core::Scenario| {
+        s.interactive_pair
+            .map(|id| (s.source.network.clone(), s.source.seed, id))
+    };
     while picked.len() < count {
+        let before = picked.len();
         for list in by_kind.values_mut() {
-            if picked.len() < count {
-                if let Some((_, s)) = list.pop() {
-                    picked.push(s);
-                }
+            if picked.len() == count {
+                break;
             }
+            let fresh = list
+                .iter()
+                .rposition(|(_, s)| agent_keys(s).iter().all(|k| !shown.contains(k)));
+            if let Some(i) = fresh {
+                let (_, s) = list.remove(i);
+                shown.extend(agent_keys(&s));
+                picked.push(s);
+            }
+        }
+        if picked.len() == before {
+            // Every remaining scenario repeats an agent: allow repeats.
+            shown.clear();
         }
     }
     picked

@@ -22,6 +22,7 @@ pub fn run(path: &Path) -> Result<(), CliError> {
                 human_bytes(bytes)
             );
             print!("{}", group_table(&[("-", scenarios.as_slice())]).render());
+            print_quality(scenarios);
         }
         InputKind::Dataset => {
             let ds = Dataset::open(path)?;
@@ -48,7 +49,7 @@ pub fn run(path: &Path) -> Result<(), CliError> {
                 .collect();
             print!("{}", group_table(&groups).render());
             println!();
-            print!("{}", quality_table(&ds.manifest, &loaded).render());
+            print!("{}", quality_table(Some(&ds.manifest), &groups).render());
         }
         InputKind::JsonDir => {
             let scenarios = read_scenarios(path)?;
@@ -58,6 +59,7 @@ pub fn run(path: &Path) -> Result<(), CliError> {
                 scenarios.len()
             );
             print!("{}", group_table(&[("-", scenarios.as_slice())]).render());
+            print_quality(scenarios);
         }
     }
     Ok(())
@@ -238,8 +240,20 @@ fn group_table(groups: &[(&str, &[Scenario])]) -> Table {
     t
 }
 
+/// The quality table of scenarios outside a dataset (no simulated hours known).
+fn print_quality(scenarios: Vec<Scenario>) {
+    println!();
+    print!(
+        "{}",
+        quality_table(None, &[("-", scenarios.as_slice())]).render()
+    );
+}
+
 /// Per network: pairs per simulated hour, kinds, yielding, smoothness, teleports.
-fn quality_table(manifest: &prospect_data::Manifest, loaded: &[(Split, Vec<Scenario>)]) -> Table {
+fn quality_table(
+    manifest: Option<&prospect_data::Manifest>,
+    groups: &[(&str, &[Scenario])],
+) -> Table {
     let mut t = Table::new([
         "network",
         "split",
@@ -254,12 +268,12 @@ fn quality_table(manifest: &prospect_data::Manifest, loaded: &[(Split, Vec<Scena
         "|jerk| p95",
         "teleport splits",
     ]);
-    for (split, scenarios) in loaded {
-        for (network, q) in prospect_data::quality::by_network(scenarios) {
+    for (name, scenarios) in groups {
+        for (network, q) in prospect_data::quality::by_network(*scenarios) {
             let sims: Vec<_> = manifest
-                .simulations
                 .iter()
-                .filter(|r| r.network == network)
+                .flat_map(|m| m.simulations.iter())
+                .filter(|r| r.network == network && r.split.name() == *name)
                 .collect();
             let hours: f64 = sims.iter().map(|r| r.simulated_s).sum::<f64>() / 3600.0;
             let teleports: u64 = sims.iter().map(|r| r.teleport_splits).sum();
@@ -275,7 +289,7 @@ fn quality_table(manifest: &prospect_data::Manifest, loaded: &[(Split, Vec<Scena
             };
             t.row([
                 network.clone(),
-                split.name().to_string(),
+                name.to_string(),
                 hours_text,
                 q.pairs.to_string(),
                 rate,

@@ -2,6 +2,7 @@
 
 mod bench;
 mod dataset;
+mod eval;
 mod info;
 mod picture;
 mod table;
@@ -65,6 +66,9 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// WOMD interactive metrics (minADE, minFDE, MR, Overlap, mAP at 3/5/8 s) of the
+    /// constant-velocity baseline and of any predictions files.
+    Eval(eval::EvalArgs),
     /// Build datasets (SUMO simulation and pair mining).
     #[command(subcommand)]
     Dataset(dataset::DatasetCommand),
@@ -91,6 +95,8 @@ pub enum CliError {
     Dataset(#[from] prospect_data::DatasetError),
     #[error(transparent)]
     Shard(#[from] prospect_data::ShardError),
+    #[error(transparent)]
+    Eval(#[from] prospect_core::metrics::eval::EvalError),
     #[error("{0}")]
     Picture(String),
     #[error("{path}: {source}")]
@@ -178,6 +184,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         }
         Command::Bench(command) => bench::run(command),
         Command::Dataset(command) => dataset::run_command(command),
+        Command::Eval(args) => eval::run(args),
     }
 }
 

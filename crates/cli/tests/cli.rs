@@ -52,10 +52,9 @@ fn json_to_shard_and_back_is_bit_exact() {
 fn info_summarises_files_shards_and_directories() {
     let dir = tempfile::tempdir().unwrap();
     let text = ok(&prospect(&[&"info", &first_demo()]));
-    assert!(
-        text.contains("pair") && text.contains("A = track 1"),
-        "{text}"
-    );
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(first_demo()).unwrap()).unwrap();
+    let a = json["interactive_pair"][0].as_i64().unwrap();
+    assert!(text.contains(&format!("A = track {a} ")), "{text}");
     assert!(text.contains("91 steps"), "{text}");
 
     let listing = ok(&prospect(&[&"info", &demo_dir()]));

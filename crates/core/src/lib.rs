@@ -11,6 +11,7 @@
 
 pub mod cpu;
 pub mod geometry;
+pub mod metrics;
 pub mod render;
 pub mod scenario;
 pub mod synthetic;

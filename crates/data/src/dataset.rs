@@ -14,9 +14,12 @@ use std::path::{Path, PathBuf};
 pub const MANIFEST_FILE: &str = "manifest.json";
 pub const MANIFEST_VERSION: u32 = 1;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default, Serialize, Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Split {
+    #[default]
     Train,
     Val,
     Test,
@@ -57,6 +60,7 @@ pub struct Manifest {
 #[serde(deny_unknown_fields)]
 pub struct SimulationRecord {
     pub network: String,
+    pub split: Split,
     pub seed: u64,
     /// Simulated time mined for pairs (after the warm-up), seconds.
     pub simulated_s: f64,
@@ -315,7 +319,11 @@ pub fn append_simulation(
 
 /// Merges simulated datasets (each made by [`append_simulation`]) into `out`, moving
 /// their shards. Parts must not share a (network, seed).
-pub fn merge_simulations(out: &Path, parts: &[PathBuf], generator: &str) -> Result<Manifest, DatasetError> {
+pub fn merge_simulations(
+    out: &Path,
+    parts: &[PathBuf],
+    generator: &str,
+) -> Result<Manifest, DatasetError> {
     let mut manifest = Manifest {
         manifest_version: MANIFEST_VERSION,
         generator: generator.to_string(),
@@ -329,8 +337,12 @@ pub fn merge_simulations(out: &Path, parts: &[PathBuf], generator: &str) -> Resu
             let target = manifest.splits.entry(split).or_default();
             for shard in info.shards {
                 let (from, to) = (part.join(&shard.file), out.join(&shard.file));
-                let io = |source| DatasetError::Io { path: to.clone(), source };
-                std::fs::create_dir_all(to.parent().expect("shards sit in a split directory")).map_err(io)?;
+                let io = |source| DatasetError::Io {
+                    path: to.clone(),
+                    source,
+                };
+                std::fs::create_dir_all(to.parent().expect("shards sit in a split directory"))
+                    .map_err(io)?;
                 if std::fs::rename(&from, &to).is_err() {
                     std::fs::copy(&from, &to).map_err(io)?;
                 }
@@ -341,7 +353,9 @@ pub fn merge_simulations(out: &Path, parts: &[PathBuf], generator: &str) -> Resu
         }
         manifest.simulations.extend(ds.manifest.simulations);
     }
-    manifest.simulations.sort_by(|a, b| (&a.network, a.seed).cmp(&(&b.network, b.seed)));
+    manifest
+        .simulations
+        .sort_by(|a, b| (&a.network, a.seed).cmp(&(&b.network, b.seed)));
     manifest.sources = sources_of_simulations(&manifest);
     let path = out.join(MANIFEST_FILE);
     let text = serde_json::to_string_pretty(&manifest).expect("a manifest always serialises");
@@ -354,26 +368,9 @@ pub fn merge_simulations(out: &Path, parts: &[PathBuf], generator: &str) -> Resu
 fn sources_of_simulations(manifest: &Manifest) -> Vec<SourceCount> {
     let mut sources: Vec<SourceCount> = Vec::new();
     for record in &manifest.simulations {
-        let Some(split_of) = manifest
-            .splits
-            .iter()
-            .find(|(s, info)| {
-                info.shards.iter().any(|f| {
-                    f.file.starts_with(&format!(
-                        "{}/{}-s{}-",
-                        s.name(),
-                        record.network,
-                        record.seed
-                    ))
-                })
-            })
-            .map(|(s, _)| *s)
-        else {
-            continue;
-        };
         match sources
             .iter_mut()
-            .find(|c| c.split == split_of && c.network == record.network)
+            .find(|c| c.split == record.split && c.network == record.network)
         {
             Some(c) => {
                 c.scenarios += record.pairs;
@@ -382,7 +379,7 @@ fn sources_of_simulations(manifest: &Manifest) -> Vec<SourceCount> {
                 }
             }
             None => sources.push(SourceCount {
-                split: split_of,
+                split: record.split,
                 kind: SourceKind::Sumo,
                 network: record.network.clone(),
                 seeds: vec![record.seed],
@@ -470,8 +467,9 @@ mod tests {
                 .map(|s| junction_scenario(s, &config))
                 .collect::<Vec<_>>()
         };
-        let record = |network: &str, seed, pairs| SimulationRecord {
+        let record = |network: &str, split, seed, pairs| SimulationRecord {
             network: network.into(),
+            split,
             seed,
             simulated_s: 3600.0,
             insertion_rate: 1.0,
@@ -486,7 +484,7 @@ mod tests {
             dir.path(),
             Split::Train,
             &scenes(0..5),
-            record("grid", 1, 5),
+            record("grid", Split::Train, 1, 5),
             2,
             "t",
         )
@@ -495,7 +493,7 @@ mod tests {
             dir.path(),
             Split::Test,
             &scenes(5..8),
-            record("city", 1, 3),
+            record("city", Split::Test, 1, 3),
             2,
             "t",
         )
@@ -504,7 +502,7 @@ mod tests {
             dir.path(),
             Split::Train,
             &scenes(10..14),
-            record("grid", 1, 4),
+            record("grid", Split::Train, 1, 4),
             2,
             "t",
         )

@@ -118,7 +118,8 @@ pub fn read_scenarios(path: &Path) -> Result<Vec<Scenario>, InputError> {
     })
 }
 
-/// Writes one indented JSON file per scenario, named after its id.
+/// Writes one JSON file per scenario (compact: per-step arrays make indented JSON
+/// three times larger and no easier to read), named after its id.
 pub fn write_json_dir(dir: &Path, scenarios: &[Scenario]) -> Result<Vec<PathBuf>, InputError> {
     std::fs::create_dir_all(dir).map_err(|source| InputError::Io {
         path: dir.to_path_buf(),
@@ -141,11 +142,9 @@ pub fn write_json_dir(dir: &Path, scenarios: &[Scenario]) -> Result<Vec<PathBuf>
         .iter()
         .map(|s| {
             let path = dir.join(format!("{}.json", sanitize(&s.scenario_id)));
-            std::fs::write(&path, s.to_json_string_pretty() + "\n").map_err(|source| {
-                InputError::Io {
-                    path: path.clone(),
-                    source,
-                }
+            std::fs::write(&path, s.to_json_string() + "\n").map_err(|source| InputError::Io {
+                path: path.clone(),
+                source,
             })?;
             Ok(path)
         })

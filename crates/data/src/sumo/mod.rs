@@ -38,6 +38,8 @@ pub enum SumoError {
 
 #[derive(Debug, Clone, Default)]
 pub struct RunConfig {
+    /// The split the simulation's scenarios are meant for (recorded with them).
+    pub split: crate::dataset::Split,
     pub simulation: SimulationConfig,
     pub mining: MiningConfig,
     pub crop: CropConfig,
@@ -123,6 +125,7 @@ pub fn run(
     }
     let record = SimulationRecord {
         network: name,
+        split: config.split,
         seed,
         simulated_s: config.simulation.hours * 3600.0,
         insertion_rate: sim.rate,

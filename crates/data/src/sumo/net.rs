@@ -81,7 +81,9 @@ impl Net {
             source,
         })?;
         let reader: Box<dyn BufRead> = if path.extension().is_some_and(|e| e == "gz") {
-            Box::new(std::io::BufReader::new(flate2::read::MultiGzDecoder::new(file)))
+            Box::new(std::io::BufReader::new(flate2::read::MultiGzDecoder::new(
+                file,
+            )))
         } else {
             Box::new(std::io::BufReader::new(file))
         };
@@ -350,6 +352,24 @@ mod tests {
             "test".into(),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn reads_multi_member_gzip() {
+        use std::io::Write;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("two.net.xml.gz");
+        let (head, tail) = NET.split_at(NET.len() / 2);
+        let mut bytes = Vec::new();
+        for part in [head, tail] {
+            let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+            gz.write_all(part.as_bytes()).unwrap();
+            bytes.extend(gz.finish().unwrap());
+        }
+        std::fs::write(&path, bytes).unwrap();
+        let n = Net::read(&path).unwrap();
+        assert_eq!(n.name, "two");
+        assert_eq!(n.lanes.len(), net().lanes.len());
     }
 
     #[test]

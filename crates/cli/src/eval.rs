@@ -1,0 +1,219 @@
+//! `prospect eval`: WOMD interactive metrics of any predictions, beside the
+//! constant-velocity baseline, with paired-bootstrap intervals.
+
+use crate::CliError;
+use crate::table::{Table, bar};
+use clap::{Args, ValueEnum};
+use prospect_core::Scenario;
+use prospect_core::metrics::eval::{
+    MethodScores, PredictionRecord, constant_velocity, group_of, paired_bootstrap,
+    parse_predictions,
+};
+use prospect_core::metrics::{Bucketing, Group, MetricsConfig};
+use prospect_data::dataset::{Dataset, Split};
+use prospect_data::files::{InputKind, read_scenarios};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// A dataset directory (its --split), or any scenario input.
+    #[arg(long)]
+    data: PathBuf,
+    #[arg(long, default_value = "test", value_parser = ["train", "val", "test"])]
+    split: String,
+    /// A predictions file (JSON Lines), optionally named: NAME=FILE. Repeatable.
+    #[arg(long = "predictions")]
+    predictions: Vec<String>,
+    /// Paired-bootstrap 95% interval of A − B (method names). Repeatable.
+    #[arg(long = "ci")]
+    ci: Vec<String>,
+    #[arg(long, default_value_t = 1000)]
+    resamples: usize,
+    /// Trajectory-type bucketing of mAP.
+    #[arg(long, value_enum, default_value_t = BucketingArg::Official)]
+    bucketing: BucketingArg,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BucketingArg {
+    /// waymo-open-dataset 1.6.7, the current challenge.
+    Official,
+    /// The 2022 release the paper used.
+    #[value(name = "2022")]
+    Release2022,
+}
+
+fn scenarios(path: &Path, split: &str) -> Result<Vec<Scenario>, CliError> {
+    if InputKind::detect(path)? == InputKind::Dataset {
+        let split = Split::parse(split).expect("clap checked the value");
+        return Ok(Dataset::open(path)?.load(split)?);
+    }
+    Ok(read_scenarios(path)?)
+}
+
+fn groups(
+    method: &str,
+    scenarios: &[Scenario],
+    records: &BTreeMap<String, PredictionRecord>,
+) -> Result<Vec<Group>, CliError> {
+    scenarios
+        .iter()
+        .map(|s| {
+            let record = records.get(&s.scenario_id).ok_or_else(|| {
+                prospect_core::metrics::eval::EvalError::MissingPrediction {
+                    method: method.into(),
+                    scenario_id: s.scenario_id.clone(),
+                }
+            })?;
+            Ok(group_of(method, s, record)?)
+        })
+        .collect()
+}
+
+pub fn run(args: EvalArgs) -> Result<(), CliError> {
+    let config = MetricsConfig {
+        bucketing: match args.bucketing {
+            BucketingArg::Official => Bucketing::Official,
+            BucketingArg::Release2022 => Bucketing::Release2022,
+        },
+        ..MetricsConfig::default()
+    };
+    let scenarios = scenarios(&args.data, &args.split)?;
+    if scenarios.is_empty() {
+        return Err(CliError::Usage(format!(
+            "{}: no scenarios to evaluate",
+            args.data.display()
+        )));
+    }
+    let mut methods: Vec<(String, Vec<Group>)> = Vec::new();
+    let baseline: BTreeMap<String, PredictionRecord> = scenarios
+        .iter()
+        .map(|s| constant_velocity(s).map(|r| (r.scenario_id.clone(), r)))
+        .collect::<Result<_, _>>()?;
+    methods.push((
+        "constant_velocity".into(),
+        groups("constant_velocity", &scenarios, &baseline)?,
+    ));
+    for spec in &args.predictions {
+        let (name, file) = match spec.split_once('=') {
+            Some((name, file)) if !name.is_empty() => (name.to_string(), file),
+            _ => ("predictions".to_string(), spec.as_str()),
+        };
+        if methods.iter().any(|(n, _)| *n == name) {
+            return Err(CliError::Usage(format!(
+                "two methods are named {name:?}: name them, NAME=FILE"
+            )));
+        }
+        let text = std::fs::read_to_string(file).map_err(|source| CliError::Io {
+            path: file.into(),
+            source,
+        })?;
+        let records = parse_predictions(&name, &text)?;
+        methods.push((name.clone(), groups(&name, &scenarios, &records)?));
+    }
+    let progress = bar(methods.len() as u64, "scoring");
+    let scored: Vec<(String, MethodScores)> = methods
+        .iter()
+        .map(|(name, g)| {
+            progress.inc(1);
+            (name.clone(), MethodScores::score(g, &config))
+        })
+        .collect();
+    progress.finish_and_clear();
+
+    let mut report = serde_json::Map::new();
+    for (name, scores) in &scored {
+        report.insert(
+            name.clone(),
+            serde_json::to_value(scores.report(&config)).expect("serialisable"),
+        );
+    }
+    let mut intervals = serde_json::Map::new();
+    for spec in &args.ci {
+        let find = |n: &str| scored.iter().find(|(name, _)| name == n).map(|(_, s)| s);
+        let (a, b) = spec
+            .split_once('-')
+            .and_then(|(a, b)| Some((find(a)?, find(b)?)))
+            .ok_or_else(|| {
+                CliError::Usage(format!(
+                    "--ci {spec}: expected A-B with two method names of this evaluation"
+                ))
+            })?;
+        let ci = paired_bootstrap(a, b, &config, args.resamples, 2026);
+        intervals.insert(
+            spec.clone(),
+            serde_json::to_value(ci).expect("serialisable"),
+        );
+    }
+    if !intervals.is_empty() {
+        report.insert("ci".into(), serde_json::Value::Object(intervals.clone()));
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).expect("serialisable")
+        );
+        return Ok(());
+    }
+    println!("{} scenarios from {}", scenarios.len(), args.data.display());
+    let mut t = Table::new([
+        "method", "horizon", "minADE", "minFDE", "MR", "Overlap", "mAP",
+    ]);
+    for (name, scores) in &scored {
+        let r = scores.report(&config);
+        for (horizon, v) in r
+            .steps
+            .iter()
+            .map(|(k, v)| (format!("{k} s"), v))
+            .chain(std::iter::once(("mean".to_string(), &r.mean)))
+        {
+            t.row([
+                name.clone(),
+                horizon,
+                format!("{:.3}", v.min_ade),
+                format!("{:.3}", v.min_fde),
+                format!("{:.3}", v.miss_rate),
+                format!("{:.3}", v.overlap_rate),
+                format!("{:.3}", v.map),
+            ]);
+        }
+    }
+    print!("{}", t.render());
+    for (spec, ci) in &intervals {
+        println!(
+            "\n95% paired-bootstrap intervals of {spec} ({} resamples):",
+            args.resamples
+        );
+        let mut t = Table::new(["horizon", "minADE", "minFDE", "MR", "Overlap", "mAP"]);
+        if let Some(per_step) = ci.as_object() {
+            for (horizon, metrics) in per_step {
+                let cell = |m: &str| {
+                    metrics[m]
+                        .as_array()
+                        .map(|v| {
+                            format!(
+                                "[{:+.3}, {:+.3}]",
+                                v[0].as_f64().unwrap_or(0.0),
+                                v[1].as_f64().unwrap_or(0.0)
+                            )
+                        })
+                        .unwrap_or_default()
+                };
+                t.row([
+                    horizon.clone(),
+                    cell("minADE"),
+                    cell("minFDE"),
+                    cell("miss_rate"),
+                    cell("overlap_rate"),
+                    cell("mAP"),
+                ]);
+            }
+        }
+        print!("{}", t.render());
+    }
+    Ok(())
+}

@@ -1,0 +1,233 @@
+//! Scoring one group: per measurement step, its minADE, minFDE, miss, overlap and mAP
+//! samples.
+
+use super::buckets::group_bucket;
+use super::{Group, MetricsConfig, TruthTrack, at_2hz, track_index};
+use crate::geometry::box_corners;
+use crate::scenario::{CURRENT_STEP, Point};
+
+/// One group at one measurement step. `None`: not measurable there.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StepScore {
+    pub min_ade: Option<f64>,
+    pub min_fde: Option<f64>,
+    pub miss: Option<bool>,
+    pub overlap: Option<bool>,
+    /// The group's trajectory-type bucket (none: not in mAP).
+    pub bucket: Option<usize>,
+    /// (confidence, true positive) per visited prediction.
+    pub ap_samples: Vec<(f64, bool)>,
+    /// Whether the group counts as one possible positive.
+    pub ap_positive: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct GroupScore {
+    pub steps: Vec<StepScore>,
+}
+
+fn dist(a: Point, b: Point) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// The speed scale of the miss thresholds, from the speed at the current step.
+fn speed_scale(track: &TruthTrack, config: &MetricsConfig) -> f64 {
+    let v = track.speed(CURRENT_STEP);
+    let (lo, hi) = (config.speed_lower_bound, config.speed_upper_bound);
+    if v < lo {
+        config.speed_scale_lower
+    } else if v > hi {
+        config.speed_scale_upper
+    } else {
+        config.speed_scale_lower
+            + (config.speed_scale_upper - config.speed_scale_lower) * (v - lo) / (hi - lo)
+    }
+}
+
+/// Whether two oriented boxes (corner lists) overlap with positive area (separating
+/// axis test on the boxes' edge normals; touching does not count).
+fn boxes_overlap(a: &[Point; 4], b: &[Point; 4]) -> bool {
+    for poly in [a, b] {
+        for i in 0..4 {
+            let (p, q) = (poly[i], poly[(i + 1) % 4]);
+            let axis = [-(q[1] - p[1]), q[0] - p[0]];
+            let project = |box_: &[Point; 4]| {
+                box_.iter()
+                    .map(|c| c[0] * axis[0] + c[1] * axis[1])
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                        (lo.min(v), hi.max(v))
+                    })
+            };
+            let ((a0, a1), (b0, b1)) = (project(a), project(b));
+            if a1 <= b0 || b1 <= a0 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// Heading of a predicted trajectory at point `t`: the mean of the adjacent segments'
+/// angles.
+fn predicted_heading(traj: &[Point], t: usize) -> f64 {
+    let angle = |i: usize| (traj[i + 1][1] - traj[i][1]).atan2(traj[i + 1][0] - traj[i][0]);
+    let n = traj.len();
+    match (t > 0, t + 1 < n) {
+        (true, true) => {
+            let (a, b) = (angle(t - 1), angle(t));
+            a + crate::geometry::wrap_angle(b - a) / 2.0
+        }
+        (true, false) => angle(t - 1),
+        (false, true) => angle(t),
+        (false, false) => 0.0,
+    }
+}
+
+/// Scores `group` at every measurement step of `config`.
+pub fn score_group(group: &Group, config: &MetricsConfig) -> GroupScore {
+    let k = group.predictions.len().min(config.max_predictions);
+    let predictions = &group.predictions[..k];
+    let trajectories: Vec<Vec<Vec<Point>>> = predictions
+        .iter()
+        .map(|p| p.trajectories.iter().map(|t| at_2hz(t)).collect())
+        .collect();
+    let agents = &group.agents;
+    let scales: Vec<f64> = agents.iter().map(|a| speed_scale(a, config)).collect();
+    let bucket = group_bucket(agents, config.bucketing);
+    let gt = |a: &TruthTrack, t: usize| [a.x[track_index(t)], a.y[track_index(t)]];
+    let valid = |a: &TruthTrack, t: usize| a.valid.get(track_index(t)).copied().unwrap_or(false);
+    // The highest-confidence prediction (the first of equals) for the overlap.
+    let top = (0..k).fold(None, |best: Option<usize>, i| match best {
+        Some(b) if predictions[b].score >= predictions[i].score => Some(b),
+        _ => Some(i),
+    });
+
+    let steps = config
+        .steps
+        .iter()
+        .map(|step| {
+            let s = step.measurement_step;
+            let mut out = StepScore {
+                bucket,
+                ..StepScore::default()
+            };
+            // minADE: every agent needs a valid step up to s.
+            let ade = |m: usize| -> Option<f64> {
+                let mut total = 0.0;
+                for (a, agent) in agents.iter().enumerate() {
+                    let errs: Vec<f64> = (0..=s)
+                        .filter(|&t| valid(agent, t))
+                        .map(|t| dist(trajectories[m][a][t], gt(agent, t)))
+                        .collect();
+                    if errs.is_empty() {
+                        return None;
+                    }
+                    total += errs.iter().sum::<f64>() / errs.len() as f64;
+                }
+                Some(total / agents.len() as f64)
+            };
+            out.min_ade = (0..k).filter_map(ade).reduce(f64::min);
+            let measurable = !agents.is_empty() && agents.iter().all(|a| valid(a, s));
+            if measurable {
+                let fde = |m: usize| {
+                    agents
+                        .iter()
+                        .enumerate()
+                        .map(|(a, agent)| dist(trajectories[m][a][s], gt(agent, s)))
+                        .sum::<f64>()
+                        / agents.len() as f64
+                };
+                out.min_fde = (0..k).map(fde).reduce(f64::min);
+                let hit = |m: usize| {
+                    agents.iter().enumerate().all(|(a, agent)| {
+                        let i = track_index(s);
+                        let (dx, dy) = (
+                            trajectories[m][a][s][0] - agent.x[i],
+                            trajectories[m][a][s][1] - agent.y[i],
+                        );
+                        let (c, sn) = (agent.heading[i].cos(), agent.heading[i].sin());
+                        let (lon, lat) = (c * dx + sn * dy, -sn * dx + c * dy);
+                        lat.abs() <= step.lateral_miss_threshold * scales[a]
+                            && lon.abs() <= step.longitudinal_miss_threshold * scales[a]
+                    })
+                };
+                if k > 0 {
+                    out.miss = Some(!(0..k).any(hit));
+                    let mut order: Vec<usize> = (0..k).collect();
+                    order.sort_by(|&x, &y| predictions[y].score.total_cmp(&predictions[x].score));
+                    let mut found = false;
+                    for m in order {
+                        let tp = !found && hit(m);
+                        found |= tp;
+                        out.ap_samples.push((predictions[m].score, tp));
+                    }
+                    out.ap_positive = true;
+                }
+            }
+            if let Some(m) = top {
+                let everyone: Vec<&TruthTrack> = agents.iter().chain(&group.others).collect();
+                let mut any = false;
+                for (a, agent) in agents.iter().enumerate() {
+                    // As the official op: the predicted agent's box takes its size from
+                    // the ground truth at that step whether or not that state is valid.
+                    for t in 0..=s {
+                        let i = track_index(t);
+                        let p = trajectories[m][a][t];
+                        let mine = box_corners(
+                            p,
+                            predicted_heading(&trajectories[m][a], t),
+                            agent.length[i],
+                            agent.width[i],
+                        );
+                        for (j, other) in everyone.iter().enumerate() {
+                            if j == a || !(other.valid[CURRENT_STEP] && other.valid[i]) {
+                                continue;
+                            }
+                            let theirs = box_corners(
+                                [other.x[i], other.y[i]],
+                                other.heading[i],
+                                other.length[i],
+                                other.width[i],
+                            );
+                            any |= boxes_overlap(&mine, &theirs);
+                        }
+                    }
+                }
+                out.overlap = Some(any);
+            }
+            out
+        })
+        .collect();
+    GroupScore { steps }
+}
+
+/// PASCAL all-points average precision of `samples` with `positives` possible positives:
+/// samples sorted by confidence (false positives first on ties), precision made
+/// monotone from the right, area under the precision-recall steps.
+pub fn average_precision(samples: &[(f64, bool)], positives: usize) -> f64 {
+    if positives == 0 {
+        return 0.0;
+    }
+    let mut sorted = samples.to_vec();
+    sorted.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let (mut tp, mut fp) = (0usize, 0usize);
+    let mut points = Vec::with_capacity(sorted.len());
+    for &(_, is_tp) in &sorted {
+        if is_tp {
+            tp += 1
+        } else {
+            fp += 1
+        }
+        points.push((tp as f64 / positives as f64, tp as f64 / (tp + fp) as f64));
+    }
+    for i in (0..points.len().saturating_sub(1)).rev() {
+        points[i].1 = points[i].1.max(points[i + 1].1);
+    }
+    let mut ap = 0.0;
+    let mut last_recall = 0.0;
+    for (recall, precision) in points {
+        ap += (recall - last_recall) * precision;
+        last_recall = recall;
+    }
+    ap
+}
