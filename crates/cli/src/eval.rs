@@ -135,9 +135,10 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
     let mut intervals = serde_json::Map::new();
     for spec in &args.ci {
         let find = |n: &str| scored.iter().find(|(name, _)| name == n).map(|(_, s)| s);
+        // Names may hold '-' themselves: take the split whose both sides are methods.
         let (a, b) = spec
-            .split_once('-')
-            .and_then(|(a, b)| Some((find(a)?, find(b)?)))
+            .match_indices('-')
+            .find_map(|(i, _)| Some((find(&spec[..i])?, find(&spec[i + 1..])?)))
             .ok_or_else(|| {
                 CliError::Usage(format!(
                     "--ci {spec}: expected A-B with two method names of this evaluation"

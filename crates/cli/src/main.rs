@@ -5,6 +5,7 @@ mod dataset;
 mod eval;
 mod info;
 mod picture;
+mod predict;
 mod table;
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -66,6 +67,8 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Predict the interactive pair of every scenario (JSON Lines, one object per scenario).
+    Predict(predict::PredictArgs),
     /// WOMD interactive metrics (minADE, minFDE, MR, Overlap, mAP at 3/5/8 s) of the
     /// constant-velocity baseline and of any predictions files.
     Eval(eval::EvalArgs),
@@ -185,6 +188,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Bench(command) => bench::run(command),
         Command::Dataset(command) => dataset::run_command(command),
         Command::Eval(args) => eval::run(args),
+        Command::Predict(args) => predict::run(args),
     }
 }
 

@@ -52,7 +52,8 @@ fn json_to_shard_and_back_is_bit_exact() {
 fn info_summarises_files_shards_and_directories() {
     let dir = tempfile::tempdir().unwrap();
     let text = ok(&prospect(&[&"info", &first_demo()]));
-    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(first_demo()).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(first_demo()).unwrap()).unwrap();
     let a = json["interactive_pair"][0].as_i64().unwrap();
     assert!(text.contains(&format!("A = track {a} ")), "{text}");
     assert!(text.contains("91 steps"), "{text}");
@@ -159,4 +160,130 @@ fn synthetic_scenes_are_reproducible() {
             std::fs::read(back.join(p.file_name().unwrap())).unwrap()
         );
     }
+}
+
+fn test_shard() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/test/sumo-berlin-test-200.shard")
+}
+
+#[test]
+fn predict_then_eval_with_intervals_as_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let preds = dir.path().join("cv.jsonl");
+    ok(&prospect(&[
+        &"predict",
+        &test_shard(),
+        &"--model",
+        &"constant-velocity",
+        &"--out",
+        &preds,
+    ]));
+    let lines = std::fs::read_to_string(&preds).unwrap();
+    assert_eq!(lines.lines().count(), 200);
+    let first: serde_json::Value = serde_json::from_str(lines.lines().next().unwrap()).unwrap();
+    assert_eq!(
+        first["pairs"][0]["trajectories"][0]
+            .as_array()
+            .unwrap()
+            .len(),
+        80
+    );
+
+    let spec = format!("cv-copy={}", preds.display());
+    let out = ok(&prospect(&[
+        &"eval",
+        &"--data",
+        &test_shard(),
+        &"--predictions",
+        &spec,
+        &"--ci",
+        &"cv-copy-constant_velocity",
+        &"--resamples",
+        &"100",
+        &"--json",
+    ]));
+    let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+    for method in ["constant_velocity", "cv-copy"] {
+        for horizon in ["3", "5", "8", "mean"] {
+            for metric in ["minADE", "minFDE", "miss_rate", "overlap_rate", "mAP"] {
+                assert!(
+                    report[method][horizon][metric].is_number(),
+                    "{method} {horizon} {metric}"
+                );
+            }
+        }
+        assert!(report[method]["by_type"]["VEHICLE"]["8"]["minFDE"].is_number());
+    }
+    assert_eq!(
+        report["constant_velocity"]["8"], report["cv-copy"]["8"],
+        "the same predictions score the same"
+    );
+    // Identical methods: the paired interval is exactly zero.
+    assert_eq!(
+        report["ci"]["cv-copy-constant_velocity"]["8"]["minFDE"],
+        serde_json::json!([0.0, 0.0])
+    );
+
+    let table = ok(&prospect(&[&"eval", &"--data", &test_shard()]));
+    assert!(
+        table.contains("constant_velocity") && table.contains("8 s") && table.contains("mean"),
+        "{table}"
+    );
+}
+
+#[test]
+fn eval_errors_are_readable() {
+    let dir = tempfile::tempdir().unwrap();
+    let preds = dir.path().join("few.jsonl");
+    ok(&prospect(&[
+        &"predict",
+        &demo_dir(),
+        &"--model",
+        &"constant-velocity",
+        &"--out",
+        &preds,
+    ]));
+    let spec = format!("few={}", preds.display());
+    let out = prospect(&[&"eval", &"--data", &test_shard(), &"--predictions", &spec]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("few: no prediction for scenario"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    // A scenario without a future can be predicted but not evaluated.
+    let mut json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(first_demo()).unwrap()).unwrap();
+    json["has_future"] = serde_json::json!(false);
+    for t in json["tracks"].as_array_mut().unwrap() {
+        for field in ["x", "y", "heading", "vx", "vy", "length", "width", "valid"] {
+            t[field].as_array_mut().unwrap().truncate(11);
+        }
+    }
+    let history = dir.path().join("history.json");
+    std::fs::write(&history, json.to_string()).unwrap();
+    ok(&prospect(&[
+        &"predict",
+        &history,
+        &"--model",
+        &"constant-velocity",
+        &"--out",
+        &preds,
+    ]));
+    let out = prospect(&[&"eval", &"--data", &history]);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("has no future"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = prospect(&[
+        &"predict",
+        &history,
+        &"--model",
+        &"prospectnet.safetensors",
+        &"--out",
+        &preds,
+    ]);
+    assert!(!out.status.success());
 }

@@ -10,7 +10,7 @@
 
 mod buckets;
 pub mod eval;
-mod group;
+pub mod group;
 
 pub use buckets::{Bucketing, TrajectoryType, classify_track};
 pub use group::{GroupScore, StepScore, score_group};
