@@ -94,12 +94,7 @@ fn shards(
         "prospect bench shards",
     )?;
     let write_s = started.elapsed().as_secs_f64();
-    let bytes: u64 = manifest
-        .splits
-        .values()
-        .flat_map(|s| &s.shards)
-        .map(|s| s.bytes)
-        .sum();
+    let bytes = manifest.bytes();
 
     let mut best = f64::INFINITY;
     for _ in 0..repeat.max(1) {
@@ -154,13 +149,7 @@ fn shards(
 
 fn load(dir: &std::path::Path, repeat: u32) -> Result<(), CliError> {
     let ds = Dataset::open(dir)?;
-    let bytes: u64 = ds
-        .manifest
-        .splits
-        .values()
-        .flat_map(|s| &s.shards)
-        .map(|s| s.bytes)
-        .sum();
+    let bytes = ds.manifest.bytes();
     let mut best = f64::INFINITY;
     let mut count = 0usize;
     let mut objects = 0usize;

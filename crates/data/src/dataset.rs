@@ -55,6 +55,57 @@ pub struct Manifest {
     pub simulations: Vec<SimulationRecord>,
 }
 
+impl Manifest {
+    pub fn new(generator: &str) -> Manifest {
+        Manifest {
+            manifest_version: MANIFEST_VERSION,
+            generator: generator.to_string(),
+            splits: BTreeMap::new(),
+            sources: Vec::new(),
+            simulations: Vec::new(),
+        }
+    }
+
+    /// Bytes of all shards.
+    pub fn bytes(&self) -> u64 {
+        self.splits
+            .values()
+            .flat_map(|s| &s.shards)
+            .map(|s| s.bytes)
+            .sum()
+    }
+
+    /// Writes `dir/manifest.json`.
+    pub fn write(&self, dir: &Path) -> Result<(), DatasetError> {
+        let path = dir.join(MANIFEST_FILE);
+        let text = serde_json::to_string_pretty(self).expect("a manifest always serialises");
+        std::fs::write(&path, text + "\n").map_err(|source| DatasetError::Io { path, source })
+    }
+}
+
+/// Writes `scenarios` as shards `dir/<split>/<stem>-NNNNN.shard` of at most
+/// `shard_size`, adding them to `info`.
+fn write_shards(
+    dir: &Path,
+    split: Split,
+    stem: &str,
+    scenarios: &[Scenario],
+    shard_size: usize,
+    info: &mut SplitInfo,
+) -> Result<(), DatasetError> {
+    for (i, chunk) in scenarios.chunks(shard_size.max(1)).enumerate() {
+        let file = format!("{}/{stem}-{i:05}.{SHARD_EXTENSION}", split.name());
+        let bytes = write_shard(&dir.join(&file), chunk)?;
+        info.scenarios += chunk.len() as u64;
+        info.shards.push(ShardInfo {
+            file,
+            scenarios: chunk.len() as u64,
+            bytes,
+        });
+    }
+    Ok(())
+}
+
 /// One simulation run of a dataset.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -212,13 +263,7 @@ pub fn write_dataset(
     generator: &str,
 ) -> Result<Manifest, DatasetError> {
     let shard_size = shard_size.max(1);
-    let mut manifest = Manifest {
-        manifest_version: MANIFEST_VERSION,
-        generator: generator.to_string(),
-        splits: BTreeMap::new(),
-        sources: Vec::new(),
-        simulations: Vec::new(),
-    };
+    let mut manifest = Manifest::new(generator);
     for &(split, scenarios) in splits {
         let split_dir = dir.join(split.name());
         std::fs::create_dir_all(&split_dir).map_err(|source| DatasetError::Io {
@@ -227,22 +272,11 @@ pub fn write_dataset(
         })?;
         remove_old_shards(&split_dir)?;
         let mut info = SplitInfo::default();
-        for (i, chunk) in scenarios.chunks(shard_size).enumerate() {
-            let file = format!("{}/{}-{i:05}.{SHARD_EXTENSION}", split.name(), split.name());
-            let bytes = write_shard(&dir.join(&file), chunk)?;
-            info.scenarios += chunk.len() as u64;
-            info.shards.push(ShardInfo {
-                file,
-                scenarios: chunk.len() as u64,
-                bytes,
-            });
-        }
+        write_shards(dir, split, split.name(), scenarios, shard_size, &mut info)?;
         manifest.splits.insert(split, info);
         manifest.sources.extend(count_sources(split, scenarios));
     }
-    let path = dir.join(MANIFEST_FILE);
-    let text = serde_json::to_string_pretty(&manifest).expect("a manifest always serialises");
-    std::fs::write(&path, text + "\n").map_err(|source| DatasetError::Io { path, source })?;
+    manifest.write(dir)?;
     Ok(manifest)
 }
 
@@ -260,13 +294,7 @@ pub fn append_simulation(
     let mut manifest = if dir.join(MANIFEST_FILE).is_file() {
         Dataset::open(dir)?.manifest
     } else {
-        Manifest {
-            manifest_version: MANIFEST_VERSION,
-            generator: generator.to_string(),
-            splits: BTreeMap::new(),
-            sources: Vec::new(),
-            simulations: Vec::new(),
-        }
+        Manifest::new(generator)
     };
     let stem = format!("{}-s{}", record.network, record.seed);
     // Forget what this (network, seed) contributed before, in whichever split it was.
@@ -294,16 +322,7 @@ pub fn append_simulation(
         source,
     })?;
     let info = manifest.splits.entry(split).or_default();
-    for (i, chunk) in scenarios.chunks(shard_size.max(1)).enumerate() {
-        let file = format!("{}/{stem}-{i:05}.{SHARD_EXTENSION}", split.name());
-        let bytes = write_shard(&dir.join(&file), chunk)?;
-        info.scenarios += chunk.len() as u64;
-        info.shards.push(ShardInfo {
-            file,
-            scenarios: chunk.len() as u64,
-            bytes,
-        });
-    }
+    write_shards(dir, split, &stem, scenarios, shard_size, info)?;
     info.shards.sort_by(|a, b| a.file.cmp(&b.file));
     manifest.simulations.push(record);
     manifest
@@ -311,9 +330,7 @@ pub fn append_simulation(
         .sort_by(|a, b| (&a.network, a.seed).cmp(&(&b.network, b.seed)));
     manifest.generator = generator.to_string();
     manifest.sources = sources_of_simulations(&manifest);
-    let path = dir.join(MANIFEST_FILE);
-    let text = serde_json::to_string_pretty(&manifest).expect("a manifest always serialises");
-    std::fs::write(&path, text + "\n").map_err(|source| DatasetError::Io { path, source })?;
+    manifest.write(dir)?;
     Ok(manifest)
 }
 
@@ -324,13 +341,7 @@ pub fn merge_simulations(
     parts: &[PathBuf],
     generator: &str,
 ) -> Result<Manifest, DatasetError> {
-    let mut manifest = Manifest {
-        manifest_version: MANIFEST_VERSION,
-        generator: generator.to_string(),
-        splits: BTreeMap::new(),
-        sources: Vec::new(),
-        simulations: Vec::new(),
-    };
+    let mut manifest = Manifest::new(generator);
     for part in parts {
         let ds = Dataset::open(part)?;
         for (split, info) in ds.manifest.splits {
@@ -357,9 +368,7 @@ pub fn merge_simulations(
         .simulations
         .sort_by(|a, b| (&a.network, a.seed).cmp(&(&b.network, b.seed)));
     manifest.sources = sources_of_simulations(&manifest);
-    let path = out.join(MANIFEST_FILE);
-    let text = serde_json::to_string_pretty(&manifest).expect("a manifest always serialises");
-    std::fs::write(&path, text + "\n").map_err(|source| DatasetError::Io { path, source })?;
+    manifest.write(out)?;
     Ok(manifest)
 }
 
