@@ -10,7 +10,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 pub fn run(path: &Path) -> Result<(), CliError> {
-    match InputKind::detect(path)? {
+    let kind = InputKind::detect(path)?;
+    match kind {
         InputKind::JsonFile => print!("{}", scenario_table(&read_json(path)?).render()),
         InputKind::Shard => {
             let scenarios = read_shard(path)?;
@@ -51,13 +52,19 @@ pub fn run(path: &Path) -> Result<(), CliError> {
             println!();
             print!("{}", quality_table(Some(&ds.manifest), &groups).render());
         }
-        InputKind::JsonDir => {
+        InputKind::JsonDir | InputKind::TfRecord => {
             let scenarios = read_scenarios(path)?;
-            println!(
-                "directory {}: {} scenario JSON files",
-                path.display(),
-                scenarios.len()
-            );
+            let what = if kind == InputKind::TfRecord {
+                "WOMD TFRecord"
+            } else {
+                "directory"
+            };
+            let unit = if kind == InputKind::TfRecord {
+                "scenarios"
+            } else {
+                "scenario JSON files"
+            };
+            println!("{what} {}: {} {unit}", path.display(), scenarios.len());
             print!("{}", group_table(&[("-", scenarios.as_slice())]).render());
             print_quality(scenarios);
         }

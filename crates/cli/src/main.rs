@@ -7,6 +7,7 @@ mod info;
 mod picture;
 mod predict;
 mod table;
+mod womd;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use prospect_core::render::{RenderOptions, ViewFrame};
@@ -72,6 +73,8 @@ enum Command {
     /// WOMD interactive metrics (minADE, minFDE, MR, Overlap, mAP at 3/5/8 s) of the
     /// constant-velocity baseline and of any predictions files.
     Eval(eval::EvalArgs),
+    /// Import Waymo Open Motion Dataset TFRecord files into a dataset of shards.
+    ImportWomd(womd::ImportArgs),
     /// Build datasets (SUMO simulation and pair mining).
     #[command(subcommand)]
     Dataset(dataset::DatasetCommand),
@@ -100,6 +103,8 @@ pub enum CliError {
     Shard(#[from] prospect_data::ShardError),
     #[error(transparent)]
     Eval(#[from] prospect_core::metrics::eval::EvalError),
+    #[error(transparent)]
+    Womd(#[from] prospect_data::womd::WomdError),
     #[error("{0}")]
     Picture(String),
     #[error("{path}: {source}")]
@@ -189,6 +194,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Dataset(command) => dataset::run_command(command),
         Command::Eval(args) => eval::run(args),
         Command::Predict(args) => predict::run(args),
+        Command::ImportWomd(args) => womd::run(args),
     }
 }
 

@@ -287,3 +287,88 @@ fn eval_errors_are_readable() {
     ]);
     assert!(!out.status.success());
 }
+
+#[test]
+fn womd_tfrecords_import_and_feed_every_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let womd = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/tests/fixtures/womd");
+    let interactive = womd.join("official-interactive.tfrecord");
+    let out = dir.path().join("imported");
+    let text = ok(&prospect(&[
+        &"import-womd",
+        &interactive,
+        &"--out",
+        &out,
+        &"--shard-size",
+        &"1",
+    ]));
+    assert!(
+        text.contains("imported 2 scenarios") && text.contains("6 polygons"),
+        "{text}"
+    );
+    let ds = prospect_data_manifest(&out);
+    assert_eq!(ds["splits"]["val"]["scenarios"], 2);
+    assert_eq!(
+        ds["splits"]["val"]["shards"].as_array().unwrap().len(),
+        2,
+        "one shard per scenario with --shard-size 1"
+    );
+    // Importing again replaces, not duplicates.
+    ok(&prospect(&[&"import-womd", &interactive, &"--out", &out]));
+    assert_eq!(
+        prospect_data_manifest(&out)["splits"]["val"]["scenarios"],
+        2
+    );
+
+    assert!(ok(&prospect(&[&"info", &interactive])).contains("2 scenarios"));
+    let png = dir.path().join("w.png");
+    ok(&prospect(&[
+        &"render",
+        &interactive,
+        &"--index",
+        &"1",
+        &"-o",
+        &png,
+    ]));
+    let report = ok(&prospect(&[&"eval", &"--data", &interactive, &"--json"]));
+    let report: serde_json::Value = serde_json::from_str(&report).unwrap();
+    assert!(report["constant_velocity"]["8"]["minFDE"].is_number());
+
+    let test = womd.join("official-test.tfrecord-00000-of-00001");
+    let sub = dir.path().join("sub.bin");
+    ok(&prospect(&[
+        &"predict",
+        &test,
+        &"--model",
+        &"constant-velocity",
+        &"--format",
+        &"womd-submission",
+        &"--account-name",
+        &"prospect@example.org",
+        &"--method-name",
+        &"prospectnet-cv",
+        &"--author",
+        &"A. Author",
+        &"--author",
+        &"B. Author",
+        &"--affiliation",
+        &"ProspectNet",
+        &"--description",
+        &"constant velocity",
+        &"--num-model-parameters",
+        &"0",
+        &"--out",
+        &sub,
+    ]));
+    assert_eq!(
+        std::fs::read(&sub).unwrap(),
+        std::fs::read(womd.join("submission.bin")).unwrap(),
+        "the documented command makes the committed submission"
+    );
+    let out = prospect(&[&"eval", &"--data", &test]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("has no future"));
+}
+
+fn prospect_data_manifest(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap()
+}

@@ -22,6 +22,8 @@ pub enum InputError {
     Shard(#[from] ShardError),
     #[error(transparent)]
     Dataset(#[from] DatasetError),
+    #[error(transparent)]
+    Womd(#[from] crate::womd::WomdError),
     #[error(
         "{path}: not a scenario JSON file, shard, dataset directory or directory of JSON files"
     )]
@@ -37,6 +39,8 @@ pub enum InputKind {
     Shard,
     Dataset,
     JsonDir,
+    /// WOMD `Scenario` protos in a TFRecord file (`*.tfrecord`, `*.tfrecord-00000-of-00150`).
+    TfRecord,
 }
 
 impl InputKind {
@@ -56,6 +60,13 @@ impl InputKind {
                     "no such file or directory",
                 ),
             });
+        }
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if name.ends_with(".tfrecord") || name.contains(".tfrecord-") {
+            return Ok(InputKind::TfRecord);
         }
         match path.extension().and_then(|e| e.to_str()) {
             Some("json") => Ok(InputKind::JsonFile),
@@ -115,6 +126,7 @@ pub fn read_scenarios(path: &Path) -> Result<Vec<Scenario>, InputError> {
             .iter()
             .map(|f| read_json(f))
             .collect::<Result<_, _>>()?,
+        InputKind::TfRecord => crate::womd::read_tfrecord(path)?,
     })
 }
 

@@ -7,6 +7,7 @@ pub mod files;
 pub mod quality;
 pub mod shard;
 pub mod sumo;
+pub mod womd;
 
 pub use dataset::{
     Dataset, DatasetError, Manifest, SimulationRecord, Split, append_simulation, write_dataset,
