@@ -293,29 +293,17 @@ pub fn from_proto(
         prune(&mut stop.lane_ids);
     }
     if !p.dynamic_map_states.is_empty() {
-        map.traffic_lights = p
-            .dynamic_map_states
-            .iter()
-            .map(|step| {
-                step.lane_states
-                    .iter()
-                    .filter(|s| {
-                        lane_ids.contains(&s.lane.unwrap_or(i64::MIN)) || {
-                            dropped.dangling_references += 1;
-                            false
-                        }
-                    })
-                    .map(|s| LaneSignal {
-                        lane_id: s.lane.unwrap_or(0),
-                        state: pick(&SIGNAL_STATES, s.state),
-                        stop_point: s
-                            .stop_point
-                            .as_ref()
-                            .map(|q| [q.x.unwrap_or(0.0), q.y.unwrap_or(0.0)]),
-                    })
-                    .collect()
-            })
-            .collect();
+        let signal = |s: &proto::TrafficSignalLaneState| LaneSignal {
+            lane_id: s.lane.unwrap_or(0),
+            state: pick(&SIGNAL_STATES, s.state),
+            stop_point: s.stop_point.as_ref().map(|q| [q.x.unwrap_or(0.0), q.y.unwrap_or(0.0)]),
+        };
+        for step in &p.dynamic_map_states {
+            let (known, absent): (Vec<_>, Vec<_>) =
+                step.lane_states.iter().partition(|s| s.lane.is_some_and(|id| lane_ids.contains(&id)));
+            dropped.dangling_references += absent.len();
+            map.traffic_lights.push(known.into_iter().map(signal).collect());
+        }
     }
 
     if p.objects_of_interest.len() != 2 {
