@@ -7,6 +7,7 @@ mod info;
 mod picture;
 mod predict;
 mod table;
+mod targets;
 mod womd;
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -73,6 +74,8 @@ enum Command {
     /// WOMD interactive metrics (minADE, minFDE, MR, Overlap, mAP at 3/5/8 s) of the
     /// constant-velocity baseline and of any predictions files.
     Eval(eval::EvalArgs),
+    /// Best-mode displacement of the target candidates for several sampling parameter sets.
+    Targets(targets::TargetsArgs),
     /// Import Waymo Open Motion Dataset TFRecord files into a dataset of shards.
     ImportWomd(womd::ImportArgs),
     /// Build datasets (SUMO simulation and pair mining).
@@ -195,6 +198,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Eval(args) => eval::run(args),
         Command::Predict(args) => predict::run(args),
         Command::ImportWomd(args) => womd::run(args),
+        Command::Targets(args) => targets::run(args),
     }
 }
 

@@ -129,6 +129,25 @@ pub fn path_gap(a: &[Point], b: &[Point]) -> (f64, usize, usize) {
     best
 }
 
+/// The polyline with extra points so that no segment is longer than `spacing`.
+pub fn resample(points: &[Point], spacing: f64) -> Vec<Point> {
+    let Some(&first) = points.first() else {
+        return Vec::new();
+    };
+    let mut out = vec![first];
+    for w in points.windows(2) {
+        let n = (distance(w[0], w[1]) / spacing).ceil().max(1.0) as usize;
+        for k in 1..=n {
+            let t = k as f64 / n as f64;
+            out.push([
+                w[0][0] + (w[1][0] - w[0][0]) * t,
+                w[0][1] + (w[1][1] - w[0][1]) * t,
+            ]);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -10,6 +10,7 @@
 //! - [`synthetic`]: deterministic synthetic junction scenes for tests, benchmarks and demos.
 
 pub mod cpu;
+pub mod features;
 pub mod geometry;
 pub mod metrics;
 pub mod render;

@@ -4,16 +4,23 @@
 use super::mining::MinedPair;
 use super::net::Net;
 use super::tracks::{DT, SimTrack};
-use prospect_core::geometry::distance;
+use prospect_core::geometry::{distance, resample};
 use prospect_core::scenario::{
     CURRENT_STEP, FORMAT_VERSION, Lane, Map, NUM_STEPS, Point, Scenario, Source, SourceKind, Track,
 };
 use std::collections::HashMap;
 
+/// How much of the map and the traffic a scenario keeps. The map radius depends only on
+/// the present (the agents' current speeds), never on where they end up: a crop around
+/// the future endpoints would tell a model where the agents go.
 #[derive(Debug, Clone)]
 pub struct CropConfig {
-    /// Lanes with a point this close to either agent (now or at its final position) are kept.
-    pub map_radius_m: f64,
+    /// Lanes within `map_base_m + map_horizon_s · v` of either agent's current
+    /// position are kept (v: the faster agent's current speed), bounded below and above.
+    pub map_base_m: f64,
+    pub map_horizon_s: f64,
+    pub map_min_m: f64,
+    pub map_max_m: f64,
     /// Objects seen this close to either agent's current position are kept.
     pub track_radius_m: f64,
     /// Lane centerlines are resampled to at most this spacing before cropping.
@@ -23,7 +30,10 @@ pub struct CropConfig {
 impl Default for CropConfig {
     fn default() -> Self {
         CropConfig {
-            map_radius_m: 75.0,
+            map_base_m: 25.0,
+            map_horizon_s: 8.5,
+            map_min_m: 60.0,
+            map_max_m: 150.0,
             track_radius_m: 60.0,
             lane_spacing_m: 4.0,
         }
@@ -37,21 +47,6 @@ pub struct CropMap<'a> {
     config: CropConfig,
 }
 
-fn resample(points: &[Point], spacing: f64) -> Vec<Point> {
-    let mut out = vec![points[0]];
-    for w in points.windows(2) {
-        let n = (distance(w[0], w[1]) / spacing).ceil().max(1.0) as usize;
-        for k in 1..=n {
-            let t = k as f64 / n as f64;
-            out.push([
-                w[0][0] + (w[1][0] - w[0][0]) * t,
-                w[0][1] + (w[1][1] - w[0][1]) * t,
-            ]);
-        }
-    }
-    out
-}
-
 impl<'a> CropMap<'a> {
     pub fn new(net: &'a Net, config: CropConfig) -> CropMap<'a> {
         let dense = net
@@ -62,10 +57,15 @@ impl<'a> CropMap<'a> {
         CropMap { net, dense, config }
     }
 
-    /// Lanes near `centers`, each clipped to its part inside the radius (one point of
+    /// The map radius for agents currently moving at up to `speed` m/s.
+    pub fn radius(&self, speed: f64) -> f64 {
+        let c = &self.config;
+        (c.map_base_m + c.map_horizon_s * speed).clamp(c.map_min_m, c.map_max_m)
+    }
+
+    /// Lanes within `r` of `centers`, each clipped to its part inside (one point of
     /// margin each side), with topology restricted to the kept lanes.
-    pub fn crop(&self, centers: &[Point]) -> Map {
-        let r = self.config.map_radius_m;
+    pub fn crop(&self, centers: &[Point], r: f64) -> Map {
         let mut kept: Vec<(usize, Vec<Point>)> = Vec::new();
         for (i, points) in self.dense.iter().enumerate() {
             let inside: Vec<usize> = (0..points.len())
@@ -159,10 +159,11 @@ pub fn assemble(
         a.at(now).expect("agent").center,
         b.at(now).expect("agent").center,
     );
-    let (a_end, b_end) = (
-        a.at(end).expect("agent").center,
-        b.at(end).expect("agent").center,
-    );
+    let speed = a
+        .at(now)
+        .expect("agent")
+        .speed
+        .max(b.at(now).expect("agent").speed);
     let radius = crop.config.track_radius_m;
     let mut scenario_tracks = vec![track_columns(a, start), track_columns(b, start)];
     for t in tracks {
@@ -192,7 +193,7 @@ pub fn assemble(
         },
         has_future: true,
         tracks: scenario_tracks,
-        map: crop.crop(&[a_now, b_now, a_end, b_end]),
+        map: crop.crop(&[a_now, b_now], crop.radius(speed)),
         interactive_pair: [a.id, b.id],
         tracks_to_predict: vec![a.id, b.id],
         interaction: Some(pair.kind),

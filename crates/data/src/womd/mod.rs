@@ -296,13 +296,19 @@ pub fn from_proto(
         let signal = |s: &proto::TrafficSignalLaneState| LaneSignal {
             lane_id: s.lane.unwrap_or(0),
             state: pick(&SIGNAL_STATES, s.state),
-            stop_point: s.stop_point.as_ref().map(|q| [q.x.unwrap_or(0.0), q.y.unwrap_or(0.0)]),
+            stop_point: s
+                .stop_point
+                .as_ref()
+                .map(|q| [q.x.unwrap_or(0.0), q.y.unwrap_or(0.0)]),
         };
         for step in &p.dynamic_map_states {
-            let (known, absent): (Vec<_>, Vec<_>) =
-                step.lane_states.iter().partition(|s| s.lane.is_some_and(|id| lane_ids.contains(&id)));
+            let (known, absent): (Vec<_>, Vec<_>) = step
+                .lane_states
+                .iter()
+                .partition(|s| s.lane.is_some_and(|id| lane_ids.contains(&id)));
             dropped.dangling_references += absent.len();
-            map.traffic_lights.push(known.into_iter().map(signal).collect());
+            map.traffic_lights
+                .push(known.into_iter().map(signal).collect());
         }
     }
 

@@ -1,0 +1,113 @@
+//! `prospect targets`: how close the target candidates come to where agents end up
+//! (best-mode displacement) for several sampling parameter sets, as in the paper's
+//! Appendix A.
+
+use crate::CliError;
+use crate::table::{Table, bar};
+use clap::Args;
+use prospect_core::features::{TargetConfig, best_mode_displacement, targets};
+use prospect_data::dataset::{Dataset, Split};
+use prospect_data::files::{InputKind, read_scenarios};
+use std::path::PathBuf;
+
+#[derive(Args)]
+pub struct TargetsArgs {
+    /// A dataset (its --split) or any scenario input.
+    #[arg(long)]
+    data: PathBuf,
+    #[arg(long, default_value = "val", value_parser = ["train", "val", "test"])]
+    split: String,
+}
+
+/// The parameter sets compared: (targets, [x_min, x_max, y_min, y_max], lane radius).
+pub const PARAMETER_SETS: &[(usize, [f64; 4], f64)] = &[
+    (250, [-60.0, 200.0, -100.0, 100.0], 200.0),
+    (500, [-60.0, 200.0, -100.0, 100.0], 200.0),
+    (1000, [-30.0, 120.0, -60.0, 60.0], 120.0),
+    (1000, [-60.0, 200.0, -100.0, 100.0], 80.0),
+    (1000, [-60.0, 200.0, -100.0, 100.0], 200.0),
+    (1000, [-100.0, 300.0, -150.0, 150.0], 300.0),
+    (2000, [-60.0, 200.0, -100.0, 100.0], 200.0),
+    (4000, [-60.0, 200.0, -100.0, 100.0], 200.0),
+];
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((q * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
+}
+
+pub fn run(args: TargetsArgs) -> Result<(), CliError> {
+    let scenarios = if InputKind::detect(&args.data)? == InputKind::Dataset {
+        Dataset::open(&args.data)?
+            .load(Split::parse(&args.split).expect("clap checked the value"))?
+    } else {
+        read_scenarios(&args.data)?
+    };
+    let mut table = Table::new([
+        "set",
+        "targets",
+        "range",
+        "lane r",
+        "used",
+        "BMD A mean",
+        "median",
+        "75%",
+        "90%",
+        "BMD B mean",
+        "median",
+        "75%",
+        "90%",
+    ]);
+    let progress = bar(PARAMETER_SETS.len() as u64, "sets");
+    for (i, &(count, range, lane_radius_m)) in PARAMETER_SETS.iter().enumerate() {
+        progress.inc(1);
+        let config = TargetConfig {
+            count,
+            range,
+            lane_radius_m,
+            ..TargetConfig::default()
+        };
+        let mut bmd = [Vec::new(), Vec::new()];
+        let mut used = 0usize;
+        for s in &scenarios {
+            for (slot, &agent) in s.interactive_pair.iter().enumerate() {
+                let t = targets(s, agent, &config)?;
+                used += t.len();
+                if let Some(d) = best_mode_displacement(s, agent, &t) {
+                    bmd[slot].push(d);
+                }
+            }
+        }
+        let mut row = vec![
+            format!("#{}", i + 1),
+            count.to_string(),
+            format!("[{}, {}, {}, {}]", range[0], range[1], range[2], range[3]),
+            format!("{lane_radius_m}"),
+            format!("{:.0}", used as f64 / (2 * scenarios.len().max(1)) as f64),
+        ];
+        for values in &mut bmd {
+            values.sort_by(f64::total_cmp);
+            let mean = values.iter().sum::<f64>() / values.len().max(1) as f64;
+            row.extend(
+                [
+                    mean,
+                    quantile(values, 0.5),
+                    quantile(values, 0.75),
+                    quantile(values, 0.9),
+                ]
+                .map(|v| format!("{v:.2}")),
+            );
+        }
+        table.row(row);
+    }
+    progress.finish_and_clear();
+    println!(
+        "best-mode displacement (m) over {} scenarios of {}",
+        scenarios.len(),
+        args.data.display()
+    );
+    print!("{}", table.render());
+    Ok(())
+}

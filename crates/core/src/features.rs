@@ -1,0 +1,429 @@
+//! Model inputs of one agent, in its own frame: VectorNet polylines and target
+//! candidates on lane centerlines. Shared by training and every inference backend.
+//!
+//! The agent frame has its origin at the agent's position at the current step and +x
+//! along its heading (Algorithm 1's coordinate alignment). World positions stay `f64`
+//! until they are centred; only then are they narrowed to `f32`.
+//!
+//! Polylines have fixed caps (`max_polylines` × `max_vectors`) with explicit masks, so
+//! every backend sees static shapes: the agent's own history comes first, then the
+//! other objects' histories and the lane pieces, nearest first.
+
+use crate::geometry::{Frame, distance, resample};
+use crate::scenario::{CURRENT_STEP, LaneType, ObjectType, Point, Scenario, ScenarioError};
+
+/// Features per vector (see [`VectorFeatures`] for the layout).
+pub const VECTOR_FEATURES: usize = 13;
+
+/// Layout of one vector's features.
+///
+/// | index | meaning |
+/// |---|---|
+/// | 0–3 | start x, y, end x, y (agent frame, metres) |
+/// | 4 | 1 for an object's history, 0 for a lane piece |
+/// | 5–8 | object type one-hot (vehicle, pedestrian, cyclist, other) or lane type one-hot (undefined, freeway, surface street, bike lane) |
+/// | 9 | time of the vector's end, seconds relative to now (history: −1.0 … 0; lanes: 0) |
+/// | 10 | 1 for the agent itself |
+/// | 11 | 1 for the other agent of the pair |
+/// | 12 | 1 for a lane inside a junction |
+pub struct VectorFeatures;
+
+/// Where targets are sampled: a box in the agent frame and a budget.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetConfig {
+    /// At most this many targets.
+    pub count: usize,
+    /// `[x_min, x_max, y_min, y_max]` in the agent frame, metres (x ahead, y left).
+    pub range: [f64; 4],
+    /// Lanes within this distance of the agent are sampled.
+    pub lane_radius_m: f64,
+    /// Targets are never closer together than this along a lane.
+    pub min_spacing_m: f64,
+}
+
+impl Default for TargetConfig {
+    fn default() -> Self {
+        TargetConfig {
+            count: 1000,
+            range: [-60.0, 200.0, -100.0, 100.0],
+            lane_radius_m: 200.0,
+            min_spacing_m: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureConfig {
+    pub max_polylines: usize,
+    pub max_vectors: usize,
+    /// Lane centerlines are resampled to this spacing before being cut into polylines.
+    pub lane_spacing_m: f64,
+    /// Lanes with a point this close to the agent become polylines.
+    pub lane_radius_m: f64,
+    /// Objects valid now and this close to the agent become polylines.
+    pub object_radius_m: f64,
+    pub targets: TargetConfig,
+}
+
+impl Default for FeatureConfig {
+    fn default() -> Self {
+        FeatureConfig {
+            max_polylines: 64,
+            max_vectors: 10,
+            lane_spacing_m: 2.0,
+            lane_radius_m: 80.0,
+            object_radius_m: 60.0,
+            targets: TargetConfig::default(),
+        }
+    }
+}
+
+/// One agent's polylines: `[max_polylines, max_vectors, VECTOR_FEATURES]` values with a
+/// `[max_polylines, max_vectors]` vector mask; padding is all zeros and masked out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Polylines {
+    pub features: Vec<f32>,
+    pub vector_mask: Vec<bool>,
+    pub max_polylines: usize,
+    pub max_vectors: usize,
+}
+
+impl Polylines {
+    /// Whether polyline `p` holds any vector.
+    pub fn is_used(&self, p: usize) -> bool {
+        self.vector_mask[p * self.max_vectors..(p + 1) * self.max_vectors]
+            .iter()
+            .any(|&m| m)
+    }
+
+    pub fn used(&self) -> usize {
+        (0..self.max_polylines).filter(|&p| self.is_used(p)).count()
+    }
+
+    /// Features of vector `v` of polyline `p`.
+    pub fn vector(&self, p: usize, v: usize) -> &[f32] {
+        let at = (p * self.max_vectors + v) * VECTOR_FEATURES;
+        &self.features[at..at + VECTOR_FEATURES]
+    }
+}
+
+/// The frame of `agent` at the current step.
+pub fn agent_frame(scenario: &Scenario, agent: i64) -> Result<Frame, ScenarioError> {
+    let track = scenario
+        .track(agent)
+        .ok_or(ScenarioError::PairTrackMissing { track_id: agent })?;
+    if !track.is_valid_at(CURRENT_STEP) {
+        return Err(ScenarioError::PairInvalidAtCurrent { track_id: agent });
+    }
+    Ok(Frame::of_track(track, CURRENT_STEP))
+}
+
+/// A candidate polyline before selection: its vectors and its distance to the agent.
+struct Candidate {
+    vectors: Vec<[f32; VECTOR_FEATURES]>,
+    distance: f64,
+    is_self: bool,
+}
+
+fn local(frame: &Frame, p: Point) -> [f32; 2] {
+    let q = frame.to_local(p);
+    [q[0] as f32, q[1] as f32]
+}
+
+fn object_slot(t: ObjectType) -> usize {
+    match t {
+        ObjectType::Vehicle => 0,
+        ObjectType::Pedestrian => 1,
+        ObjectType::Cyclist => 2,
+        ObjectType::Other => 3,
+    }
+}
+
+fn lane_slot(t: LaneType) -> usize {
+    match t {
+        LaneType::Undefined => 0,
+        LaneType::Freeway => 1,
+        LaneType::SurfaceStreet => 2,
+        LaneType::BikeLane => 3,
+    }
+}
+
+/// VectorNet polylines of `agent` (one of the pair): every nearby object's history and
+/// the nearby lanes cut into pieces, nearest kept, the agent's own history first.
+pub fn polylines(
+    scenario: &Scenario,
+    agent: i64,
+    config: &FeatureConfig,
+) -> Result<Polylines, ScenarioError> {
+    let frame = agent_frame(scenario, agent)?;
+    let partner = scenario
+        .interactive_pair
+        .iter()
+        .copied()
+        .find(|&id| id != agent);
+    let origin = frame.origin;
+    let mut candidates: Vec<Candidate> = Vec::new();
+    for track in &scenario.tracks {
+        if !track.is_valid_at(CURRENT_STEP)
+            || distance(track.position(CURRENT_STEP), origin) > config.object_radius_m
+        {
+            continue;
+        }
+        let mut vectors = Vec::new();
+        for k in 1..=CURRENT_STEP {
+            if !(track.valid[k - 1] && track.valid[k]) {
+                continue;
+            }
+            let (a, b) = (
+                local(&frame, track.position(k - 1)),
+                local(&frame, track.position(k)),
+            );
+            let mut f = [0f32; VECTOR_FEATURES];
+            f[..4].copy_from_slice(&[a[0], a[1], b[0], b[1]]);
+            f[4] = 1.0;
+            f[5 + object_slot(track.object_type)] = 1.0;
+            f[9] = (k as f32 - CURRENT_STEP as f32) / 10.0;
+            f[10] = f32::from(u8::from(track.id == agent));
+            f[11] = f32::from(u8::from(Some(track.id) == partner));
+            vectors.push(f);
+        }
+        // Vectors beyond the cap: keep the most recent ones.
+        let skip = vectors.len().saturating_sub(config.max_vectors);
+        if vectors.len() > skip {
+            candidates.push(Candidate {
+                vectors: vectors.split_off(skip),
+                distance: distance(track.position(CURRENT_STEP), origin),
+                is_self: track.id == agent,
+            });
+        }
+    }
+    for lane in &scenario.map.lanes {
+        if !lane
+            .points
+            .iter()
+            .any(|&p| distance(p, origin) <= config.lane_radius_m)
+        {
+            continue;
+        }
+        let dense = resample(&lane.points, config.lane_spacing_m);
+        for piece in dense
+            .windows(2)
+            .collect::<Vec<_>>()
+            .chunks(config.max_vectors.max(1))
+        {
+            let vectors: Vec<[f32; VECTOR_FEATURES]> = piece
+                .iter()
+                .map(|w| {
+                    let (a, b) = (local(&frame, w[0]), local(&frame, w[1]));
+                    let mut f = [0f32; VECTOR_FEATURES];
+                    f[..4].copy_from_slice(&[a[0], a[1], b[0], b[1]]);
+                    f[5 + lane_slot(lane.lane_type)] = 1.0;
+                    f[12] = f32::from(u8::from(lane.is_junction));
+                    f
+                })
+                .collect();
+            let near = piece
+                .iter()
+                .map(|w| distance(w[0], origin).min(distance(w[1], origin)))
+                .fold(f64::INFINITY, f64::min);
+            if near <= config.lane_radius_m {
+                candidates.push(Candidate {
+                    vectors,
+                    distance: near,
+                    is_self: false,
+                });
+            }
+        }
+    }
+    // The agent first, then nearest first (ties in input order).
+    candidates.sort_by(|a, b| {
+        b.is_self
+            .cmp(&a.is_self)
+            .then(a.distance.total_cmp(&b.distance))
+    });
+    candidates.truncate(config.max_polylines);
+    let (p_max, v_max) = (config.max_polylines, config.max_vectors);
+    let mut features = vec![0f32; p_max * v_max * VECTOR_FEATURES];
+    let mut vector_mask = vec![false; p_max * v_max];
+    for (p, c) in candidates.iter().enumerate() {
+        for (v, f) in c.vectors.iter().enumerate() {
+            let at = (p * v_max + v) * VECTOR_FEATURES;
+            features[at..at + VECTOR_FEATURES].copy_from_slice(f);
+            vector_mask[p * v_max + v] = true;
+        }
+    }
+    Ok(Polylines {
+        features,
+        vector_mask,
+        max_polylines: p_max,
+        max_vectors: v_max,
+    })
+}
+
+/// Target candidates of `agent` in its frame: points spread evenly along the lane
+/// centerlines within the lane radius and inside the target box, as many as the budget
+/// allows (never closer than `min_spacing_m`).
+pub fn targets(
+    scenario: &Scenario,
+    agent: i64,
+    config: &TargetConfig,
+) -> Result<Vec<[f32; 2]>, ScenarioError> {
+    let frame = agent_frame(scenario, agent)?;
+    let [x0, x1, y0, y1] = config.range;
+    let inside = |q: Point| q[0] >= x0 && q[0] <= x1 && q[1] >= y0 && q[1] <= y1;
+    // Pieces of centerline inside the box, in the agent frame.
+    let mut segments: Vec<(Point, Point)> = Vec::new();
+    for lane in &scenario.map.lanes {
+        if !lane
+            .points
+            .iter()
+            .any(|&p| distance(p, frame.origin) <= config.lane_radius_m)
+        {
+            continue;
+        }
+        for w in resample(&lane.points, 1.0).windows(2) {
+            let (a, b) = (frame.to_local(w[0]), frame.to_local(w[1]));
+            if inside(a) && inside(b) {
+                segments.push((a, b));
+            }
+        }
+    }
+    let total: f64 = segments.iter().map(|(a, b)| distance(*a, *b)).sum();
+    if segments.is_empty() || config.count == 0 {
+        return Ok(Vec::new());
+    }
+    let spacing = (total / config.count as f64).max(config.min_spacing_m);
+    let mut out = Vec::with_capacity(config.count);
+    // Walk all pieces as one long line, dropping a target every `spacing` metres.
+    let mut next = spacing / 2.0;
+    let mut walked = 0.0;
+    for (a, b) in segments {
+        let len = distance(a, b);
+        while next <= walked + len && out.len() < config.count {
+            let t = if len > 0.0 {
+                (next - walked) / len
+            } else {
+                0.0
+            };
+            out.push([
+                (a[0] + (b[0] - a[0]) * t) as f32,
+                (a[1] + (b[1] - a[1]) * t) as f32,
+            ]);
+            next += spacing;
+        }
+        walked += len;
+    }
+    Ok(out)
+}
+
+/// Best-mode displacement: distance from the agent's last valid future position to the
+/// nearest target, metres (`None` without a future or without targets).
+pub fn best_mode_displacement(
+    scenario: &Scenario,
+    agent: i64,
+    targets: &[[f32; 2]],
+) -> Option<f64> {
+    let track = scenario.track(agent)?;
+    if !scenario.has_future || targets.is_empty() {
+        return None;
+    }
+    let last = track.last_valid_step().filter(|&k| k > CURRENT_STEP)?;
+    let frame = Frame::of_track(track, CURRENT_STEP);
+    let end = frame.to_local(track.position(last));
+    targets
+        .iter()
+        .map(|t| (f64::from(t[0]) - end[0]).hypot(f64::from(t[1]) - end[1]))
+        .reduce(f64::min)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::{SyntheticConfig, junction_scenario};
+
+    #[test]
+    fn polylines_have_fixed_shapes_and_masks() {
+        let s = junction_scenario(4, &SyntheticConfig::default());
+        let config = FeatureConfig {
+            max_polylines: 16,
+            max_vectors: 7,
+            ..FeatureConfig::default()
+        };
+        let p = polylines(&s, 1, &config).unwrap();
+        assert_eq!(p.features.len(), 16 * 7 * VECTOR_FEATURES);
+        assert_eq!(p.vector_mask.len(), 16 * 7);
+        assert_eq!(p.used(), 16, "enough lanes around to fill the cap");
+        // The agent's own history first: flagged, ending at the origin, at time 0.
+        let last = p.vector(0, 6);
+        assert_eq!(last[10], 1.0);
+        assert!(
+            last[2].abs() < 1e-3 && last[3].abs() < 1e-3 && last[9] == 0.0,
+            "{last:?}"
+        );
+        // Padding is zero.
+        for pl in 0..16 {
+            for v in 0..7 {
+                if !p.vector_mask[pl * 7 + v] {
+                    assert!(p.vector(pl, v).iter().all(|&x| x == 0.0));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn nearest_polylines_are_kept() {
+        let s = junction_scenario(9, &SyntheticConfig::default());
+        let small = polylines(
+            &s,
+            2,
+            &FeatureConfig {
+                max_polylines: 8,
+                ..FeatureConfig::default()
+            },
+        )
+        .unwrap();
+        let big = polylines(
+            &s,
+            2,
+            &FeatureConfig {
+                max_polylines: 64,
+                ..FeatureConfig::default()
+            },
+        )
+        .unwrap();
+        // The first 8 polylines of the large cap are exactly the small cap's.
+        assert_eq!(&small.features[..], &big.features[..small.features.len()]);
+        assert!(big.used() > small.used());
+    }
+
+    #[test]
+    fn targets_respect_budget_box_and_spacing() {
+        let s = junction_scenario(12, &SyntheticConfig::default());
+        let config = TargetConfig {
+            count: 300,
+            range: [-20.0, 80.0, -40.0, 40.0],
+            ..TargetConfig::default()
+        };
+        let t = targets(&s, 1, &config).unwrap();
+        assert!(!t.is_empty() && t.len() <= 300, "{}", t.len());
+        for p in &t {
+            assert!(
+                p[0] >= -20.0 && p[0] <= 80.0 && p[1] >= -40.0 && p[1] <= 40.0,
+                "{p:?}"
+            );
+        }
+        let few = targets(
+            &s,
+            1,
+            &TargetConfig {
+                count: 10,
+                ..config.clone()
+            },
+        )
+        .unwrap();
+        assert_eq!(few.len(), 10);
+        // Targets on the lanes: the GT endpoint of an agent that follows lanes is close.
+        let bmd = best_mode_displacement(&s, 1, &t).unwrap();
+        assert!(bmd < 3.0, "{bmd}");
+    }
+}
