@@ -372,3 +372,26 @@ fn womd_tfrecords_import_and_feed_every_command() {
 fn prospect_data_manifest(dir: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap()
 }
+
+#[test]
+fn targets_prints_the_bmd_table() {
+    let text = ok(&prospect(&[&"targets", &"--data", &test_shard()]));
+    assert!(
+        text.contains("best-mode displacement (m) over 200 scenarios"),
+        "{text}"
+    );
+    // One row per parameter set, each with a finite mean BMD for both agents.
+    let rows: Vec<&str> = text.lines().filter(|l| l.starts_with('#')).collect();
+    assert_eq!(rows.len(), 8, "{text}");
+    for row in rows {
+        let cells: Vec<&str> = row.split_whitespace().collect();
+        let numbers: Vec<f64> = cells
+            .iter()
+            .rev()
+            .take(8)
+            .filter_map(|c| c.parse().ok())
+            .collect();
+        assert_eq!(numbers.len(), 8, "{row}");
+        assert!(numbers.iter().all(|v| v.is_finite() && *v >= 0.0), "{row}");
+    }
+}

@@ -143,6 +143,16 @@ fn points(polyline: &[proto::MapPoint]) -> Vec<Point> {
         .collect()
 }
 
+/// A polyline's points, or `None` (counted as dropped) under the two our format needs.
+fn polyline_of(polyline: &[proto::MapPoint], dropped: &mut Dropped) -> Option<Vec<Point>> {
+    let pts = points(polyline);
+    if pts.len() < 2 {
+        dropped.short_polylines += 1;
+        return None;
+    }
+    Some(pts)
+}
+
 fn map_points(points: &[Point]) -> Vec<proto::MapPoint> {
     points
         .iter()
@@ -211,11 +221,9 @@ pub fn from_proto(
         let id = feature.id.unwrap_or(0);
         match &feature.feature_data {
             Some(proto::FeatureData::Lane(l)) => {
-                let pts = points(&l.polyline);
-                if pts.len() < 2 {
-                    dropped.short_polylines += 1;
+                let Some(pts) = polyline_of(&l.polyline, &mut dropped) else {
                     continue;
-                }
+                };
                 map.lanes.push(Lane {
                     id,
                     lane_type: pick(&LANE_TYPES, l.r#type),
@@ -237,11 +245,9 @@ pub fn from_proto(
                 });
             }
             Some(proto::FeatureData::RoadLine(l)) => {
-                let pts = points(&l.polyline);
-                if pts.len() < 2 {
-                    dropped.short_polylines += 1;
+                let Some(pts) = polyline_of(&l.polyline, &mut dropped) else {
                     continue;
-                }
+                };
                 map.road_lines.push(RoadLine {
                     id,
                     kind: pick(&ROAD_LINE_KINDS, l.r#type),
@@ -249,11 +255,9 @@ pub fn from_proto(
                 });
             }
             Some(proto::FeatureData::RoadEdge(e)) => {
-                let pts = points(&e.polyline);
-                if pts.len() < 2 {
-                    dropped.short_polylines += 1;
+                let Some(pts) = polyline_of(&e.polyline, &mut dropped) else {
                     continue;
-                }
+                };
                 map.road_edges.push(RoadEdge {
                     id,
                     kind: pick(&ROAD_EDGE_KINDS, e.r#type),
@@ -387,6 +391,10 @@ pub fn to_proto(s: &Scenario) -> proto::Scenario {
             })
             .collect(),
     };
+    let feature = |id: i64, data| proto::MapFeature {
+        id: Some(id),
+        feature_data: Some(data),
+    };
     let mut features = Vec::new();
     for l in &s.map.lanes {
         let neighbours = |ids: &[i64]| {
@@ -396,9 +404,9 @@ pub fn to_proto(s: &Scenario) -> proto::Scenario {
                 })
                 .collect()
         };
-        features.push(proto::MapFeature {
-            id: Some(l.id),
-            feature_data: Some(proto::FeatureData::Lane(proto::LaneCenter {
+        features.push(feature(
+            l.id,
+            proto::FeatureData::Lane(proto::LaneCenter {
                 speed_limit_mph: l.speed_limit_mps.map(|v| f64::from(v) / MPH_TO_MPS),
                 r#type: Some(code(&LANE_TYPES, &l.lane_type)),
                 interpolating: Some(l.is_junction),
@@ -407,35 +415,35 @@ pub fn to_proto(s: &Scenario) -> proto::Scenario {
                 exit_lanes: l.successors.clone(),
                 left_neighbors: neighbours(&l.left_neighbors),
                 right_neighbors: neighbours(&l.right_neighbors),
-            })),
-        });
+            }),
+        ));
     }
     for l in &s.map.road_lines {
-        features.push(proto::MapFeature {
-            id: Some(l.id),
-            feature_data: Some(proto::FeatureData::RoadLine(proto::RoadLine {
+        features.push(feature(
+            l.id,
+            proto::FeatureData::RoadLine(proto::RoadLine {
                 r#type: Some(code(&ROAD_LINE_KINDS, &l.kind)),
                 polyline: map_points(&l.points),
-            })),
-        });
+            }),
+        ));
     }
     for e in &s.map.road_edges {
-        features.push(proto::MapFeature {
-            id: Some(e.id),
-            feature_data: Some(proto::FeatureData::RoadEdge(proto::RoadEdge {
+        features.push(feature(
+            e.id,
+            proto::FeatureData::RoadEdge(proto::RoadEdge {
                 r#type: Some(code(&ROAD_EDGE_KINDS, &e.kind)),
                 polyline: map_points(&e.points),
-            })),
-        });
+            }),
+        ));
     }
     for st in &s.map.stop_lines {
-        features.push(proto::MapFeature {
-            id: Some(st.id),
-            feature_data: Some(proto::FeatureData::StopSign(proto::StopSign {
+        features.push(feature(
+            st.id,
+            proto::FeatureData::StopSign(proto::StopSign {
                 lane: st.lane_ids.clone(),
                 position: map_points(&st.points[..1]).pop(),
-            })),
-        });
+            }),
+        ));
     }
     let index_of = |id: i64| s.tracks.iter().position(|t| t.id == id).unwrap_or(0) as i32;
     proto::Scenario {
