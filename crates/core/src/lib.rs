@@ -13,6 +13,7 @@ pub mod cpu;
 pub mod features;
 pub mod geometry;
 pub mod metrics;
+pub mod model;
 pub mod render;
 pub mod scenario;
 pub mod synthetic;

@@ -1,0 +1,89 @@
+//! Pair scoring's training target (paper eq. for 𝒟) and loss.
+//!
+//! For candidate pair (i, j) of N × N, l∞ is the mean over the two agents of the
+//! max-over-time distance to the ground truth; the target distribution over all N²
+//! pairs is D = softmax(−l∞ / (2α)), and the loss is the cross-entropy of the predicted
+//! pair distribution (softmax of the logits) against D.
+
+/// The max-over-time distance of a trajectory to the ground truth (steps where the
+/// ground truth is valid; 0 when none is).
+pub fn l_inf(trajectory: &[[f32; 2]], truth: &[[f32; 2]], valid: &[bool]) -> f32 {
+    trajectory
+        .iter()
+        .zip(truth)
+        .zip(valid)
+        .filter(|(_, v)| **v)
+        .map(|((p, g), _)| (p[0] - g[0]).hypot(p[1] - g[1]))
+        .fold(0.0, f32::max)
+}
+
+/// D over the N_A × N_B pairs (row-major: index i · N_B + j), from each agent's
+/// per-candidate l∞.
+pub fn pair_target(l_inf_a: &[f32], l_inf_b: &[f32], alpha: f32) -> Vec<f32> {
+    let logits: Vec<f32> = l_inf_a
+        .iter()
+        .flat_map(|&a| l_inf_b.iter().map(move |&b| -0.5 * (a + b) / (2.0 * alpha)))
+        .collect();
+    softmax(&logits)
+}
+
+/// Softmax, stable (the maximum is subtracted first).
+pub fn softmax(logits: &[f32]) -> Vec<f32> {
+    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let exp: Vec<f32> = logits.iter().map(|&l| (l - max).exp()).collect();
+    let sum: f32 = exp.iter().sum();
+    exp.into_iter().map(|e| e / sum).collect()
+}
+
+/// Cross-entropy −Σ D log softmax(logits).
+pub fn pair_loss(logits: &[f32], target: &[f32]) -> f32 {
+    assert_eq!(logits.len(), target.len(), "one logit per pair");
+    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let log_sum = max + logits.iter().map(|&l| (l - max).exp()).sum::<f32>().ln();
+    -target
+        .iter()
+        .zip(logits)
+        .map(|(&d, &l)| d * (l - log_sum))
+        .sum::<f32>()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_by_two_by_hand() {
+        // Agent A's candidates miss by 1 and 3 m, B's by 2 and 4 m; α = 1.
+        // l∞ of the pairs: (1+2)/2 = 1.5, (1+4)/2 = 2.5, (3+2)/2 = 2.5, (3+4)/2 = 3.5;
+        // D ∝ exp(−l∞/2) = e^-0.75, e^-1.25, e^-1.25, e^-1.75.
+        let d = pair_target(&[1.0, 3.0], &[2.0, 4.0], 1.0);
+        let w = [
+            (-0.75f32).exp(),
+            (-1.25f32).exp(),
+            (-1.25f32).exp(),
+            (-1.75f32).exp(),
+        ];
+        let z: f32 = w.iter().sum();
+        for (got, want) in d.iter().zip(w.iter().map(|x| x / z)) {
+            assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        }
+        // Logits (0, 0, 0, ln 2): softmax = (1, 1, 1, 2) / 5.
+        let logits = [0.0, 0.0, 0.0, 2f32.ln()];
+        let want: f32 = -(d[0] * (0.2f32).ln()
+            + d[1] * (0.2f32).ln()
+            + d[2] * (0.2f32).ln()
+            + d[3] * (0.4f32).ln());
+        assert!((pair_loss(&logits, &d) - want).abs() < 1e-6);
+        // The loss is smallest when the logits equal log D.
+        let best: Vec<f32> = d.iter().map(|x| x.ln()).collect();
+        assert!(pair_loss(&best, &d) < pair_loss(&logits, &d));
+    }
+
+    #[test]
+    fn l_inf_skips_invalid_steps() {
+        let t = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]];
+        let g = [[0.0, 1.0], [1.0, 0.0], [9.0, 0.0]];
+        assert_eq!(l_inf(&t, &g, &[true, true, false]), 1.0);
+        assert_eq!(l_inf(&t, &g, &[false; 3]), 0.0);
+    }
+}
