@@ -86,3 +86,58 @@ fn linear_rejects_mismatched_shapes() {
             .unwrap_err();
     assert!(e.to_string().contains("expected 2×3"), "{e}");
 }
+
+/// Weighted attention: logits and softmax in f32 on both sides; exp differs in the last
+/// bits between implementations.
+const ATTENTION_ATOL: f32 = 2e-5;
+const ATTENTION_RTOL: f32 = 1e-4;
+
+#[test]
+fn weighted_attention_matches_cpu_reference() {
+    use prospect_core::cpu::ops::weighted_attention;
+    use prospect_wgsl_kernels::ops::weighted_attention::WeightedAttention;
+    let Some(ctx) = gpu() else { return };
+    let kernel = WeightedAttention::new(ctx);
+    let mut r = rng(13);
+    // (batch, keys, dim): empty, one, primes, around the workgroup, N = 16 + context rows.
+    for &(batch, m, e) in &[
+        (0, 3, 4),
+        (1, 1, 1),
+        (2, 0, 5),
+        (3, 7, 13),
+        (5, 17, 64),
+        (2, 80, 65),
+        (7, 31, 129),
+    ] {
+        let q = random_vec(&mut r, batch * e);
+        let keys = random_vec(&mut r, batch * m * e);
+        let values = random_vec(&mut r, batch * m * e);
+        let bias: Vec<f32> = random_vec(&mut r, batch * m)
+            .iter()
+            .map(|v| v.abs())
+            .collect();
+        let mask: Vec<bool> = (0..batch * m).map(|i| (i * 7 + 3) % 5 != 0).collect();
+        let want: Vec<f32> = (0..batch)
+            .flat_map(|b| {
+                weighted_attention(
+                    &q[b * e..(b + 1) * e],
+                    &keys[b * m * e..(b + 1) * m * e],
+                    &values[b * m * e..(b + 1) * m * e],
+                    &bias[b * m..(b + 1) * m],
+                    &mask[b * m..(b + 1) * m],
+                    e,
+                )
+            })
+            .collect();
+        let got =
+            pollster::block_on(kernel.run(ctx, &q, &keys, &values, &bias, &mask, batch, m, e))
+                .unwrap();
+        assert_close(
+            &format!("weighted_attention ({batch}×{m}×{e})"),
+            &got,
+            &want,
+            ATTENTION_ATOL,
+            ATTENTION_RTOL,
+        );
+    }
+}
