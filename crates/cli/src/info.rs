@@ -84,10 +84,7 @@ fn scenario_table(s: &Scenario) -> Table {
         "source".to_string(),
         format!(
             "{} · {}{seed} · {:.1}–{:.1} s",
-            serde_json::to_value(s.source.kind)
-                .unwrap()
-                .as_str()
-                .unwrap_or("?"),
+            s.source.kind.name(),
             s.source.network,
             s.source.window_s[0],
             s.source.window_s[1]
@@ -108,12 +105,7 @@ fn scenario_table(s: &Scenario) -> Table {
     };
     let kind = s
         .interaction
-        .map(|k| {
-            format!(
-                " · {}",
-                serde_json::to_value(k).unwrap().as_str().unwrap_or("?")
-            )
-        })
+        .map(|k| format!(" · {}", k.name()))
         .unwrap_or_default();
     t.row([
         "pair".to_string(),
@@ -218,13 +210,7 @@ fn group_table(groups: &[(&str, &[Scenario])]) -> Table {
             let future = list.iter().filter(|s| s.has_future).count();
             let mut kinds: BTreeMap<String, usize> = BTreeMap::new();
             for s in &list {
-                let k = s.interaction.map(|k| {
-                    serde_json::to_value(k)
-                        .unwrap()
-                        .as_str()
-                        .unwrap_or("?")
-                        .to_string()
-                });
+                let k = s.interaction.map(|k| k.name().to_string());
                 *kinds
                     .entry(k.unwrap_or_else(|| "unlabelled".into()))
                     .or_default() += 1;

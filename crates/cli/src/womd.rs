@@ -3,11 +3,13 @@
 use crate::CliError;
 use crate::table::spinner;
 use clap::Args;
-use prospect_core::scenario::{Scenario, SourceKind};
-use prospect_data::dataset::{Dataset, Manifest, ShardInfo, SourceCount, Split};
-use prospect_data::shard::{SHARD_EXTENSION, write_shard};
+use prospect_core::scenario::SourceKind;
+use prospect_data::dataset::{
+    Dataset, MANIFEST_FILE, Manifest, SourceCount, Split, shard_of, write_shards,
+};
 use prospect_data::womd::{Dropped, TfRecordScenarios};
-use std::path::{Path, PathBuf};
+use std::collections::HashSet;
+use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct ImportArgs {
@@ -23,32 +25,10 @@ pub struct ImportArgs {
     shard_size: usize,
 }
 
-fn write(
-    out: &Path,
-    split: Split,
-    stem: &str,
-    index: usize,
-    batch: &mut Vec<Scenario>,
-) -> Result<ShardInfo, CliError> {
-    let file = format!("{}/{stem}-{index:05}.{SHARD_EXTENSION}", split.name());
-    let bytes = write_shard(&out.join(&file), batch)?;
-    let info = ShardInfo {
-        file,
-        scenarios: batch.len() as u64,
-        bytes,
-    };
-    batch.clear();
-    Ok(info)
-}
-
 pub fn run(args: ImportArgs) -> Result<(), CliError> {
     let split = Split::parse(&args.split).expect("clap checked the value");
     let generator = format!("prospect import-womd {}", env!("CARGO_PKG_VERSION"));
-    let mut manifest = if args
-        .out
-        .join(prospect_data::dataset::MANIFEST_FILE)
-        .is_file()
-    {
+    let mut manifest = if args.out.join(MANIFEST_FILE).is_file() {
         Dataset::open(&args.out)?.manifest
     } else {
         Manifest::new(&generator)
@@ -59,8 +39,9 @@ pub fn run(args: ImportArgs) -> Result<(), CliError> {
         source,
     })?;
     let shard_size = args.shard_size.max(1);
-    let mut total = 0u64;
-    let mut dropped = Dropped::default();
+    let (mut total, mut dropped) = (0u64, Dropped::default());
+    let mut stems = HashSet::new();
+    let mut stale = Vec::new();
     let progress = spinner("importing".into());
     for file in &args.files {
         let network = file
@@ -68,15 +49,29 @@ pub fn run(args: ImportArgs) -> Result<(), CliError> {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         let stem = network.replace(['.', ' '], "_");
-        // Re-importing a file replaces what it gave before.
+        if !stems.insert(stem.clone()) {
+            return Err(CliError::Usage(format!(
+                "{}: another input has the same file name; import them into separate datasets",
+                file.display()
+            )));
+        }
+        // Re-importing a file replaces what it gave before; its old shard files are
+        // removed once the new manifest is written.
         for info in manifest.splits.values_mut() {
-            info.shards
-                .retain(|s| !s.file.contains(&format!("/{stem}-")));
+            stale.extend(
+                info.shards
+                    .iter()
+                    .filter(|s| shard_of(&s.file, &stem))
+                    .map(|s| s.file.clone()),
+            );
+            info.shards.retain(|s| !shard_of(&s.file, &stem));
             info.scenarios = info.shards.iter().map(|s| s.scenarios).sum();
         }
         manifest.sources.retain(|s| s.network != network);
         let mut scenarios = TfRecordScenarios::open(file)?;
-        let (mut batch, mut shards, mut count) = (Vec::with_capacity(shard_size), Vec::new(), 0u64);
+        let target = manifest.splits.entry(split).or_default();
+        let mut batch = Vec::with_capacity(shard_size);
+        let mut count = 0u64;
         // One shard at a time: a file of any size is never held in memory whole.
         for scenario in scenarios.by_ref() {
             batch.push(scenario?);
@@ -87,18 +82,14 @@ pub fn run(args: ImportArgs) -> Result<(), CliError> {
                 total + count
             ));
             if batch.len() == shard_size {
-                shards.push(write(&args.out, split, &stem, shards.len(), &mut batch)?);
+                write_shards(&args.out, split, &stem, &batch, shard_size, target)?;
+                batch.clear();
             }
         }
-        if !batch.is_empty() {
-            shards.push(write(&args.out, split, &stem, shards.len(), &mut batch)?);
-        }
+        write_shards(&args.out, split, &stem, &batch, shard_size, target)?;
+        target.shards.sort_by(|a, b| a.file.cmp(&b.file));
         total += count;
         dropped += scenarios.dropped;
-        let target = manifest.splits.entry(split).or_default();
-        target.scenarios += count;
-        target.shards.extend(shards);
-        target.shards.sort_by(|a, b| a.file.cmp(&b.file));
         manifest.sources.push(SourceCount {
             split,
             kind: SourceKind::Womd,
@@ -110,6 +101,15 @@ pub fn run(args: ImportArgs) -> Result<(), CliError> {
     progress.finish_and_clear();
     manifest.generator = generator;
     manifest.write(&args.out)?;
+    let current: HashSet<&str> = manifest
+        .splits
+        .values()
+        .flat_map(|i| &i.shards)
+        .map(|s| s.file.as_str())
+        .collect();
+    for file in stale.iter().filter(|f| !current.contains(f.as_str())) {
+        let _ = std::fs::remove_file(args.out.join(file));
+    }
     println!(
         "imported {total} scenarios into {} (dropped: {} polylines of under 2 points, {} references to absent features; not carried: {} polygons)",
         args.out.display(),

@@ -6,8 +6,9 @@
 //! until they are centred; only then are they narrowed to `f32`.
 //!
 //! Polylines have fixed caps (`max_polylines` × `max_vectors`) with explicit masks, so
-//! every backend sees static shapes: the agent's own history comes first, then the
-//! other objects' histories and the lane pieces, nearest first.
+//! every backend sees static shapes: the agent's own history comes first (when it has
+//! one: an agent seen only at the current step has no vector), then the other objects'
+//! histories and the lane pieces, nearest first.
 
 use crate::geometry::{Frame, distance, resample};
 use crate::scenario::{CURRENT_STEP, LaneType, ObjectType, Point, Scenario, ScenarioError};
@@ -22,7 +23,7 @@ pub const VECTOR_FEATURES: usize = 13;
 /// | 0–3 | start x, y, end x, y (agent frame, metres) |
 /// | 4 | 1 for an object's history, 0 for a lane piece |
 /// | 5–8 | object type one-hot (vehicle, pedestrian, cyclist, other) or lane type one-hot (undefined, freeway, surface street, bike lane) |
-/// | 9 | time of the vector's end, seconds relative to now (history: −1.0 … 0; lanes: 0) |
+/// | 9 | time of the vector's end, seconds relative to now (history: −0.9 … 0; lanes: 0) |
 /// | 10 | 1 for the agent itself |
 /// | 11 | 1 for the other agent of the pair |
 /// | 12 | 1 for a lane inside a junction |

@@ -79,6 +79,17 @@ pub enum SourceKind {
     Synthetic,
 }
 
+impl SourceKind {
+    /// The name as the format writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            SourceKind::Sumo => "sumo",
+            SourceKind::Womd => "womd",
+            SourceKind::Synthetic => "synthetic",
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum InteractionKind {
@@ -86,6 +97,18 @@ pub enum InteractionKind {
     TurnVsOncoming,
     Merge,
     Following,
+}
+
+impl InteractionKind {
+    /// The name as the format writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            InteractionKind::Crossing => "crossing",
+            InteractionKind::TurnVsOncoming => "turn_vs_oncoming",
+            InteractionKind::Merge => "merge",
+            InteractionKind::Following => "following",
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

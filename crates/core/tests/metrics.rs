@@ -225,6 +225,12 @@ fn malformed_predictions_are_typed_errors() {
             ..
         })
     ));
+    let mut empty = good.clone();
+    empty.pairs.clear();
+    assert!(matches!(
+        group_of("m", &s, &empty),
+        Err(EvalError::NoPairs { .. })
+    ));
     let mut nan = good.clone();
     nan.pairs[0].score = f64::NAN;
     assert!(matches!(

@@ -84,8 +84,8 @@ impl Manifest {
 }
 
 /// Writes `scenarios` as shards `dir/<split>/<stem>-NNNNN.shard` of at most
-/// `shard_size`, adding them to `info`.
-fn write_shards(
+/// `shard_size`, numbered from `info`'s shards of that stem on, adding them to `info`.
+pub fn write_shards(
     dir: &Path,
     split: Split,
     stem: &str,
@@ -93,7 +93,13 @@ fn write_shards(
     shard_size: usize,
     info: &mut SplitInfo,
 ) -> Result<(), DatasetError> {
+    let first = info
+        .shards
+        .iter()
+        .filter(|s| shard_of(&s.file, stem))
+        .count();
     for (i, chunk) in scenarios.chunks(shard_size.max(1)).enumerate() {
+        let i = first + i;
         let file = format!("{}/{stem}-{i:05}.{SHARD_EXTENSION}", split.name());
         let bytes = write_shard(&dir.join(&file), chunk)?;
         info.scenarios += chunk.len() as u64;
@@ -104,6 +110,17 @@ fn write_shards(
         });
     }
     Ok(())
+}
+
+/// Whether shard path `file` (`<split>/<stem>-NNNNN.shard`) belongs to `stem`.
+pub fn shard_of(file: &str, stem: &str) -> bool {
+    file.split_once('/')
+        .and_then(|(_, name)| {
+            name.strip_prefix(stem)?
+                .strip_prefix('-')?
+                .strip_suffix(&format!(".{SHARD_EXTENSION}"))
+        })
+        .is_some_and(|n| n.len() == 5 && n.bytes().all(|b| b.is_ascii_digit()))
 }
 
 /// One simulation run of a dataset.
@@ -297,33 +314,34 @@ pub fn append_simulation(
         Manifest::new(generator)
     };
     let stem = format!("{}-s{}", record.network, record.seed);
-    // Forget what this (network, seed) contributed before, in whichever split it was.
-    for (old_split, info) in manifest.splits.iter_mut() {
-        let prefix = format!("{}/{stem}-", old_split.name());
-        for shard in info.shards.iter().filter(|s| s.file.starts_with(&prefix)) {
-            let _ = std::fs::remove_file(dir.join(&shard.file));
-        }
-        info.shards.retain(|s| !s.file.starts_with(&prefix));
+    // What this (network, seed) contributed before, in whichever split it was: shard
+    // names are exactly `<split>/<stem>-NNNNN.shard`.
+    let is_ours = |file: &str| shard_of(file, &stem);
+    let old: Vec<String> = manifest
+        .splits
+        .values()
+        .flat_map(|i| &i.shards)
+        .map(|s| s.file.clone())
+        .filter(|f| is_ours(f))
+        .collect();
+    for info in manifest.splits.values_mut() {
+        info.shards.retain(|s| !is_ours(&s.file));
         info.scenarios = info.shards.iter().map(|s| s.scenarios).sum();
     }
     manifest
         .simulations
         .retain(|r| !(r.network == record.network && r.seed == record.seed));
-    for source in manifest
-        .sources
-        .iter_mut()
-        .filter(|s| s.network == record.network)
-    {
-        source.seeds.retain(|&seed| seed != record.seed);
-    }
     let split_dir = dir.join(split.name());
     std::fs::create_dir_all(&split_dir).map_err(|source| DatasetError::Io {
         path: split_dir.clone(),
         source,
     })?;
+    // New shards first; old files are removed only once the manifest no longer lists them.
     let info = manifest.splits.entry(split).or_default();
     write_shards(dir, split, &stem, scenarios, shard_size, info)?;
     info.shards.sort_by(|a, b| a.file.cmp(&b.file));
+    let written: std::collections::HashSet<String> =
+        info.shards.iter().map(|s| s.file.clone()).collect();
     manifest.simulations.push(record);
     manifest
         .simulations
@@ -331,6 +349,9 @@ pub fn append_simulation(
     manifest.generator = generator.to_string();
     manifest.sources = sources_of_simulations(&manifest);
     manifest.write(dir)?;
+    for file in old.iter().filter(|f| !written.contains(*f)) {
+        let _ = std::fs::remove_file(dir.join(file));
+    }
     Ok(manifest)
 }
 
@@ -341,13 +362,31 @@ pub fn merge_simulations(
     parts: &[PathBuf],
     generator: &str,
 ) -> Result<Manifest, DatasetError> {
+    // Open and check every part before moving anything.
+    let opened: Vec<Dataset> = parts
+        .iter()
+        .map(|p| Dataset::open(p))
+        .collect::<Result<_, _>>()?;
+    let mut seen = std::collections::HashSet::new();
+    for ds in &opened {
+        for shard in ds.manifest.splits.values().flat_map(|s| &s.shards) {
+            if !seen.insert(shard.file.clone()) {
+                return Err(DatasetError::BadManifest {
+                    path: ds.dir.join(MANIFEST_FILE),
+                    message: format!(
+                        "shard {} is also in another part (the same network and seed twice?)",
+                        shard.file
+                    ),
+                });
+            }
+        }
+    }
     let mut manifest = Manifest::new(generator);
-    for part in parts {
-        let ds = Dataset::open(part)?;
+    for ds in opened {
         for (split, info) in ds.manifest.splits {
             let target = manifest.splits.entry(split).or_default();
             for shard in info.shards {
-                let (from, to) = (part.join(&shard.file), out.join(&shard.file));
+                let (from, to) = (ds.dir.join(&shard.file), out.join(&shard.file));
                 let io = |source| DatasetError::Io {
                     path: to.clone(),
                     source,
@@ -534,6 +573,17 @@ mod tests {
         );
         let files = std::fs::read_dir(dir.path().join("train")).unwrap().count();
         assert_eq!(files, 2, "old shards are removed");
+    }
+
+    #[test]
+    fn shard_names_belong_to_exactly_one_stem() {
+        assert!(shard_of("train/grid-s1-00003.shard", "grid-s1"));
+        assert!(
+            !shard_of("train/grid-s1-s2-00003.shard", "grid-s1"),
+            "network grid-s1 with seed 2 is not seed 1 of grid"
+        );
+        assert!(!shard_of("train/grid-s1-0003.shard", "grid-s1"));
+        assert!(!shard_of("train/a-b-00000.shard", "a"));
     }
 
     #[test]

@@ -28,7 +28,9 @@ pub enum InputError {
         "{path}: not a scenario JSON file, shard, dataset directory or directory of JSON files"
     )]
     Unrecognised { path: PathBuf },
-    #[error("{path}: two scenarios share the id {scenario_id}; a JSON directory needs unique ids")]
+    #[error(
+        "{path}: two scenarios share the file name of id {scenario_id}; a JSON directory needs unique ids"
+    )]
     DuplicateId { path: PathBuf, scenario_id: String },
 }
 
@@ -139,7 +141,7 @@ pub fn write_json_dir(dir: &Path, scenarios: &[Scenario]) -> Result<Vec<PathBuf>
     })?;
     let mut seen = std::collections::HashSet::new();
     for s in scenarios {
-        if !seen.insert(s.scenario_id.as_str()) {
+        if !seen.insert(sanitize(&s.scenario_id)) {
             return Err(InputError::DuplicateId {
                 path: dir.to_path_buf(),
                 scenario_id: s.scenario_id.clone(),

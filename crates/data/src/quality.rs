@@ -53,12 +53,7 @@ impl Quality {
         self.pairs += 1;
         let kind = scenario
             .interaction
-            .map(|k| {
-                serde_json::to_value(k)
-                    .ok()
-                    .and_then(|v| v.as_str().map(String::from))
-                    .unwrap_or_default()
-            })
+            .map(|k| k.name().to_string())
             .unwrap_or_else(|| "unlabelled".into());
         *self.kinds.entry(kind).or_default() += 1;
         let full = |t: &Track| t.valid.iter().all(|&v| v);
@@ -66,11 +61,15 @@ impl Quality {
             return;
         }
         let (sa, sb) = (samples(a), samples(b));
+        // The same thresholds as the mining rules.
+        let mining = crate::sumo::mining::MiningConfig::default();
         self.jerks.extend(jerks(&sa).chain(jerks(&sb)));
         if scenario.interaction == Some(InteractionKind::Following) {
             return;
         }
-        if let Some(yielded) = yields_before_conflict(&sa, &sb, 1.0, 0.5) {
+        if let Some(yielded) =
+            yields_before_conflict(&sa, &sb, mining.path_conflict_m, mining.yield_speed)
+        {
             self.with_conflict += 1;
             self.yielding += usize::from(yielded);
         }

@@ -260,8 +260,11 @@ impl Iterator for ShardReader {
             self.next = self.count;
             return Some(Err(truncated()));
         }
-        let mut body = vec![0u8; u32::from_le_bytes(len) as usize];
-        if self.input.read_exact(&mut body).is_err() {
+        // The length is not checksummed: read at most that much rather than allocating
+        // it up front, so a damaged length cannot exhaust memory.
+        let len = u64::from(u32::from_le_bytes(len));
+        let mut body = Vec::new();
+        if (&mut self.input).take(len).read_to_end(&mut body).is_err() || body.len() as u64 != len {
             self.next = self.count;
             return Some(Err(truncated()));
         }

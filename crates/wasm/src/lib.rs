@@ -61,11 +61,7 @@ impl WasmScenario {
         let summary = Summary {
             scenario_id: &s.scenario_id,
             network: &s.source.network,
-            source: match s.source.kind {
-                prospect_core::scenario::SourceKind::Sumo => "sumo",
-                prospect_core::scenario::SourceKind::Womd => "womd",
-                prospect_core::scenario::SourceKind::Synthetic => "synthetic",
-            },
+            source: s.source.kind.name(),
             has_future: s.has_future,
             steps: s.num_steps(),
             tracks: s.tracks.len(),
@@ -76,12 +72,7 @@ impl WasmScenario {
                 .count(),
             lanes: s.map.lanes.len(),
             interactive_pair: s.interactive_pair,
-            interaction: s.interaction.map(|k| {
-                serde_json::to_value(k)
-                    .ok()
-                    .and_then(|v| v.as_str().map(String::from))
-                    .unwrap_or_default()
-            }),
+            interaction: s.interaction.map(|k| k.name().to_string()),
         };
         serde_json::to_string(&summary).expect("a summary always serialises")
     }

@@ -67,6 +67,10 @@ pub enum EvalError {
         scenario_id: String,
         pair: usize,
     },
+    #[error(
+        "{method}: scenario {scenario_id} has no predicted pair (an empty prediction would leave the scenario out of every metric)"
+    )]
+    NoPairs { method: String, scenario_id: String },
     #[error("{method}: scenario {scenario_id} is predicted more than once")]
     Duplicate { method: String, scenario_id: String },
     #[error("{method}: line {line}: {message}")]
@@ -158,6 +162,18 @@ pub fn group_of(
             want,
         });
     }
+    if record.pairs.is_empty() {
+        return Err(EvalError::NoPairs {
+            method: method.into(),
+            scenario_id: id.clone(),
+        });
+    }
+    let tracks = scenario
+        .pair_tracks()
+        .map_err(|source| EvalError::Scenario {
+            scenario_id: id.clone(),
+            source,
+        })?;
     let mut predictions = Vec::with_capacity(record.pairs.len());
     for (pair, p) in record.pairs.iter().enumerate() {
         for (agent, t) in p.trajectories.iter().enumerate() {
@@ -189,14 +205,14 @@ pub fn group_of(
             trajectories: p.trajectories.to_vec(),
         });
     }
-    let track = |tid: i64| {
-        scenario
-            .track(tid)
-            .map(TruthTrack::from_track)
-            .expect("validated pair")
+    // In the order of the record's agent_ids (A, B or B, A).
+    let agents = if got == want {
+        [tracks[0], tracks[1]]
+    } else {
+        [tracks[1], tracks[0]]
     };
     Ok(Group {
-        agents: vec![track(got[0]), track(got[1])],
+        agents: agents.iter().map(|t| TruthTrack::from_track(t)).collect(),
         others: scenario
             .tracks
             .iter()

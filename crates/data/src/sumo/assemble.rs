@@ -21,7 +21,7 @@ pub struct CropConfig {
     pub map_horizon_s: f64,
     pub map_min_m: f64,
     pub map_max_m: f64,
-    /// Objects seen this close to either agent's current position are kept.
+    /// Objects seen during the history this close to either agent's current position are kept.
     pub track_radius_m: f64,
     /// Lane centerlines are resampled to at most this spacing before cropping.
     pub lane_spacing_m: f64,
@@ -170,7 +170,9 @@ pub fn assemble(
         if t.id == a.id || t.id == b.id || t.last_step() < start || t.first_step > end {
             continue;
         }
-        let near = (start..=end)
+        // Seen near the pair during the history: whether an object comes close later is
+        // the future, and must not decide what the scenario shows.
+        let near = (start..=now)
             .filter_map(|step| t.at(step))
             .any(|s| distance(s.center, a_now) <= radius || distance(s.center, b_now) <= radius);
         if near {

@@ -11,7 +11,8 @@
 //!
 //! Same-lane pairs that pass rule 1 and in which the follower brakes are kept as
 //! `following` (capped at a share of all pairs). Each pair is recorded once, in the
-//! window that puts its closest approach nearest to a target time into the future.
+//! window that puts its closest approach nearest to a target time into the future (a
+//! pair that interacts again later, in a window not overlapping that one, is kept again).
 
 use super::tracks::{DT, Sample, SimTrack};
 use prospect_core::geometry::{distance, path_gap, wrap_angle};
@@ -31,7 +32,7 @@ pub struct MiningConfig {
     /// Windows start every this many steps, from `first_step` on.
     pub stride: u32,
     pub first_step: u32,
-    /// Preferred future step of the closest approach when a pair qualifies in several
+    /// Preferred window step of the closest approach (40 = 3 s after the current step) when a pair qualifies in several
     /// windows.
     pub target_closest_step: usize,
     /// At most this share of all pairs is `following`.
@@ -127,7 +128,7 @@ fn judge(
     }
     let same_lane = a[now].lane.is_some() && a[now].lane == b[now].lane;
     if same_lane {
-        // Following: the one behind (relative to the leader's heading) must brake.
+        // Following: the one behind (along `a`'s heading; they share a lane) must brake.
         let ahead = b[now].center;
         let (h, p) = (a[now].heading, a[now].center);
         let b_ahead = (ahead[0] - p[0]) * h.cos() + (ahead[1] - p[1]) * h.sin() > 0.0;

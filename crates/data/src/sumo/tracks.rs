@@ -156,7 +156,13 @@ pub fn read_fcd_csv(
                 .filter(|v| v.is_finite())
                 .ok_or_else(|| bad(format!("column {} is not a number: {text:?}", columns[c])))
         };
-        let vtype = fields[c_type];
+        let text = |c: usize| {
+            fields
+                .get(c)
+                .copied()
+                .ok_or_else(|| bad(format!("the row has no column {}", columns[c])))
+        };
+        let vtype = text(c_type)?;
         let class = classes
             .entry(vtype.to_string())
             .or_insert_with(|| classify(vtype))
@@ -170,7 +176,7 @@ pub fn read_fcd_csv(
             center: center_from_front(front, heading, f64::from(class.length)),
             heading,
             speed: number(c_speed)?,
-            lane: lane_index(fields[c_lane]),
+            lane: lane_index(text(c_lane)?),
         };
         vehicles
             .entry(fields[c_id].to_string())

@@ -53,7 +53,7 @@ pub enum WomdError {
         scenario_id: String,
         source: ScenarioError,
     },
-    #[error("scenario {scenario_id}: agent id {id} does not fit the submission's int32 object_id")]
+    #[error("scenario {scenario_id}: track id {id} does not fit WOMD's int32 track and object ids")]
     IdRange { scenario_id: String, id: i64 },
 }
 
@@ -371,7 +371,13 @@ pub fn from_proto(
 
 /// Our scenario as a WOMD `Scenario` proto (fields we carry only; track ids must fit
 /// int32). Timestamps are 0.1 s apart from `source.window_s[0]`.
-pub fn to_proto(s: &Scenario) -> proto::Scenario {
+pub fn to_proto(s: &Scenario) -> Result<proto::Scenario, WomdError> {
+    if let Some(t) = s.tracks.iter().find(|t| i32::try_from(t.id).is_err()) {
+        return Err(WomdError::IdRange {
+            scenario_id: s.scenario_id.clone(),
+            id: t.id,
+        });
+    }
     let steps = s.num_steps();
     let track = |t: &Track| proto::Track {
         id: Some(t.id as i32),
@@ -446,7 +452,7 @@ pub fn to_proto(s: &Scenario) -> proto::Scenario {
         ));
     }
     let index_of = |id: i64| s.tracks.iter().position(|t| t.id == id).unwrap_or(0) as i32;
-    proto::Scenario {
+    Ok(proto::Scenario {
         scenario_id: Some(s.scenario_id.clone()),
         timestamps_seconds: (0..steps)
             .map(|k| s.source.window_s[0] + k as f64 * 0.1)
@@ -483,7 +489,7 @@ pub fn to_proto(s: &Scenario) -> proto::Scenario {
                 difficulty: None,
             })
             .collect(),
-    }
+    })
 }
 
 /// Streams the scenarios of a TFRecord file of WOMD `Scenario` protos.
@@ -556,7 +562,7 @@ pub fn write_tfrecord(path: &Path, scenarios: &[Scenario]) -> Result<(), WomdErr
     };
     let mut out = std::io::BufWriter::new(std::fs::File::create(path).map_err(io)?);
     for s in scenarios {
-        write_record(&mut out, &to_proto(s).encode_to_vec()).map_err(io)?;
+        write_record(&mut out, &to_proto(s)?.encode_to_vec()).map_err(io)?;
     }
     std::io::Write::flush(&mut out).map_err(io)
 }
