@@ -85,6 +85,39 @@ fn max_decel(v: &[Sample]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Where two future paths (from the current step on, ignoring time) come closest.
+struct Conflict {
+    gap_m: f64,
+    /// Window steps of each agent at that place.
+    steps: [usize; 2],
+}
+
+impl Conflict {
+    fn of(a: &[Sample], b: &[Sample]) -> Conflict {
+        let path = |v: &[Sample]| {
+            v[CURRENT_STEP..]
+                .iter()
+                .map(|s| s.center)
+                .collect::<Vec<Point>>()
+        };
+        let (gap_m, ia, ib) = path_gap(&path(a), &path(b));
+        Conflict {
+            gap_m,
+            steps: [CURRENT_STEP + ia, CURRENT_STEP + ib],
+        }
+    }
+
+    /// Whether either agent drops below `yield_speed` before reaching this place.
+    fn yielded(&self, a: &[Sample], b: &[Sample], yield_speed: f64) -> bool {
+        let slows = |v: &[Sample], until: usize| {
+            v[CURRENT_STEP..=until]
+                .iter()
+                .any(|s| s.speed < yield_speed)
+        };
+        slows(a, self.steps[0]) || slows(b, self.steps[1])
+    }
+}
+
 /// Whether either agent drops below `yield_speed` before reaching the point where the
 /// two future paths meet; `None` when the paths do not come within `within_m`.
 pub fn yields_before_conflict(
@@ -93,15 +126,8 @@ pub fn yields_before_conflict(
     within_m: f64,
     yield_speed: f64,
 ) -> Option<bool> {
-    let now = CURRENT_STEP;
-    let path_a: Vec<Point> = a[now..].iter().map(|s| s.center).collect();
-    let path_b: Vec<Point> = b[now..].iter().map(|s| s.center).collect();
-    let (gap, ia, ib) = path_gap(&path_a, &path_b);
-    if gap >= within_m {
-        return None;
-    }
-    let slows = |v: &[Sample], until: usize| v[now..=until].iter().any(|s| s.speed < yield_speed);
-    Some(slows(a, now + ia) || slows(b, now + ib))
+    let conflict = Conflict::of(a, b);
+    (conflict.gap_m < within_m).then(|| conflict.yielded(a, b, yield_speed))
 }
 
 /// Tests one pair in one window (`a`, `b`: the window's 91 samples of each); `None`
@@ -146,13 +172,11 @@ fn judge(
             yielded: follower[now..].iter().any(|s| s.speed < config.yield_speed),
         });
     }
-    let path_a: Vec<Point> = a[now..].iter().map(|s| s.center).collect();
-    let path_b: Vec<Point> = b[now..].iter().map(|s| s.center).collect();
-    let (gap, ia, ib) = path_gap(&path_a, &path_b);
-    if gap >= config.path_conflict_m {
+    let conflict = Conflict::of(a, b);
+    if conflict.gap_m >= config.path_conflict_m {
         return None;
     }
-    let (ka, kb) = (now + ia, now + ib);
+    let [ka, kb] = conflict.steps;
     let start_diff = wrap_angle(a[now].heading - b[now].heading).abs();
     let conflict_diff = wrap_angle(a[ka].heading - b[kb].heading).abs();
     let kind = if conflict_diff < 35f64.to_radians() {
@@ -162,16 +186,14 @@ fn judge(
     } else {
         InteractionKind::Crossing
     };
-    let slows =
-        |v: &[Sample], until: usize| v[now..=until].iter().any(|s| s.speed < config.yield_speed);
     Some(MinedPair {
         window_start,
         agents,
         kind,
         closest_m,
         closest_step,
-        path_gap_m: gap,
-        yielded: slows(a, ka) || slows(b, kb),
+        path_gap_m: conflict.gap_m,
+        yielded: conflict.yielded(a, b, config.yield_speed),
     })
 }
 
