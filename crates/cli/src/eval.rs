@@ -25,6 +25,17 @@ pub struct EvalArgs {
     /// A predictions file (JSON Lines), optionally named: NAME=FILE. Repeatable.
     #[arg(long = "predictions")]
     predictions: Vec<String>,
+    /// A ProspectNet weights file to run and score, optionally named: NAME=FILE
+    /// (its stage's mode unless --mode says otherwise). Repeatable.
+    #[cfg(feature = "model")]
+    #[arg(long = "model")]
+    models: Vec<String>,
+    #[cfg(feature = "model")]
+    #[arg(long, value_enum)]
+    mode: Option<crate::model::ModeArg>,
+    #[cfg(feature = "model")]
+    #[arg(long, value_enum, default_value_t = crate::model::Backend::Burn)]
+    backend: crate::model::Backend,
     /// Paired-bootstrap 95% interval of A − B (method names). Repeatable.
     #[arg(long = "ci")]
     ci: Vec<String>,
@@ -53,6 +64,23 @@ fn scenarios(path: &Path, split: &str) -> Result<Vec<Scenario>, CliError> {
         return Ok(Dataset::open(path)?.load(split)?);
     }
     Ok(read_scenarios(path)?)
+}
+
+/// `NAME=FILE`, or a bare FILE named `default`.
+fn named<'a>(spec: &'a str, default: &str) -> (String, &'a str) {
+    match spec.split_once('=') {
+        Some((name, file)) if !name.is_empty() => (name.to_string(), file),
+        _ => (default.to_string(), spec),
+    }
+}
+
+fn check_unique(methods: &[(String, Vec<Group>)], name: &str) -> Result<(), CliError> {
+    if methods.iter().any(|(n, _)| n == name) {
+        return Err(CliError::Usage(format!(
+            "two methods are named {name:?}: name them, NAME=FILE"
+        )));
+    }
+    Ok(())
 }
 
 fn groups(
@@ -98,16 +126,20 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         "constant_velocity".into(),
         groups("constant_velocity", &scenarios, &baseline)?,
     ));
+    #[cfg(feature = "model")]
+    for spec in &args.models {
+        let (name, file) = named(spec, "model");
+        check_unique(&methods, &name)?;
+        let records: BTreeMap<String, PredictionRecord> =
+            crate::model::predict_file(file.as_ref(), args.mode, args.backend, &scenarios)?
+                .into_iter()
+                .map(|r| (r.scenario_id.clone(), r))
+                .collect();
+        methods.push((name.clone(), groups(&name, &scenarios, &records)?));
+    }
     for spec in &args.predictions {
-        let (name, file) = match spec.split_once('=') {
-            Some((name, file)) if !name.is_empty() => (name.to_string(), file),
-            _ => ("predictions".to_string(), spec.as_str()),
-        };
-        if methods.iter().any(|(n, _)| *n == name) {
-            return Err(CliError::Usage(format!(
-                "two methods are named {name:?}: name them, NAME=FILE"
-            )));
-        }
+        let (name, file) = named(spec, "predictions");
+        check_unique(&methods, &name)?;
         let text = std::fs::read_to_string(file).map_err(|source| CliError::Io {
             path: file.into(),
             source,

@@ -311,3 +311,42 @@ pub fn human_bytes(bytes: u64) -> String {
         format!("{bytes} B")
     }
 }
+
+/// `prospect info --model FILE|default`: the config of a weights file, its parameter
+/// count and the FLOPs of one joint forward of one pair.
+pub fn model(spec: &str) -> Result<(), CliError> {
+    use prospect_core::model::config::ModelConfig;
+    let (config, params) = if spec == "default" {
+        (ModelConfig::default(), None)
+    } else {
+        model_file(spec)?
+    };
+    let flops = config.flops();
+    println!("{}", serde_json::to_string_pretty(&config).expect("serializable"));
+    let mut t = Table::new(["part", "MFLOP per pair"]);
+    let m = |f: u64| format!("{:.1}", f as f64 / 1e6);
+    t.row(["encoder (both agents)".to_string(), m(flops.encoder)]);
+    t.row(["marginal heads (every prediction)".to_string(), m(flops.marginal_heads)]);
+    t.row(["joint block".to_string(), m(flops.joint_block)]);
+    t.row(["pair scoring".to_string(), m(flops.pair_scoring)]);
+    t.row(["total".to_string(), m(flops.total())]);
+    print!("{}", t.render());
+    if let Some(p) = params {
+        println!("{p} parameters ({} stage)", config.stage.name());
+    }
+    Ok(())
+}
+
+#[cfg(feature = "model")]
+fn model_file(path: &str) -> Result<(prospect_core::model::config::ModelConfig, Option<usize>), CliError> {
+    use burn::module::Module;
+    let (model, config) = prospect_train::export::load(path.as_ref(), &burn::tensor::Device::flex())?;
+    Ok((config, Some(model.num_params())))
+}
+
+#[cfg(not(feature = "model"))]
+fn model_file(path: &str) -> Result<(prospect_core::model::config::ModelConfig, Option<usize>), CliError> {
+    Err(CliError::Usage(format!(
+        "--model {path}: reading weights needs the `model` feature; `--model default` works"
+    )))
+}

@@ -4,6 +4,8 @@ mod bench;
 mod dataset;
 mod eval;
 mod info;
+#[cfg(feature = "model")]
+mod model;
 mod picture;
 mod predict;
 mod table;
@@ -31,7 +33,15 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Summarise a scenario JSON file, a shard, a dataset directory or a directory of JSON files.
-    Info { path: PathBuf },
+    Info {
+        /// The input; omit it with --model.
+        #[arg(required_unless_present = "model")]
+        path: Option<PathBuf>,
+        /// A ProspectNet weights file (or `default`, the default config): its config,
+        /// parameter count and FLOPs per joint forward of one pair.
+        #[arg(long)]
+        model: Option<String>,
+    },
     /// Convert between scenario JSON (file or directory) and binary shards, both ways.
     ///
     /// OUT ending in `.shard` writes one shard; OUT ending in `.json` (one scenario)
@@ -76,6 +86,10 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Best-mode displacement of the target candidates for several sampling parameter sets.
     Targets(targets::TargetsArgs),
+    /// Train ProspectNet on a dataset: the marginal stage, then the joint stage from its
+    /// weights, the marginal baseline and the ablation (docs/training.md).
+    #[cfg(feature = "model")]
+    Train(model::TrainArgs),
     /// Import Waymo Open Motion Dataset TFRecord files into a dataset of shards.
     ImportWomd(womd::ImportArgs),
     /// Build datasets (SUMO simulation and pair mining).
@@ -117,6 +131,9 @@ pub enum CliError {
     },
     #[error("{0}")]
     Usage(String),
+    #[cfg(feature = "model")]
+    #[error(transparent)]
+    Model(#[from] prospect_train::ModelError),
 }
 
 fn main() -> ExitCode {
@@ -131,7 +148,11 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
-        Command::Info { path } => info::run(&path),
+        Command::Info { path, model } => match (path, model) {
+            (_, Some(model)) => info::model(&model),
+            (Some(path), None) => info::run(&path),
+            (None, None) => unreachable!("clap requires one"),
+        },
         Command::Convert { input, output } => {
             let spinner = table::spinner(format!("converting {}", input.display()));
             let done = prospect_data::convert(&input, &output)?;
@@ -199,6 +220,8 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Predict(args) => predict::run(args),
         Command::ImportWomd(args) => womd::run(args),
         Command::Targets(args) => targets::run(args),
+        #[cfg(feature = "model")]
+        Command::Train(args) => model::train(args),
     }
 }
 

@@ -14,9 +14,17 @@ use std::path::PathBuf;
 pub struct PredictArgs {
     /// Scenario JSON, shard, dataset, JSON directory or WOMD TFRecord.
     input: PathBuf,
-    /// `constant-velocity` (built in); trained models come with the model crates.
+    /// `constant-velocity` (built in) or a ProspectNet weights file (`.safetensors`).
     #[arg(long)]
     model: String,
+    /// With a weights file: `joint` or `marginal` (default: the file's stage).
+    #[cfg(feature = "model")]
+    #[arg(long, value_enum)]
+    mode: Option<crate::model::ModeArg>,
+    /// With a weights file: the burn backend it runs on.
+    #[cfg(feature = "model")]
+    #[arg(long, value_enum, default_value_t = crate::model::Backend::Burn)]
+    backend: crate::model::Backend,
     #[arg(long)]
     out: PathBuf,
     #[arg(long, value_enum, default_value_t = Format::Jsonl)]
@@ -57,17 +65,15 @@ enum Format {
 }
 
 pub fn run(args: PredictArgs) -> Result<(), CliError> {
-    if args.model != "constant-velocity" {
-        return Err(CliError::Usage(format!(
-            "--model {}: this build predicts with `constant-velocity` only (trained ProspectNet weights are not part of it yet)",
-            args.model
-        )));
-    }
     let scenarios = read_scenarios(&args.input)?;
-    let records: Vec<PredictionRecord> = scenarios
-        .iter()
-        .map(constant_velocity)
-        .collect::<Result<_, _>>()?;
+    let records: Vec<PredictionRecord> = if args.model == "constant-velocity" {
+        scenarios
+            .iter()
+            .map(constant_velocity)
+            .collect::<Result<_, _>>()?
+    } else {
+        model_predictions(&args, &scenarios)?
+    };
     let io = |source| CliError::Io {
         path: args.out.clone(),
         source,
@@ -108,4 +114,23 @@ pub fn run(args: PredictArgs) -> Result<(), CliError> {
         args.out.display()
     );
     Ok(())
+}
+
+#[cfg(feature = "model")]
+fn model_predictions(
+    args: &PredictArgs,
+    scenarios: &[prospect_core::Scenario],
+) -> Result<Vec<PredictionRecord>, CliError> {
+    crate::model::predict_file(args.model.as_ref(), args.mode, args.backend, scenarios)
+}
+
+#[cfg(not(feature = "model"))]
+fn model_predictions(
+    args: &PredictArgs,
+    _: &[prospect_core::Scenario],
+) -> Result<Vec<PredictionRecord>, CliError> {
+    Err(CliError::Usage(format!(
+        "--model {}: this build has no model backend (built without the `model` feature); `constant-velocity` works",
+        args.model
+    )))
 }

@@ -30,7 +30,8 @@ pub const VECTOR_FEATURES: usize = 13;
 pub struct VectorFeatures;
 
 /// Where targets are sampled: a box in the agent frame and a budget.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TargetConfig {
     /// At most this many targets.
     pub count: usize,
@@ -53,7 +54,8 @@ impl Default for TargetConfig {
     }
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FeatureConfig {
     pub max_polylines: usize,
     pub max_vectors: usize,

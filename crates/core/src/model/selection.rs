@@ -5,18 +5,10 @@
 /// The distance between two pairs: the max over the two agents of the max-over-time
 /// distance between their trajectories.
 pub fn pair_distance(a: [&[[f32; 2]]; 2], b: [&[[f32; 2]]; 2]) -> f32 {
-    (0..2)
-        .map(|agent| {
-            a[agent]
-                .iter()
-                .zip(b[agent])
-                .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
-                .fold(0.0, f32::max)
-        })
-        .fold(0.0, f32::max)
+    trajectory_distance(a[0], b[0]).max(trajectory_distance(a[1], b[1]))
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SelectionConfig {
     pub k: usize,
     /// Initial separation threshold, metres.
@@ -43,23 +35,43 @@ pub fn select_pairs(
     config: &SelectionConfig,
 ) -> Vec<usize> {
     assert_eq!(scores.len(), trajectories.len(), "one score per pair");
+    select_distinct(scores, config, |p, q| {
+        pair_distance(trajectories[p], trajectories[q])
+    })
+}
+
+/// The max-over-time distance between two trajectories.
+pub fn trajectory_distance(a: &[[f32; 2]], b: &[[f32; 2]]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+        .fold(0.0, f32::max)
+}
+
+/// Greedy selection with a decaying threshold, shared by the marginal duplicate
+/// rejection (M trajectories → N) and the final pair selection (N² pairs → K).
+///
+/// Items sorted by score; the next item is kept if its `distance` to every kept item
+/// exceeds the threshold; a pass that keeps fewer than min(k, items) multiplies the
+/// threshold by `decay` and goes on. Returns exactly min(k, items) distinct indices.
+pub fn select_distinct(
+    scores: &[f32],
+    config: &SelectionConfig,
+    distance: impl Fn(usize, usize) -> f32,
+) -> Vec<usize> {
     let want = config.k.min(scores.len());
     let mut order: Vec<usize> = (0..scores.len()).collect();
     order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
     let mut kept: Vec<usize> = Vec::with_capacity(want);
     let mut threshold = config.threshold_m;
     // A threshold below a millimetre separates nothing real: fill by score from there,
-    // so identical candidates still give `want` distinct pairs.
+    // so identical candidates still give `want` distinct items.
     while kept.len() < want && threshold >= 1e-3 {
         for &p in &order {
             if kept.len() == want {
                 break;
             }
-            if !kept.contains(&p)
-                && kept
-                    .iter()
-                    .all(|&q| pair_distance(trajectories[p], trajectories[q]) > threshold)
-            {
+            if !kept.contains(&p) && kept.iter().all(|&q| distance(p, q) > threshold) {
                 kept.push(p);
             }
         }

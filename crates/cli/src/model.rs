@@ -1,0 +1,310 @@
+//! The trained model from the command line: `prospect train`, and the burn backends
+//! `predict`/`eval --model FILE` run on.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::tensor::Device;
+use clap::{Args, ValueEnum};
+use prospect_core::model::config::{ModelConfig, Stage};
+use prospect_core::scenario::Scenario;
+use prospect_data::dataset::{Dataset, Split};
+use prospect_train::ProspectNet;
+use prospect_train::export;
+use prospect_train::sample::PairSample;
+use prospect_train::train::{History, TrainOptions, ValidationSet, train as train_stage};
+use rayon::prelude::*;
+
+use crate::CliError;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Backend {
+    /// burn's pure-Rust CPU backend (flex).
+    Burn,
+    /// burn's WGPU backend (Vulkan, Metal, DX12 or GL; lavapipe works).
+    BurnWgpu,
+}
+
+impl Backend {
+    pub fn device(self) -> Result<Device, CliError> {
+        match self {
+            Backend::Burn => Ok(Device::flex()),
+            #[cfg(feature = "wgpu")]
+            Backend::BurnWgpu => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
+            #[cfg(not(feature = "wgpu"))]
+            Backend::BurnWgpu => Err(CliError::Usage(
+                "--backend burn-wgpu: this build has no WGPU backend (build with `--features wgpu`)".into(),
+            )),
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// A dataset directory (its train and val splits).
+    #[arg(long)]
+    data: PathBuf,
+    /// Where the weights, histories and curves go.
+    #[arg(long)]
+    out: PathBuf,
+    /// Steps of the marginal stage (single agents).
+    #[arg(long, default_value_t = 1500)]
+    marginal_steps: usize,
+    /// Steps of the joint stage; the marginal baseline and the ablation get as many.
+    #[arg(long, default_value_t = 500)]
+    joint_steps: usize,
+    /// Pairs per step (the marginal stage takes both agents of each).
+    #[arg(long, default_value_t = 16)]
+    batch: usize,
+    #[arg(long, default_value_t = 1e-3)]
+    learning_rate: f64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Validation every this many steps.
+    #[arg(long, default_value_t = 250)]
+    eval_every: usize,
+    /// Use at most this many validation pairs.
+    #[arg(long)]
+    val_limit: Option<usize>,
+    /// Use at most this many training pairs.
+    #[arg(long)]
+    train_limit: Option<usize>,
+    /// Skip the ablation (joint stage without the other agent's candidates in K/V).
+    #[arg(long)]
+    no_ablation: bool,
+    #[arg(long, value_enum, default_value_t = Backend::Burn)]
+    backend: Backend,
+}
+
+/// One training stage of the run, its output file and what it starts from.
+struct StagePlan {
+    name: &'static str,
+    config: ModelConfig,
+    from: Option<&'static str>,
+    steps: usize,
+}
+
+pub fn train(args: TrainArgs) -> Result<(), CliError> {
+    let started = Instant::now();
+    let device = args.backend.device()?.autodiff();
+    let dataset = Dataset::open(&args.data)?;
+    let mut train_scenarios = dataset.load(Split::Train)?;
+    let mut val_scenarios = dataset.load(Split::Val)?;
+    if let Some(n) = args.train_limit {
+        train_scenarios.truncate(n);
+    }
+    if let Some(n) = args.val_limit {
+        val_scenarios.truncate(n);
+    }
+    let marginal = ModelConfig {
+        stage: Stage::Marginal,
+        ..ModelConfig::default()
+    };
+    let joint = ModelConfig::default();
+    let ablation = ModelConfig {
+        attend_other_candidates: false,
+        ..ModelConfig::default()
+    };
+    let features = |scenarios: &[Scenario]| -> Result<Vec<PairSample>, CliError> {
+        Ok(scenarios
+            .par_iter()
+            .map(|s| PairSample::new(s, &joint))
+            .collect::<Result<Vec<_>, _>>()?)
+    };
+    let train_samples = features(&train_scenarios)?;
+    let val_samples = features(&val_scenarios)?;
+    println!(
+        "{} training pairs, {} validation pairs; features in {:.1} s",
+        train_samples.len(),
+        val_samples.len(),
+        started.elapsed().as_secs_f64()
+    );
+    let validation = ValidationSet {
+        scenarios: &val_scenarios,
+        samples: &val_samples,
+    };
+    let mut plan = vec![
+        StagePlan {
+            name: "marginal-stage1",
+            config: marginal.clone(),
+            from: None,
+            steps: args.marginal_steps,
+        },
+        StagePlan {
+            name: "joint",
+            config: joint,
+            from: Some("marginal-stage1"),
+            steps: args.joint_steps,
+        },
+        StagePlan {
+            name: "marginal",
+            config: marginal,
+            from: Some("marginal-stage1"),
+            steps: args.joint_steps,
+        },
+    ];
+    if !args.no_ablation {
+        plan.push(StagePlan {
+            name: "joint-no-candidates",
+            config: ablation,
+            from: Some("marginal-stage1"),
+            steps: args.joint_steps,
+        });
+    }
+    std::fs::create_dir_all(&args.out).map_err(|source| CliError::Io {
+        path: args.out.clone(),
+        source,
+    })?;
+    for stage in &plan {
+        let weights = args.out.join(format!("{}.safetensors", stage.name));
+        if weights.exists() {
+            println!("{}: {} exists, skipped", stage.name, weights.display());
+            continue;
+        }
+        println!("{}: {} steps ({} stage)", stage.name, stage.steps, stage.config.stage.name());
+        let model = match stage.from {
+            None => ProspectNet::new(&stage.config, &device),
+            Some(from) => {
+                let (start, _) = export::load(&args.out.join(format!("{from}.safetensors")), &device)?;
+                let start = burn::module::Module::train(start);
+                match stage.config.stage {
+                    Stage::Marginal => start,
+                    Stage::Joint => ProspectNet::joint_from_marginal(start, &stage.config, &device),
+                }
+            }
+        };
+        let options = TrainOptions {
+            steps: stage.steps,
+            batch: args.batch,
+            learning_rate: args.learning_rate,
+            seed: args.seed,
+            eval_every: args.eval_every,
+            ..TrainOptions::default()
+        };
+        let checkpoint = args.out.join("checkpoints").join(stage.name);
+        let (model, history) = train_stage(
+            model,
+            &stage.config,
+            &train_samples,
+            Some(&validation),
+            &options,
+            Some(&checkpoint),
+            &device,
+        )?;
+        export::save(&model, &stage.config, &weights)?;
+        write_history(&args.out, stage.name, &history)?;
+        println!(
+            "{}: wrote {} ({:.0} s)",
+            stage.name,
+            weights.display(),
+            history.seconds
+        );
+    }
+    println!("done in {:.0} s", started.elapsed().as_secs_f64());
+    Ok(())
+}
+
+fn write_history(out: &Path, name: &str, history: &History) -> Result<(), CliError> {
+    let io = |path: PathBuf| move |source| CliError::Io { path, source };
+    let json = out.join(format!("{name}.history.json"));
+    std::fs::write(&json, serde_json::to_string_pretty(history).expect("serializable")).map_err(io(json.clone()))?;
+    let svg = out.join(format!("{name}.curve.svg"));
+    std::fs::write(&svg, curve_svg(name, history)).map_err(io(svg.clone()))?;
+    Ok(())
+}
+
+/// Two panels: the training loss (mean of every 20 steps) and the validation minFDE and
+/// mAP at 8 s, against the step.
+pub fn curve_svg(name: &str, history: &History) -> String {
+    const W: f64 = 420.0;
+    const H: f64 = 260.0;
+    const PAD: f64 = 40.0;
+    let smooth: Vec<(f64, f64)> = history
+        .losses
+        .chunks(20)
+        .map(|c| {
+            let step = c[c.len() / 2].step as f64;
+            (step, c.iter().map(|l| f64::from(l.total)).sum::<f64>() / c.len() as f64)
+        })
+        .collect();
+    let fde: Vec<(f64, f64)> = history.validation.iter().map(|v| (v.step as f64, v.min_fde)).collect();
+    let map: Vec<(f64, f64)> = history.validation.iter().map(|v| (v.step as f64, v.map)).collect();
+    let steps = history.step.max(1) as f64;
+    let panel = |x0: f64, title: &str, series: &[(&[(f64, f64)], &str)]| -> String {
+        let ys: Vec<f64> = series.iter().flat_map(|(s, _)| s.iter().map(|p| p.1)).collect();
+        let (lo, hi) = ys.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| (a.min(y), b.max(y)));
+        let (lo, hi) = if lo.is_finite() && hi > lo { (lo.min(0.0), hi) } else { (0.0, 1.0) };
+        let px = |s: f64| x0 + PAD + (W - 2.0 * PAD) * s / steps;
+        let py = |y: f64| H - PAD - (H - 2.0 * PAD) * (y - lo) / (hi - lo);
+        let mut out = format!(
+            r##"<rect x="{x}" y="{y}" width="{w}" height="{h}" fill="none" stroke="#888"/><text x="{tx}" y="24" font-size="13">{title}</text><text x="{x}" y="{by}" font-size="10">0</text><text x="{rx}" y="{by}" font-size="10" text-anchor="end">{steps} steps</text><text x="{lx}" y="{ty}" font-size="10" text-anchor="end">{hi:.2}</text><text x="{lx}" y="{lyy}" font-size="10" text-anchor="end">{lo:.2}</text>"##,
+            x = x0 + PAD,
+            y = PAD,
+            w = W - 2.0 * PAD,
+            h = H - 2.0 * PAD,
+            tx = x0 + PAD,
+            by = H - PAD + 14.0,
+            rx = x0 + W - PAD,
+            lx = x0 + PAD - 4.0,
+            ty = PAD + 4.0,
+            lyy = H - PAD,
+        );
+        for (i, (points, colour)) in series.iter().enumerate() {
+            let path: Vec<String> = points.iter().map(|&(s, y)| format!("{:.1},{:.1}", px(s), py(y))).collect();
+            out += &format!(
+                r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="1.5"/>"#,
+                path.join(" ")
+            );
+            let _ = i;
+        }
+        out
+    };
+    let left = panel(0.0, &format!("{name}: training loss"), &[(&smooth, "#1f5fa8")]);
+    let right = panel(
+        W,
+        "validation at 8 s: minFDE (blue, m), mAP×10 (red)",
+        &[
+            (&fde, "#1f5fa8"),
+            (&map.iter().map(|&(s, m)| (s, 10.0 * m)).collect::<Vec<_>>(), "#c0392b"),
+        ],
+    );
+    format!(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{}" height="{H}" font-family="DejaVu Sans, sans-serif"><rect width="100%" height="100%" fill="white"/>{left}{right}</svg>"#,
+        2.0 * W
+    )
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    /// The joint stage and pair scoring (needs a joint model).
+    Joint,
+    /// The Cartesian product of both agents' marginal top K.
+    Marginal,
+}
+
+/// Predictions of a weights file; without `mode`, the file's own stage decides.
+pub fn predict_file(
+    path: &Path,
+    mode: Option<ModeArg>,
+    backend: Backend,
+    scenarios: &[Scenario],
+) -> Result<Vec<prospect_core::metrics::eval::PredictionRecord>, CliError> {
+    use prospect_train::predict::{Mode, Predictor};
+    let predictor = Predictor::load(path, &backend.device()?)?;
+    let mode = match mode {
+        Some(ModeArg::Joint) => Mode::Joint,
+        Some(ModeArg::Marginal) => Mode::Marginal,
+        None if predictor.config.stage == Stage::Joint => Mode::Joint,
+        None => Mode::Marginal,
+    };
+    let spinner = crate::table::spinner(format!(
+        "{} ({} mode, {:?}): {} scenario(s)",
+        path.display(),
+        mode.name(),
+        backend,
+        scenarios.len()
+    ));
+    let records = predictor.predict(scenarios, mode)?;
+    spinner.finish_and_clear();
+    Ok(records)
+}

@@ -1,0 +1,247 @@
+//! Every size of a ProspectNet model in one struct, serialized with its weights (the
+//! safetensors metadata), so a weights file carries the shapes it was trained with.
+
+use crate::features::{FeatureConfig, VECTOR_FEATURES};
+use crate::model::selection::SelectionConfig;
+use crate::scenario::FUTURE_STEPS;
+
+/// Version of the weights contract (tensor names, layouts, metadata keys) in
+/// docs/weights.md. A file of another version is refused.
+pub const WEIGHTS_FORMAT_VERSION: u32 = 1;
+
+/// What a weights file holds: the marginal stage only, or the whole joint model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    Marginal,
+    Joint,
+}
+
+impl Stage {
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Marginal => "marginal",
+            Stage::Joint => "joint",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    pub stage: Stage,
+    /// Polyline caps, lane and object radii, target sampling.
+    pub features: FeatureConfig,
+    /// Width of every hidden layer and embedding.
+    pub hidden: usize,
+    /// Layers of the polyline subgraph (each: linear, layer norm, ReLU, masked max-pool).
+    pub subgraph_layers: usize,
+    /// Targets kept after target prediction (TNT's M): one trajectory each.
+    pub m: usize,
+    /// Candidates per agent after duplicate rejection (N).
+    pub n: usize,
+    /// Duplicate rejection of the M trajectories down to N (`k` is ignored: N is used).
+    pub duplicate: SelectionConfig,
+    /// Temperature of the trajectory-scoring target softmax(−D/α), metres.
+    pub score_alpha: f32,
+    /// Stacked joint layers (Q). Candidates are re-predicted after each.
+    pub joint_layers: usize,
+    /// The GRU sees every `gru_stride`-th future point of a candidate (5 → 2 Hz, 16 points).
+    pub gru_stride: usize,
+    /// false: the other agent's candidates are left out of K/V (the ablation of Table 1;
+    /// the context rows and the pair scoring stay).
+    pub attend_other_candidates: bool,
+    /// Temperature α of the pair target D = softmax(−l∞/(2α)), metres.
+    pub pair_alpha: f32,
+    /// Final selection of K pairs.
+    pub selection: SelectionConfig,
+    /// Coordinates are divided by this before they enter a layer, metres.
+    pub coordinate_scale: f32,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        ModelConfig {
+            stage: Stage::Joint,
+            features: FeatureConfig::default(),
+            hidden: 64,
+            subgraph_layers: 3,
+            m: 50,
+            n: 16,
+            duplicate: SelectionConfig {
+                k: 16,
+                threshold_m: 2.0,
+                decay: 0.5,
+            },
+            score_alpha: 2.0,
+            joint_layers: 1,
+            gru_stride: 5,
+            attend_other_candidates: true,
+            pair_alpha: 2.0,
+            selection: SelectionConfig::default(),
+            coordinate_scale: 50.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("model config: {field} must be at least {min}, got {got}")]
+    TooSmall {
+        field: &'static str,
+        min: usize,
+        got: usize,
+    },
+    #[error("model config: n ({n}) must not exceed m ({m}) nor the target count ({targets})")]
+    Candidates { n: usize, m: usize, targets: usize },
+    #[error("model config: gru_stride {stride} must divide the {steps} future steps")]
+    Stride { stride: usize, steps: usize },
+    #[error("model config: {field} must be finite and positive, got {got}")]
+    NotPositive { field: &'static str, got: f32 },
+}
+
+/// Multiply-adds counted as 2 FLOPs; only the matrix products (the rest is a few %).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FlopCount {
+    pub encoder: u64,
+    pub marginal_heads: u64,
+    pub joint_block: u64,
+    pub pair_scoring: u64,
+}
+
+impl FlopCount {
+    pub fn total(&self) -> u64 {
+        self.encoder + self.marginal_heads + self.joint_block + self.pair_scoring
+    }
+}
+
+impl ModelConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let at_least = |field, min, got| {
+            if got < min {
+                Err(ConfigError::TooSmall { field, min, got })
+            } else {
+                Ok(())
+            }
+        };
+        at_least("hidden", 1, self.hidden)?;
+        at_least("subgraph_layers", 1, self.subgraph_layers)?;
+        at_least("features.max_polylines", 1, self.features.max_polylines)?;
+        at_least("features.max_vectors", 1, self.features.max_vectors)?;
+        at_least("n", 1, self.n)?;
+        at_least("selection.k", 1, self.selection.k)?;
+        if self.stage == Stage::Joint {
+            at_least("joint_layers", 1, self.joint_layers)?;
+        }
+        if self.n > self.m || self.m > self.features.targets.count {
+            return Err(ConfigError::Candidates {
+                n: self.n,
+                m: self.m,
+                targets: self.features.targets.count,
+            });
+        }
+        if self.gru_stride == 0 || FUTURE_STEPS % self.gru_stride != 0 {
+            return Err(ConfigError::Stride {
+                stride: self.gru_stride,
+                steps: FUTURE_STEPS,
+            });
+        }
+        for (field, got) in [
+            ("score_alpha", self.score_alpha),
+            ("pair_alpha", self.pair_alpha),
+            ("coordinate_scale", self.coordinate_scale),
+        ] {
+            if !(got.is_finite() && got > 0.0) {
+                return Err(ConfigError::NotPositive { field, got });
+            }
+        }
+        Ok(())
+    }
+
+    /// Points per candidate the GRU sees.
+    pub fn gru_steps(&self) -> usize {
+        FUTURE_STEPS / self.gru_stride
+    }
+
+    /// FLOPs of one forward of one pair, both agents included: the marginal stage on
+    /// both agents, and for a joint config the Q joint layers (each re-predicting both
+    /// agents' candidates) and the pair scoring of N² pairs.
+    pub fn flops(&self) -> FlopCount {
+        let h = self.hidden as u64;
+        let (p, v) = (
+            self.features.max_polylines as u64,
+            self.features.max_vectors as u64,
+        );
+        let t = self.features.targets.count as u64;
+        let (m, n) = (self.m as u64, self.n as u64);
+        let out = 2 * FUTURE_STEPS as u64;
+        let mlp = |rows: u64, input: u64, output: u64| 2 * rows * (input * h + h * output);
+        // Subgraph: the first layer reads the vector features, the others [x; pool].
+        let subgraph = 2 * p * v * h * (VECTOR_FEATURES as u64 + (self.subgraph_layers as u64 - 1) * 2 * h);
+        // Global graph: Q, K, V, output projections and the two attention products.
+        let global = 2 * p * h * h * 4 + 2 * 2 * p * p * h;
+        // The state MLP (6 → h → h) is a rounding error beside these.
+        let encoder = 2 * (subgraph + global + 2 * (6 * h + h * h));
+        // Target prediction over all targets (8 features each), motion over M, scoring over M.
+        let heads_one = mlp(t, h + 8, 3) + mlp(m, h + 2, out) + mlp(m, h + out + 9, 1);
+        let mut count = FlopCount {
+            encoder,
+            marginal_heads: 2 * heads_one,
+            ..FlopCount::default()
+        };
+        if self.stage == Stage::Joint {
+            let q = self.joint_layers as u64;
+            let steps = self.gru_steps() as u64;
+            // GRU: three gates, each an input (2 → h) and a hidden (h → h) product.
+            let gru = 2 * n * steps * 3 * (2 * h + h * h);
+            let rows = if self.attend_other_candidates { n + p } else { p };
+            let attention = 2 * (h * h + 2 * rows * h * h + 2 * rows * h + h * h);
+            count.joint_block = q * 2 * (gru + attention);
+            count.marginal_heads += q * 2 * heads_one;
+            count.pair_scoring = mlp(n * n, 2 * (1 + out), 1);
+        }
+        count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_config_is_valid_and_within_the_browser_budget() {
+        let config = ModelConfig::default();
+        config.validate().unwrap();
+        let flops = config.flops();
+        assert!(flops.total() <= 150_000_000, "{flops:?}");
+        assert!(flops.joint_block > 0 && flops.pair_scoring > 0);
+        let marginal = ModelConfig {
+            stage: Stage::Marginal,
+            ..config.clone()
+        };
+        assert_eq!(marginal.flops().joint_block, 0);
+        assert!(marginal.flops().total() < flops.total());
+    }
+
+    #[test]
+    fn json_round_trip_and_bad_configs() {
+        let config = ModelConfig::default();
+        let json = serde_json::to_string(&config).unwrap();
+        assert_eq!(serde_json::from_str::<ModelConfig>(&json).unwrap(), config);
+        let bad = ModelConfig {
+            n: 60,
+            ..config.clone()
+        };
+        assert!(matches!(bad.validate(), Err(ConfigError::Candidates { .. })));
+        let bad = ModelConfig {
+            gru_stride: 3,
+            ..config.clone()
+        };
+        assert!(matches!(bad.validate(), Err(ConfigError::Stride { .. })));
+        let bad = ModelConfig {
+            pair_alpha: 0.0,
+            ..config
+        };
+        assert!(matches!(bad.validate(), Err(ConfigError::NotPositive { .. })));
+    }
+}

@@ -1,0 +1,382 @@
+//! The forward pass over batches: marginal candidates (target prediction → top M →
+//! motion → scoring → duplicate rejection to N), the joint stage (Q weighted-attention
+//! layers, each followed by a re-prediction) and the pair scoring, with their losses.
+//!
+//! Duplicate rejection and the frame changes between agents run on the host (they are
+//! greedy and per-sample); what crosses back into the graph is data, so the joint block
+//! learns from the candidates without moving them.
+
+use burn::tensor::activation::log_softmax;
+use burn::tensor::{Device, Tensor, TensorData};
+use prospect_core::model::config::ModelConfig;
+use prospect_core::model::pairs::{l_inf, pair_target};
+use prospect_core::model::selection::{SelectionConfig, select_distinct, trajectory_distance};
+use prospect_core::scenario::FUTURE_STEPS;
+
+use crate::model::{Encoded, ProspectNet};
+use crate::sample::{AgentBatch, PairSample, TruthBatch, frame_to_frame, point_features};
+
+/// Outputs of the marginal heads for a batch of agents.
+#[derive(Debug, Clone)]
+pub struct HeadsOutput {
+    /// `[B, T]`, masked.
+    pub target_logits: Tensor<2>,
+    /// `[B, T, 2]`, scaled.
+    pub offsets: Tensor<3>,
+    /// `[B, M, FUTURE_STEPS, 2]`, scaled: one trajectory per top-M target.
+    pub trajectories: Tensor<4>,
+    /// `[B, M]`.
+    pub score_logits: Tensor<2>,
+}
+
+/// One agent's N candidates after duplicate rejection, on the host.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidates {
+    /// N trajectories of FUTURE_STEPS points, metres, in the agent's frame.
+    pub trajectories: Vec<Vec<[f32; 2]>>,
+    /// Their probabilities (softmax of the scores over the M, renormalized over the N).
+    pub probs: Vec<f32>,
+}
+
+/// The marginal-stage loss terms (means over the batch).
+#[derive(Debug, Clone)]
+pub struct MarginalLoss {
+    pub target: Tensor<1>,
+    pub offset: Tensor<1>,
+    pub motion: Tensor<1>,
+    pub score: Tensor<1>,
+}
+
+/// Width of the soft target label, metres.
+pub const TARGET_SIGMA_M: f32 = 2.0;
+
+/// Weight of the trajectory term: it is a per-step distance in metres, an order of
+/// magnitude above the other terms early on, and the endpoint (what minFDE measures)
+/// comes from the target and offset terms.
+pub const MOTION_WEIGHT: f32 = 0.1;
+
+impl MarginalLoss {
+    pub fn total(&self) -> Tensor<1> {
+        self.target.clone() + self.offset.clone() + self.motion.clone() * MOTION_WEIGHT + self.score.clone()
+    }
+
+    pub fn add(self, other: MarginalLoss) -> MarginalLoss {
+        MarginalLoss {
+            target: self.target + other.target,
+            offset: self.offset + other.offset,
+            motion: self.motion + other.motion,
+            score: self.score + other.score,
+        }
+    }
+}
+
+/// Target prediction, the top M targets (moved by their offsets), a trajectory for
+/// each, and its score.
+pub fn heads(model: &ProspectNet, agent: Tensor<2>, batch: &AgentBatch, config: &ModelConfig) -> HeadsOutput {
+    let (target_logits, offsets) =
+        model
+            .heads
+            .targets(agent.clone(), batch.target_features.clone(), batch.target_mask.clone());
+    let m = config.m;
+    let log_probs = log_softmax(target_logits.clone().detach(), 1);
+    let (top_log_probs, top) = log_probs.topk_with_indices(m, 1); // [B, M]
+    let [b, _] = top.dims();
+    let top = top.unsqueeze_dim::<3>(2).expand([b, m, 2]);
+    let endpoints = (batch.targets.clone().gather(1, top.clone()) + offsets.clone().gather(1, top)).detach();
+    let trajectories = model.heads.motion(agent.clone(), endpoints);
+    let ends = trajectories
+        .clone()
+        .detach()
+        .slice([0..b, 0..m, FUTURE_STEPS - 1..FUTURE_STEPS, 0..2])
+        .squeeze_dim::<3>(2);
+    let end_features = point_features(ends, batch.constant_velocity_end.clone(), config.coordinate_scale);
+    let score_logits = model
+        .heads
+        .score(agent, trajectories.clone().detach(), end_features, top_log_probs);
+    HeadsOutput {
+        target_logits,
+        offsets,
+        trajectories,
+        score_logits,
+    }
+}
+
+/// Duplicate rejection of the M trajectories to N, per agent of the batch.
+pub fn candidates(output: &HeadsOutput, config: &ModelConfig) -> Vec<Candidates> {
+    let [b, m, t, _] = output.trajectories.dims();
+    let scale = config.coordinate_scale;
+    let points: Vec<f32> = to_vec(output.trajectories.clone());
+    let logits: Vec<f32> = to_vec(output.score_logits.clone());
+    let selection = SelectionConfig {
+        k: config.n,
+        ..config.duplicate
+    };
+    (0..b)
+        .map(|i| {
+            let trajectories: Vec<Vec<[f32; 2]>> = (0..m)
+                .map(|j| {
+                    let at = (i * m + j) * t * 2;
+                    points[at..at + 2 * t]
+                        .chunks_exact(2)
+                        .map(|p| [p[0] * scale, p[1] * scale])
+                        .collect()
+                })
+                .collect();
+            let probs = prospect_core::model::pairs::softmax(&logits[i * m..(i + 1) * m]);
+            let kept = select_distinct(&probs, &selection, |p, q| {
+                trajectory_distance(&trajectories[p], &trajectories[q])
+            });
+            let total: f32 = kept.iter().map(|&k| probs[k]).sum::<f32>().max(f32::MIN_POSITIVE);
+            Candidates {
+                probs: kept.iter().map(|&k| probs[k] / total).collect(),
+                trajectories: kept.into_iter().map(|k| trajectories[k].clone()).collect(),
+            }
+        })
+        .collect()
+}
+
+/// TNT's losses: target classification (the target nearest the ground-truth endpoint),
+/// its offset, the teacher-forced trajectory to the true endpoint, and the scores of
+/// the M trajectories against softmax(−D/α), D the max-over-time distance to the truth.
+/// Regression terms are smooth L1 in metres.
+pub fn marginal_loss(
+    model: &ProspectNet,
+    agent: Tensor<2>,
+    batch: &AgentBatch,
+    truth: &TruthBatch,
+    output: &HeadsOutput,
+    config: &ModelConfig,
+) -> MarginalLoss {
+    let scale = config.coordinate_scale;
+    let [b, _] = output.target_logits.dims();
+    let label = truth.label.clone().unsqueeze_dim::<2>(1); // [B, 1]
+    // Soft labels: targets lie 1 m apart, so the neighbours of the nearest are nearly
+    // as right; the label is a Gaussian of the distance to the true endpoint.
+    let to_end = (batch.targets.clone() - truth.endpoint.clone().unsqueeze_dim::<3>(1)) * scale;
+    let squared = to_end.square().sum_dim(2).squeeze_dim::<2>(2); // [B, T], m²
+    let soft = burn::tensor::activation::softmax(
+        squared * (-0.5 / (TARGET_SIGMA_M * TARGET_SIGMA_M)) + crate::model::mask_bias(batch.target_mask.clone()),
+        1,
+    );
+    let target = -(soft * log_softmax(output.target_logits.clone(), 1))
+        .sum_dim(1)
+        .mean();
+    let label2 = label.unsqueeze_dim::<3>(2).expand([b, 1, 2]);
+    let chosen = batch.targets.clone().gather(1, label2.clone()).squeeze_dim::<2>(1);
+    let offset_truth = truth.endpoint.clone() - chosen;
+    let offset_pred = output.offsets.clone().gather(1, label2).squeeze_dim::<2>(1);
+    let offset = smooth_l1((offset_pred - offset_truth) * scale).sum_dim(1).mean();
+    // Teacher forcing: the trajectory to the true endpoint.
+    let forced = model
+        .heads
+        .motion(agent, truth.endpoint.clone().unsqueeze_dim::<3>(1))
+        .squeeze_dim::<3>(1)
+        * scale; // [B, T, 2]
+    let valid = truth.valid.clone();
+    let steps = valid.clone().sum().clamp_min(1.0);
+    let motion = (smooth_l1(forced - truth.future.clone()).sum_dim(2).squeeze_dim::<2>(2)
+        * valid.clone())
+    .sum()
+        / steps;
+    // Scoring target from the (detached) predicted trajectories.
+    let predicted = output.trajectories.clone().detach() * scale; // [B, M, T, 2]
+    let distance = (predicted - truth.future.clone().unsqueeze_dim::<4>(1))
+        .square()
+        .sum_dim(3)
+        .sqrt()
+        .squeeze_dim::<3>(3)
+        * valid.unsqueeze_dim::<3>(1); // [B, M, T]
+    let d = distance.max_dim(2).squeeze_dim::<2>(2); // [B, M]
+    let score_target = burn::tensor::activation::softmax(d * (-1.0 / config.score_alpha), 1);
+    let score = -(score_target * log_softmax(output.score_logits.clone(), 1))
+        .sum_dim(1)
+        .mean();
+    MarginalLoss {
+        target,
+        offset,
+        motion,
+        score,
+    }
+}
+
+/// Huber with δ = 1: ½x² below 1, |x| − ½ above.
+fn smooth_l1<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    let a = x.abs();
+    let quad = a.clone().clamp_max(1.0);
+    quad.clone() * (a - quad * 0.5)
+}
+
+/// Everything the joint stage produces for a batch of pairs.
+pub struct JointOutput {
+    /// Each agent's candidates after the last joint layer.
+    pub candidates: [Vec<Candidates>; 2],
+    /// `[B, N²]` pair logits, pair (i, j) at i·N + j.
+    pub pair_logits: Tensor<2>,
+    /// The marginal losses of every re-prediction (training only).
+    pub loss: Option<MarginalLoss>,
+}
+
+/// The joint stage over a batch of pairs: both agents encoded, their marginal
+/// candidates, then Q layers of weighted attention, each followed by a re-prediction
+/// through the marginal heads, then the pair scores of the final N × N candidates.
+pub fn joint(
+    model: &ProspectNet,
+    pairs: &[&PairSample],
+    batches: &[AgentBatch; 2],
+    config: &ModelConfig,
+    with_loss: bool,
+    device: &Device,
+) -> JointOutput {
+    let block = model.joint.as_ref().expect("a joint model");
+    let scorer = model.pair.as_ref().expect("a joint model");
+    let encoded: [Encoded; 2] = [
+        model.encoder.forward(&batches[0]),
+        model.encoder.forward(&batches[1]),
+    ];
+    let mut agent = [encoded[0].agent.clone(), encoded[1].agent.clone()];
+    let mut candidates = [0, 1].map(|x| self::candidates(&heads(model, agent[x].clone(), &batches[x], config), config));
+    let mut loss: Option<MarginalLoss> = None;
+    for layer in &block.layers {
+        let updated = [0, 1].map(|x| {
+            let y = 1 - x;
+            let (keys, bias, mask) = keys_of(block, &encoded[x], pairs, &candidates[y], x, config, device);
+            layer.forward(agent[x].clone(), keys, bias, mask)
+        });
+        agent = updated;
+        for x in 0..2 {
+            let output = heads(model, agent[x].clone(), &batches[x], config);
+            if with_loss {
+                let truth = batches[x].truth.as_ref().expect("training pairs have a future");
+                let l = marginal_loss(model, agent[x].clone(), &batches[x], truth, &output, config);
+                loss = Some(match loss {
+                    Some(acc) => acc.add(l),
+                    None => l,
+                });
+            }
+            candidates[x] = self::candidates(&output, config);
+        }
+    }
+    // Pair scoring: both agents' candidates in A's frame.
+    let in_a: Vec<Candidates> = pairs
+        .iter()
+        .zip(&candidates[1])
+        .map(|(pair, c)| Candidates {
+            trajectories: c
+                .trajectories
+                .iter()
+                .map(|t| frame_to_frame(&pair.agents[1].frame, &pair.agents[0].frame, t))
+                .collect(),
+            probs: c.probs.clone(),
+        })
+        .collect();
+    let (probs_a, trajectories_a) = candidate_tensors(&candidates[0], 1, config, device);
+    let (probs_b, trajectories_b) = candidate_tensors(&in_a, 1, config, device);
+    let pair_logits = scorer.forward(probs_a, trajectories_a, probs_b, trajectories_b);
+    JointOutput {
+        candidates,
+        pair_logits,
+        loss,
+    }
+}
+
+/// K/V rows, their K_b bias and mask for agent `x`: the other agent's candidates (in
+/// x's frame, GRU-embedded; bias p_j) and x's context rows (bias 1/H).
+fn keys_of(
+    block: &crate::model::JointBlock,
+    encoded: &Encoded,
+    pairs: &[&PairSample],
+    other: &[Candidates],
+    x: usize,
+    config: &ModelConfig,
+    device: &Device,
+) -> (Tensor<3>, Tensor<2>, Tensor<2>) {
+    let pmask = encoded.polyline_mask.clone();
+    let real = pmask.clone().sum_dim(1).clamp_min(1.0); // [B, 1]: H
+    let context_bias = pmask.clone() / real;
+    if !config.attend_other_candidates {
+        return (encoded.context.clone(), context_bias, pmask);
+    }
+    let y = 1 - x;
+    let moved: Vec<Candidates> = pairs
+        .iter()
+        .zip(other)
+        .map(|(pair, c)| Candidates {
+            trajectories: c
+                .trajectories
+                .iter()
+                .map(|t| frame_to_frame(&pair.agents[y].frame, &pair.agents[x].frame, t))
+                .collect(),
+            probs: c.probs.clone(),
+        })
+        .collect();
+    let (probs, points) = candidate_tensors(&moved, config.gru_stride, config, device);
+    let embedded = block.embed_candidates(points);
+    let [b, n, _] = embedded.dims();
+    let keys = Tensor::cat(vec![embedded, encoded.context.clone()], 1);
+    let bias = Tensor::cat(vec![probs, context_bias], 1);
+    let mask = Tensor::cat(vec![Tensor::ones([b, n], device), pmask], 1);
+    (keys, bias, mask)
+}
+
+/// Candidates as tensors: probabilities `[B, N]` and every `stride`-th point (the
+/// last point of each stride: stride 5 gives 0.5 s, 1 s, … 8 s) `[B, N, S, 2]`, scaled.
+pub fn candidate_tensors(
+    candidates: &[Candidates],
+    stride: usize,
+    config: &ModelConfig,
+    device: &Device,
+) -> (Tensor<2>, Tensor<4>) {
+    let b = candidates.len();
+    let n = config.n;
+    let s = FUTURE_STEPS / stride;
+    let mut probs = Vec::with_capacity(b * n);
+    let mut points = Vec::with_capacity(b * n * s * 2);
+    for c in candidates {
+        assert_eq!(c.probs.len(), n, "duplicate rejection keeps N candidates");
+        probs.extend_from_slice(&c.probs);
+        for t in &c.trajectories {
+            for k in 0..s {
+                let p = t[(k + 1) * stride - 1];
+                points.push(p[0] / config.coordinate_scale);
+                points.push(p[1] / config.coordinate_scale);
+            }
+        }
+    }
+    (
+        Tensor::from_data(TensorData::new(probs, vec![b, n]), device),
+        Tensor::from_data(TensorData::new(points, vec![b, n, s, 2]), device),
+    )
+}
+
+/// The pair-scoring loss: cross-entropy of softmax(logits) against D = softmax(−l∞/2α).
+pub fn pair_loss(
+    output: &JointOutput,
+    pairs: &[&PairSample],
+    config: &ModelConfig,
+    device: &Device,
+) -> Tensor<1> {
+    let mut target = Vec::new();
+    for (i, pair) in pairs.iter().enumerate() {
+        let per_agent = [0, 1].map(|x| {
+            let truth = pair.agents[x].truth.as_ref().expect("training pairs have a future");
+            let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+            let valid: Vec<bool> = truth.valid.iter().map(|&v| v > 0.5).collect();
+            output.candidates[x][i]
+                .trajectories
+                .iter()
+                .map(|t| l_inf(t, &future, &valid))
+                .collect::<Vec<f32>>()
+        });
+        target.extend(pair_target(&per_agent[0], &per_agent[1], config.pair_alpha));
+    }
+    let b = pairs.len();
+    let target: Tensor<2> = Tensor::from_data(TensorData::new(target, vec![b, config.n * config.n]), device);
+    -(target * log_softmax(output.pair_logits.clone(), 1)).sum_dim(1).mean()
+}
+
+pub fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("f32 data")
+}

@@ -1,0 +1,402 @@
+//! The training loop of both stages: Adam with a cosine learning rate, gradient-norm
+//! clipping, a progress bar with every loss term, validation metrics every
+//! `eval_every` steps, resumable checkpoints (weights, optimizer state, history).
+//!
+//! The marginal stage trains on single agents: each step takes `2 · batch` agents (both
+//! agents of `batch` pairs' worth), so a marginal step and a joint step see as many
+//! agents. The joint stage takes `batch` pairs.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::grad_clipping::GradientClippingConfig;
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor};
+use indicatif::{ProgressBar, ProgressStyle};
+use prospect_core::metrics::MetricsConfig;
+use prospect_core::metrics::eval::{MethodScores, group_of};
+use prospect_core::model::config::{ModelConfig, Stage};
+use prospect_core::scenario::Scenario;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::ModelError;
+use crate::forward::{self, MarginalLoss};
+use crate::model::ProspectNet;
+use crate::predict::{INFERENCE_BATCH, Mode, Predictor};
+use crate::sample::{AgentBatch, AgentSample, PairSample};
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TrainOptions {
+    pub steps: usize,
+    /// Pairs per step (the marginal stage takes both agents of each).
+    pub batch: usize,
+    pub learning_rate: f64,
+    /// Clip the global gradient norm to this.
+    pub clip_norm: f32,
+    pub seed: u64,
+    /// Validation every this many steps (and after the last).
+    pub eval_every: usize,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions {
+            steps: 1000,
+            batch: 16,
+            learning_rate: 1e-3,
+            clip_norm: 5.0,
+            seed: 0,
+            eval_every: 250,
+            progress: true,
+        }
+    }
+}
+
+/// The loss terms of one step (sums over both agents and every joint layer).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+pub struct StepLoss {
+    pub step: usize,
+    pub total: f32,
+    pub target: f32,
+    pub offset: f32,
+    pub motion: f32,
+    pub score: f32,
+    pub pair: f32,
+}
+
+/// Validation metrics at 8 s.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+pub struct Validation {
+    pub step: usize,
+    pub min_ade: f64,
+    pub min_fde: f64,
+    pub miss_rate: f64,
+    pub overlap_rate: f64,
+    pub map: f64,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct History {
+    pub stage: Option<Stage>,
+    pub options: Option<TrainOptions>,
+    pub losses: Vec<StepLoss>,
+    pub validation: Vec<Validation>,
+    /// Seconds spent training (resumed runs add up).
+    pub seconds: f64,
+    /// Steps done.
+    pub step: usize,
+}
+
+/// Validation data: scenarios (for the metrics) and their samples.
+pub struct ValidationSet<'a> {
+    pub scenarios: &'a [Scenario],
+    pub samples: &'a [PairSample],
+}
+
+/// Trains `model` for `options.steps` steps of `config.stage`, checkpointing into
+/// `checkpoint` (a directory); an existing checkpoint there is resumed.
+pub fn train(
+    mut model: ProspectNet,
+    config: &ModelConfig,
+    train_set: &[PairSample],
+    validation: Option<&ValidationSet>,
+    options: &TrainOptions,
+    checkpoint: Option<&Path>,
+    device: &Device,
+) -> Result<(ProspectNet, History), ModelError> {
+    config.validate()?;
+    let usable: Vec<&PairSample> = train_set.iter().filter(|p| p.has_truth()).collect();
+    if usable.is_empty() {
+        return Err(ModelError::Data("no training pair has a future".into()));
+    }
+    let mut optimizer: ModuleOptimizer = AdamConfig::new()
+        .with_grad_clipping(Some(GradientClippingConfig::Norm(options.clip_norm)))
+        .init();
+    let mut history = History {
+        stage: Some(config.stage),
+        options: Some(options.clone()),
+        ..History::default()
+    };
+    if let Some(dir) = checkpoint {
+        if let Some((m, o, h)) = resume(dir, config, device, optimizer.clone())? {
+            (model, optimizer, history) = (m, o, h);
+        }
+    }
+    let bar = progress_bar(options, history.step);
+    let started = Instant::now();
+    let seconds_before = history.seconds;
+    while history.step < options.steps {
+        let step = history.step;
+        let lr = cosine(options.learning_rate, step, options.steps);
+        let (loss, terms) = match config.stage {
+            Stage::Marginal => marginal_step(&model, config, &usable, options, step, device),
+            Stage::Joint => joint_step(&model, config, &usable, options, step, device),
+        };
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optimizer.step(lr, model, grads);
+        let terms = StepLoss { step, ..terms };
+        if !terms.total.is_finite() {
+            return Err(ModelError::Data(format!("loss is {} at step {step}", terms.total)));
+        }
+        history.losses.push(terms);
+        history.step += 1;
+        if let Some(bar) = &bar {
+            bar.set_position(history.step as u64);
+            bar.set_message(format!(
+                "loss {:.3} (target {:.3} offset {:.3} motion {:.3} score {:.3}{})",
+                terms.total,
+                terms.target,
+                terms.offset,
+                terms.motion,
+                terms.score,
+                if config.stage == Stage::Joint {
+                    format!(" pair {:.3}", terms.pair)
+                } else {
+                    String::new()
+                }
+            ));
+        }
+        let last = history.step == options.steps;
+        if history.step % options.eval_every.max(1) == 0 || last {
+            if let Some(v) = validation {
+                let result = validate(&model, config, v, history.step, device)?;
+                let line = format!(
+                    "step {:>6}  val 8 s: minADE {:.3} minFDE {:.3} MR {:.3} Overlap {:.3} mAP {:.3}",
+                    result.step, result.min_ade, result.min_fde, result.miss_rate, result.overlap_rate, result.map
+                );
+                match &bar {
+                    Some(bar) if !bar.is_hidden() => bar.println(line),
+                    Some(_) => println!("{line}"),
+                    None => {}
+                }
+                history.validation.push(result);
+            }
+            history.seconds = seconds_before + started.elapsed().as_secs_f64();
+            if let Some(dir) = checkpoint {
+                save_checkpoint(dir, &model, config, &optimizer, &history)?;
+            }
+        }
+    }
+    if let Some(bar) = bar {
+        bar.finish();
+    }
+    history.seconds = seconds_before + started.elapsed().as_secs_f64();
+    Ok((model, history))
+}
+
+fn progress_bar(options: &TrainOptions, at: usize) -> Option<ProgressBar> {
+    options.progress.then(|| {
+        let bar = ProgressBar::new(options.steps as u64);
+        bar.set_style(
+            ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} (eta {eta}) {msg}")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        bar.set_position(at as u64);
+        bar
+    })
+}
+
+/// Cosine decay from `base` to zero over `total` steps.
+pub fn cosine(base: f64, step: usize, total: usize) -> f64 {
+    let t = step as f64 / total.max(1) as f64;
+    base * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+}
+
+/// The samples of step `step`: epochs are shuffled by (seed, epoch), so a resumed run
+/// sees the batches it would have seen.
+fn batch_of<T: Copy>(items: &[T], size: usize, seed: u64, step: usize) -> Vec<T> {
+    let size = size.min(items.len()).max(1);
+    let per_epoch = items.len() / size;
+    let (epoch, k) = (step / per_epoch.max(1), step % per_epoch.max(1));
+    let mut order: Vec<usize> = (0..items.len()).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)));
+    order[k * size..(k + 1) * size].iter().map(|&i| items[i]).collect()
+}
+
+fn marginal_step(
+    model: &ProspectNet,
+    config: &ModelConfig,
+    pairs: &[&PairSample],
+    options: &TrainOptions,
+    step: usize,
+    device: &Device,
+) -> (Tensor<1>, StepLoss) {
+    let agents: Vec<&AgentSample> = pairs.iter().flat_map(|p| p.agents.iter()).collect();
+    let chosen = batch_of(&agents, 2 * options.batch, options.seed, step);
+    let batch = AgentBatch::new(&chosen, config, device);
+    let loss = marginal_loss_of(model, config, &batch);
+    let terms = terms_of(&loss, None);
+    (loss.total(), terms)
+}
+
+/// Encoder, heads and losses of a batch of agents.
+pub fn marginal_loss_of(model: &ProspectNet, config: &ModelConfig, batch: &AgentBatch) -> MarginalLoss {
+    let encoded = model.encoder.forward(batch);
+    let output = forward::heads(model, encoded.agent.clone(), batch, config);
+    let truth = batch.truth.as_ref().expect("training agents have a future");
+    forward::marginal_loss(model, encoded.agent, batch, truth, &output, config)
+}
+
+fn joint_step(
+    model: &ProspectNet,
+    config: &ModelConfig,
+    pairs: &[&PairSample],
+    options: &TrainOptions,
+    step: usize,
+    device: &Device,
+) -> (Tensor<1>, StepLoss) {
+    let chosen = batch_of(pairs, options.batch, options.seed, step);
+    let (loss, pair) = joint_loss_of(model, config, &chosen, device);
+    let terms = terms_of(&loss, Some(pair.clone()));
+    (loss.total() + pair, terms)
+}
+
+/// The joint-stage losses of a batch of pairs: the marginal losses of every
+/// re-prediction of both agents, and the pair loss.
+pub fn joint_loss_of(
+    model: &ProspectNet,
+    config: &ModelConfig,
+    pairs: &[&PairSample],
+    device: &Device,
+) -> (MarginalLoss, Tensor<1>) {
+    let batches = [0, 1].map(|x| {
+        let agents: Vec<&AgentSample> = pairs.iter().map(|p| &p.agents[x]).collect();
+        AgentBatch::new(&agents, config, device)
+    });
+    let output = forward::joint(model, pairs, &batches, config, true, device);
+    let pair = forward::pair_loss(&output, pairs, config, device);
+    (output.loss.clone().expect("joint losses"), pair)
+}
+
+fn scalar(t: &Tensor<1>) -> f32 {
+    forward::to_vec(t.clone())[0]
+}
+
+fn terms_of(loss: &MarginalLoss, pair: Option<Tensor<1>>) -> StepLoss {
+    let pair = pair.map(|p| scalar(&p)).unwrap_or(0.0);
+    let (target, offset, motion, score) =
+        (scalar(&loss.target), scalar(&loss.offset), scalar(&loss.motion), scalar(&loss.score));
+    StepLoss {
+        step: 0,
+        total: target + offset + forward::MOTION_WEIGHT * motion + score + pair,
+        target,
+        offset,
+        motion,
+        score,
+        pair,
+    }
+}
+
+/// Metrics at 8 s of the model on the validation set (joint mode for a joint model).
+pub fn validate(
+    model: &ProspectNet,
+    config: &ModelConfig,
+    validation: &ValidationSet,
+    step: usize,
+    device: &Device,
+) -> Result<Validation, ModelError> {
+    let predictor = Predictor::new(model.clone(), config.clone(), device);
+    let mode = match config.stage {
+        Stage::Marginal => Mode::Marginal,
+        Stage::Joint => Mode::Joint,
+    };
+    let refs: Vec<&PairSample> = validation.samples.iter().collect();
+    let mut records = Vec::new();
+    for chunk in refs.chunks(INFERENCE_BATCH) {
+        records.extend(predictor.predict_samples(chunk, mode));
+    }
+    let groups = validation
+        .scenarios
+        .iter()
+        .zip(&records)
+        .map(|(s, r)| group_of("model", s, r))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| ModelError::Data(e.to_string()))?;
+    let metrics = MetricsConfig::default();
+    let report = MethodScores::score(&groups, &metrics).report(&metrics);
+    let at8 = report
+        .steps
+        .get("8")
+        .copied()
+        .ok_or_else(|| ModelError::Data("no 8 s metrics".into()))?;
+    Ok(Validation {
+        step,
+        min_ade: at8.min_ade,
+        min_fde: at8.min_fde,
+        miss_rate: at8.miss_rate,
+        overlap_rate: at8.overlap_rate,
+        map: at8.map,
+    })
+}
+
+fn checkpoint_paths(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    (
+        dir.join("checkpoint.safetensors"),
+        dir.join("optimizer.bin"),
+        dir.join("history.json"),
+    )
+}
+
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ModelError + '_ {
+    move |source| ModelError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+fn save_checkpoint(
+    dir: &Path,
+    model: &ProspectNet,
+    config: &ModelConfig,
+    optimizer: &ModuleOptimizer,
+    history: &History,
+) -> Result<(), ModelError> {
+    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    let (weights, optim, hist) = checkpoint_paths(dir);
+    crate::export::save(model, config, &weights)?;
+    optimizer.save(&optim).map_err(|e| ModelError::Weights {
+        path: optim.display().to_string(),
+        message: e.to_string(),
+    })?;
+    // The history is written last and atomically: it is what marks a checkpoint whole.
+    let json = serde_json::to_string(history).expect("history serializes");
+    let partial = hist.with_extension("json.partial");
+    std::fs::write(&partial, json).map_err(io_error(&partial))?;
+    std::fs::rename(&partial, &hist).map_err(io_error(&hist))
+}
+
+fn resume(
+    dir: &Path,
+    config: &ModelConfig,
+    device: &Device,
+    optimizer: ModuleOptimizer,
+) -> Result<Option<(ProspectNet, ModuleOptimizer, History)>, ModelError> {
+    let (weights, optim, hist) = checkpoint_paths(dir);
+    if !hist.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&hist).map_err(io_error(&hist))?;
+    let history: History = serde_json::from_str(&text).map_err(|e| ModelError::Weights {
+        path: hist.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let (model, saved) = crate::export::load(&weights, device)?;
+    if &saved != config {
+        return Err(ModelError::Weights {
+            path: weights.display().to_string(),
+            message: "the checkpoint was trained with another model config".into(),
+        });
+    }
+    let optimizer = optimizer.load(&optim).map_err(|e| ModelError::Weights {
+        path: optim.display().to_string(),
+        message: e.to_string(),
+    })?;
+    Ok(Some((model.train(), optimizer, history)))
+}

@@ -1,0 +1,326 @@
+//! The burn model: masking, weighted attention against the plain-loop reference, the
+//! export round trip and its errors, and short training runs that must lower the loss.
+
+use std::path::PathBuf;
+
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+use prospect_core::cpu::ops::weighted_attention;
+use prospect_core::model::config::{ModelConfig, Stage};
+use prospect_core::scenario::Scenario;
+use prospect_train::error::ModelError;
+use prospect_train::forward::{self, to_vec};
+use prospect_train::model::{JointLayer, ProspectNet};
+use prospect_train::predict::{Mode, Predictor};
+use prospect_train::sample::{AgentBatch, PairSample};
+use prospect_train::train::{TrainOptions, train};
+use prospect_train::export;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn demo_scenarios(count: usize) -> Vec<Scenario> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/demo");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    files.sort();
+    files
+        .iter()
+        .take(count)
+        .map(|p| Scenario::from_json_str(&std::fs::read_to_string(p).unwrap()).unwrap())
+        .collect()
+}
+
+/// A small config: the same code paths at a fraction of the cost.
+fn small(stage: Stage) -> ModelConfig {
+    let mut config = ModelConfig {
+        stage,
+        hidden: 16,
+        m: 12,
+        n: 4,
+        ..ModelConfig::default()
+    };
+    config.features.max_polylines = 24;
+    config.features.targets.count = 200;
+    config.duplicate.k = 4;
+    config
+}
+
+fn device() -> Device {
+    Device::flex()
+}
+
+#[test]
+fn padding_never_reaches_a_result() {
+    let mut config = small(Stage::Marginal);
+    // More targets than the demo lanes give, so some are padding.
+    config.features.targets.count = 3000;
+    let device = device();
+    let model = ProspectNet::new(&config, &device).valid();
+    let scenarios = demo_scenarios(2);
+    let samples: Vec<PairSample> = scenarios.iter().map(|s| PairSample::new(s, &config).unwrap()).collect();
+    let agents: Vec<_> = samples.iter().map(|p| &p.agents[0]).collect();
+    let mut garbage: Vec<_> = agents.iter().map(|a| (*a).clone()).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut padded = (0, 0);
+    for a in &mut garbage {
+        for (i, m) in a.vector_mask.iter().enumerate() {
+            if *m == 0.0 {
+                padded.0 += 1;
+                for f in &mut a.vectors[i * 13..(i + 1) * 13] {
+                    *f = rng.random_range(-1e3..1e3);
+                }
+            }
+        }
+        for (i, m) in a.target_mask.iter().enumerate() {
+            if *m == 0.0 {
+                padded.1 += 1;
+                a.targets[2 * i] = rng.random_range(-1e3..1e3);
+                a.targets[2 * i + 1] = rng.random_range(-1e3..1e3);
+            }
+        }
+    }
+    assert!(padded.0 > 0 && padded.1 > 0, "the scenes have padding to test: {padded:?}");
+    let run = |agents: Vec<&prospect_train::sample::AgentSample>| {
+        let batch = AgentBatch::new(&agents, &config, &device);
+        let encoded = model.encoder.forward(&batch);
+        let out = forward::heads(&model, encoded.agent.clone(), &batch, &config);
+        let probs = to_vec(burn::tensor::activation::softmax(out.target_logits.clone(), 1));
+        (
+            to_vec(encoded.context),
+            probs,
+            to_vec(out.trajectories),
+            to_vec(out.score_logits),
+        )
+    };
+    let clean = run(agents.clone());
+    let dirty = run(garbage.iter().collect());
+    assert_eq!(clean, dirty, "padded vectors and targets changed an output");
+    // Padded targets get exactly zero probability.
+    let t = config.features.targets.count;
+    for (b, a) in agents.iter().enumerate() {
+        for i in 0..t {
+            if a.target_mask[i] == 0.0 {
+                assert_eq!(clean.1[b * t + i], 0.0);
+            }
+        }
+    }
+}
+
+#[test]
+fn weighted_attention_layer_matches_the_plain_loop_reference() {
+    let device = device();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for (h, rows) in [(1usize, 1usize), (3, 2), (5, 7), (8, 13)] {
+        let config = ModelConfig {
+            hidden: h,
+            ..ModelConfig::default()
+        };
+        let block = prospect_train::model::JointBlock::new(&config, &device);
+        let layer: &JointLayer = &block.layers[0];
+        let b = 2;
+        let agent: Vec<f32> = (0..b * h).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let keys: Vec<f32> = (0..b * rows * h).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let bias: Vec<f32> = (0..b * rows).map(|_| rng.random_range(0.0..1.0)).collect();
+        let mask: Vec<f32> = (0..b * rows)
+            .map(|i| if i % rows == 0 || rng.random_bool(0.7) { 1.0 } else { 0.0 })
+            .collect();
+        let t2 = |v: &[f32], s: [usize; 2]| Tensor::<2>::from_data(TensorData::new(v.to_vec(), s.to_vec()), &device);
+        let t3 = |v: &[f32], s: [usize; 3]| Tensor::<3>::from_data(TensorData::new(v.to_vec(), s.to_vec()), &device);
+        let out = to_vec(layer.forward(
+            t2(&agent, [b, h]),
+            t3(&keys, [b, rows, h]),
+            t2(&bias, [b, rows]),
+            t2(&mask, [b, rows]),
+        ));
+        // Reference: project with the layer's own weights in plain loops, attend with
+        // the core reference, then the residual, output projection and layer norm.
+        let weights = |l: &burn::nn::Linear| (to_vec(l.weight.val()), to_vec(l.bias.as_ref().unwrap().val()));
+        let project = |x: &[f32], (w, bb): &(Vec<f32>, Vec<f32>)| -> Vec<f32> {
+            (0..h)
+                .map(|o| bb[o] + (0..h).map(|i| x[i] * w[i * h + o]).sum::<f32>())
+                .collect()
+        };
+        let (wq, wk, wv, wo) = (
+            weights(&layer.query),
+            weights(&layer.key),
+            weights(&layer.value),
+            weights(&layer.output),
+        );
+        let gamma = to_vec(layer.norm.gamma.val());
+        let beta = to_vec(layer.norm.beta.as_ref().unwrap().val());
+        for s in 0..b {
+            let a = &agent[s * h..(s + 1) * h];
+            let q = project(a, &wq);
+            let rows_of = |w| -> Vec<f32> {
+                (0..rows)
+                    .flat_map(|r| project(&keys[(s * rows + r) * h..(s * rows + r + 1) * h], w))
+                    .collect()
+            };
+            let (k, v) = (rows_of(&wk), rows_of(&wv));
+            let m: Vec<bool> = mask[s * rows..(s + 1) * rows].iter().map(|&x| x > 0.5).collect();
+            let attended = weighted_attention(&q, &k, &v, &bias[s * rows..(s + 1) * rows], &m, h);
+            let o = project(&attended, &wo);
+            let x: Vec<f32> = a.iter().zip(&o).map(|(a, o)| a + o).collect();
+            let mean = x.iter().sum::<f32>() / h as f32;
+            let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / h as f32;
+            for e in 0..h {
+                let want = (x[e] - mean) / (var + 1e-5).sqrt() * gamma[e] + beta[e];
+                let got = out[s * h + e];
+                assert!((want - got).abs() <= 1e-4 * (1.0 + want.abs()), "h {h} rows {rows}: {got} vs {want}");
+            }
+        }
+    }
+}
+
+#[test]
+fn export_round_trip_is_bit_exact_and_bad_files_are_typed_errors() {
+    let device = device();
+    let dir = tempfile::tempdir().unwrap();
+    let config = small(Stage::Joint);
+    let model = ProspectNet::new(&config, &device);
+    let path = dir.path().join("joint.safetensors");
+    export::save(&model, &config, &path).unwrap();
+    let (loaded, loaded_config) = export::load(&path, &device).unwrap();
+    assert_eq!(loaded_config, config);
+    let flat = |m: &ProspectNet| -> Vec<Vec<u32>> {
+        let mut out = Vec::new();
+        let mut visit = |t: Vec<f32>| out.push(t.iter().map(|x| x.to_bits()).collect());
+        let lin = |l: &burn::nn::Linear| {
+            let mut v = to_vec(l.weight.val());
+            v.extend(to_vec(l.bias.as_ref().unwrap().val()));
+            v
+        };
+        for layer in &m.encoder.subgraph {
+            visit(lin(&layer.linear));
+        }
+        for l in [&m.encoder.query, &m.encoder.key, &m.encoder.value, &m.encoder.output] {
+            visit(lin(l));
+        }
+        for mlp in [&m.heads.target, &m.heads.motion, &m.heads.score, &m.pair.as_ref().unwrap().mlp] {
+            visit(lin(&mlp.input));
+            visit(lin(&mlp.output));
+            visit(to_vec(mlp.norm.gamma.val()));
+        }
+        let gru = &m.joint.as_ref().unwrap().gru;
+        for gate in [&gru.update_gate, &gru.reset_gate, &gru.new_gate] {
+            visit(lin(&gate.input_transform));
+            visit(lin(&gate.hidden_transform));
+        }
+        out
+    };
+    assert_eq!(flat(&model), flat(&loaded), "weights changed in the round trip");
+    assert_eq!(model.num_params(), loaded.num_params());
+
+    // Predictions from the loaded model equal the original's.
+    let scenarios = demo_scenarios(2);
+    let a = Predictor::new(model.clone(), config.clone(), &device).predict(&scenarios, Mode::Joint).unwrap();
+    let b = Predictor::load(&path, &device).unwrap().predict(&scenarios, Mode::Joint).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a[0].pairs.len(), config.selection.k.min(config.n * config.n));
+
+    // A marginal-only export serves --mode marginal; --mode joint is a typed error.
+    let marginal_config = small(Stage::Marginal);
+    let marginal = ProspectNet::new(&marginal_config, &device);
+    let mpath = dir.path().join("marginal.safetensors");
+    export::save(&marginal, &marginal_config, &mpath).unwrap();
+    let predictor = Predictor::load(&mpath, &device).unwrap();
+    let records = predictor.predict(&scenarios, Mode::Marginal).unwrap();
+    assert_eq!(records.len(), 2);
+    assert!(matches!(predictor.predict(&scenarios, Mode::Joint), Err(ModelError::NotJoint { .. })));
+
+    // A marginal file whose metadata claims a joint config misses tensors.
+    let bytes = std::fs::read(&mpath).unwrap();
+    let text = String::from_utf8_lossy(&bytes).into_owned();
+    let marginal_json = serde_json::to_string(&marginal_config).unwrap();
+    assert!(text.contains("\\\"stage\\\":\\\"marginal\\\"") || text.contains(&marginal_json.replace('"', "\\\"")));
+    let patched = replace_bytes(&bytes, b"\\\"stage\\\":\\\"marginal\\\"", b"\\\"stage\\\":\\\"joint\\\"   ");
+    let err = export::load_bytes(patched, "patched", &device).unwrap_err();
+    assert!(matches!(err, ModelError::Weights { .. }), "{err}");
+    // Another format version is refused.
+    let patched = replace_bytes(
+        &bytes,
+        b"\"prospectnet_format_version\":\"1\"",
+        b"\"prospectnet_format_version\":\"9\"",
+    );
+    let err = export::load_bytes(patched, "v9", &device).unwrap_err();
+    assert!(matches!(err, ModelError::WeightsVersion { .. }), "{err}");
+    // Not a safetensors file at all.
+    let err = export::load_bytes(b"hello".to_vec(), "hello", &device).unwrap_err();
+    assert!(err.to_string().contains("not a safetensors file"), "{err}");
+}
+
+fn replace_bytes(haystack: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
+    assert_eq!(from.len(), to.len(), "same length keeps the header offsets");
+    let at = haystack
+        .windows(from.len())
+        .position(|w| w == from)
+        .unwrap_or_else(|| panic!("{} not in the file", String::from_utf8_lossy(from)));
+    let mut out = haystack.to_vec();
+    out[at..at + from.len()].copy_from_slice(to);
+    out
+}
+
+fn quick(steps: usize) -> TrainOptions {
+    TrainOptions {
+        steps,
+        batch: 4,
+        learning_rate: 3e-3,
+        eval_every: steps,
+        progress: false,
+        ..TrainOptions::default()
+    }
+}
+
+fn mean_loss(losses: &[prospect_train::train::StepLoss]) -> f32 {
+    losses.iter().map(|l| l.total).sum::<f32>() / losses.len() as f32
+}
+
+#[test]
+fn twenty_steps_on_eight_scenarios_lower_the_loss_in_both_stages() {
+    let device = device().autodiff();
+    let scenarios = demo_scenarios(8);
+    let config = small(Stage::Marginal);
+    let samples: Vec<PairSample> = scenarios.iter().map(|s| PairSample::new(s, &config).unwrap()).collect();
+    let model = ProspectNet::new(&config, &device);
+    let (model, history) = train(model, &config, &samples, None, &quick(20), None, &device).unwrap();
+    let l = &history.losses;
+    assert_eq!(l.len(), 20);
+    assert!(mean_loss(&l[15..]) < mean_loss(&l[..5]), "marginal loss did not fall: {:?}", l.iter().map(|s| s.total).collect::<Vec<_>>());
+
+    // The joint stage from those weights, with two stacked joint layers.
+    let joint_config = ModelConfig {
+        stage: Stage::Joint,
+        joint_layers: 2,
+        ..config.clone()
+    };
+    let joint = ProspectNet::joint_from_marginal(model, &joint_config, &device);
+    let (_, history) = train(joint, &joint_config, &samples, None, &quick(20), None, &device).unwrap();
+    let l = &history.losses;
+    assert!(l.iter().all(|s| s.pair > 0.0));
+    assert!(mean_loss(&l[15..]) < mean_loss(&l[..5]), "joint loss did not fall: {:?}", l.iter().map(|s| s.total).collect::<Vec<_>>());
+}
+
+#[test]
+fn training_resumes_from_its_checkpoint() {
+    let device = device().autodiff();
+    let scenarios = demo_scenarios(4);
+    let config = small(Stage::Marginal);
+    let samples: Vec<PairSample> = scenarios.iter().map(|s| PairSample::new(s, &config).unwrap()).collect();
+    let dir = tempfile::tempdir().unwrap();
+    let options = TrainOptions {
+        eval_every: 3,
+        ..quick(3)
+    };
+    let start = ProspectNet::new(&config, &device);
+    let (_, first) = train(start.clone(), &config, &samples, None, &options, Some(dir.path()), &device).unwrap();
+    assert_eq!(first.step, 3);
+    // Asked for 5 steps, the run picks up at step 3.
+    let more = TrainOptions { steps: 5, ..options };
+    let (_, resumed) = train(start, &config, &samples, None, &more, Some(dir.path()), &device).unwrap();
+    assert_eq!(resumed.step, 5);
+    assert_eq!(resumed.losses.len(), 5);
+    assert_eq!(resumed.losses[..3], first.losses[..]);
+}
