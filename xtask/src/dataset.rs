@@ -30,13 +30,7 @@ pub const PLAN: &[(&str, u64, f64, &str)] = &[
 ];
 
 pub fn build(root: &Path, out: &Path, ship: bool) -> Result<()> {
-    run(Command::new(env!("CARGO")).current_dir(root).args([
-        "build",
-        "--release",
-        "--package",
-        "prospect-cli",
-    ]))?;
-    let prospect = root.join("target/release/prospect");
+    let prospect = crate::build_prospect(root)?;
     // Two simulations at a time (SUMO is single-threaded; the machine has 2 cores).
     let jobs = Mutex::new(PLAN.iter());
     let failures = Mutex::new(Vec::new());

@@ -6,8 +6,11 @@
 //! - `test`: installs what the tests need (idempotently), then runs every test — the
 //!   workspace's Rust tests (GPU kernels on lavapipe included) and the browser tests —
 //!   with `CI=true`, so a missing GPU adapter or browser fails instead of skipping.
+//! - `dataset`: simulates and mines the SUMO dataset.
+//! - `train`: trains the shipped weights from the dataset and prints Table 1.
 
 mod dataset;
+mod train;
 mod serve;
 mod setup;
 mod wasm;
@@ -43,6 +46,16 @@ enum Task {
         #[arg(long)]
         ship: bool,
     },
+    /// Train the ProspectNet weights on the SUMO dataset (built first if missing), then
+    /// evaluate them on its test split: Table 1 (docs/training.md; about an hour).
+    Train {
+        #[arg(long, default_value = "datasets/sumo")]
+        data: PathBuf,
+        #[arg(long, default_value = "runs/train")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
 }
 
 pub type Result<T> = std::result::Result<T, String>;
@@ -61,6 +74,10 @@ fn main() -> ExitCode {
             };
             dataset::build(&root(), &out, ship)
         }
+        Task::Train { data, out, seed } => {
+            let absolute = |p: PathBuf| if p.is_absolute() { p } else { root().join(p) };
+            train::train(&root(), &absolute(data), &absolute(out), seed)
+        }
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
@@ -77,6 +94,17 @@ pub fn root() -> PathBuf {
         .parent()
         .expect("xtask lives in the workspace")
         .to_path_buf()
+}
+
+/// Builds the release `prospect` binary and returns its path.
+pub fn build_prospect(root: &Path) -> Result<PathBuf> {
+    run(Command::new(env!("CARGO")).current_dir(root).args([
+        "build",
+        "--release",
+        "--package",
+        "prospect-cli",
+    ]))?;
+    Ok(root.join("target/release/prospect"))
 }
 
 /// Runs a command, failing with its name if it fails.

@@ -31,11 +31,8 @@ pub struct EvalArgs {
     #[arg(long = "model")]
     models: Vec<String>,
     #[cfg(feature = "model")]
-    #[arg(long, value_enum)]
-    mode: Option<crate::model::ModeArg>,
-    #[cfg(feature = "model")]
-    #[arg(long, value_enum, default_value_t = crate::model::Backend::Burn)]
-    backend: crate::model::Backend,
+    #[command(flatten)]
+    run: crate::model::RunArgs,
     /// Paired-bootstrap 95% interval of A − B (method names). Repeatable.
     #[arg(long = "ci")]
     ci: Vec<String>,
@@ -131,7 +128,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         let (name, file) = named(spec, "model");
         check_unique(&methods, &name)?;
         let records: BTreeMap<String, PredictionRecord> =
-            crate::model::predict_file(file.as_ref(), args.mode, args.backend, &scenarios)?
+            crate::model::predict_file(file.as_ref(), args.run, &scenarios)?
                 .into_iter()
                 .map(|r| (r.scenario_id.clone(), r))
                 .collect();

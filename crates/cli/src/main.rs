@@ -68,6 +68,10 @@ enum Command {
         /// Pixel density of PNG output (2 = print quality).
         #[arg(long, default_value_t = 2.0)]
         scale: f32,
+        /// Draw a predictions file's pairs for the scenario, as a panel titled NAME:
+        /// NAME=FILE (JSON Lines). Repeatable: the panels sit side by side.
+        #[arg(long = "predictions")]
+        predictions: Vec<String>,
     },
     /// Generate synthetic junction scenes (one agent yields to the other) as JSON files,
     /// or as one shard when OUT ends in `.shard`.
@@ -173,6 +177,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             width,
             height,
             scale,
+            predictions,
         } => {
             let scenario = pick(read_scenarios(&input)?, index, id.as_deref())?;
             let frame = match frame {
@@ -185,7 +190,26 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 height,
                 ..RenderOptions::default()
             };
-            let svg = prospect_core::render::render_svg(&scenario, &options)?;
+            let svg = if predictions.is_empty() {
+                prospect_core::render::render_svg(&scenario, &options)?
+            } else {
+                let mut panels = Vec::new();
+                for spec in &predictions {
+                    let (name, file) = spec.split_once('=').unwrap_or((spec.as_str(), spec.as_str()));
+                    let text = std::fs::read_to_string(file).map_err(|source| CliError::Io {
+                        path: file.into(),
+                        source,
+                    })?;
+                    let records = prospect_core::metrics::eval::parse_predictions(name, &text)?;
+                    let record = records.get(&scenario.scenario_id).cloned().ok_or_else(|| {
+                        CliError::Usage(format!("{file}: no predictions for scenario {}", scenario.scenario_id))
+                    })?;
+                    panels.push((name.to_string(), record));
+                }
+                let panels: Vec<(&str, &prospect_core::metrics::eval::PredictionRecord)> =
+                    panels.iter().map(|(n, r)| (n.as_str(), r)).collect();
+                prospect_core::render::render_predictions_svg(&scenario, &options, &panels)?
+            };
             picture::write(&svg, &output, scale)?;
             println!("wrote {} ({})", output.display(), scenario.scenario_id);
             Ok(())

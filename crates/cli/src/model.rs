@@ -87,6 +87,8 @@ struct StagePlan {
 pub fn train(args: TrainArgs) -> Result<(), CliError> {
     let started = Instant::now();
     let device = args.backend.device()?.autodiff();
+    // Initial weights from the seed (the data order comes from it too).
+    device.seed(args.seed);
     let dataset = Dataset::open(&args.data)?;
     let mut train_scenarios = dataset.load(Split::Train)?;
     let mut val_scenarios = dataset.load(Split::Val)?;
@@ -274,6 +276,17 @@ pub fn curve_svg(name: &str, history: &History) -> String {
     )
 }
 
+/// How a weights file runs: `predict` and `eval` flatten these in.
+#[derive(Args, Clone, Copy, Debug)]
+pub struct RunArgs {
+    /// With a weights file: `joint` or `marginal` (default: the file's stage).
+    #[arg(long, value_enum)]
+    pub mode: Option<ModeArg>,
+    /// With a weights file: the burn backend it runs on.
+    #[arg(long, value_enum, default_value_t = Backend::Burn)]
+    pub backend: Backend,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum ModeArg {
     /// The joint stage and pair scoring (needs a joint model).
@@ -285,11 +298,11 @@ pub enum ModeArg {
 /// Predictions of a weights file; without `mode`, the file's own stage decides.
 pub fn predict_file(
     path: &Path,
-    mode: Option<ModeArg>,
-    backend: Backend,
+    run: RunArgs,
     scenarios: &[Scenario],
 ) -> Result<Vec<prospect_core::metrics::eval::PredictionRecord>, CliError> {
     use prospect_train::predict::{Mode, Predictor};
+    let RunArgs { mode, backend } = run;
     let predictor = Predictor::load(path, &backend.device()?)?;
     let mode = match mode {
         Some(ModeArg::Joint) => Mode::Joint,

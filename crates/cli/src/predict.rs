@@ -17,14 +17,9 @@ pub struct PredictArgs {
     /// `constant-velocity` (built in) or a ProspectNet weights file (`.safetensors`).
     #[arg(long)]
     model: String,
-    /// With a weights file: `joint` or `marginal` (default: the file's stage).
     #[cfg(feature = "model")]
-    #[arg(long, value_enum)]
-    mode: Option<crate::model::ModeArg>,
-    /// With a weights file: the burn backend it runs on.
-    #[cfg(feature = "model")]
-    #[arg(long, value_enum, default_value_t = crate::model::Backend::Burn)]
-    backend: crate::model::Backend,
+    #[command(flatten)]
+    run: crate::model::RunArgs,
     #[arg(long)]
     out: PathBuf,
     #[arg(long, value_enum, default_value_t = Format::Jsonl)]
@@ -121,7 +116,7 @@ fn model_predictions(
     args: &PredictArgs,
     scenarios: &[prospect_core::Scenario],
 ) -> Result<Vec<PredictionRecord>, CliError> {
-    crate::model::predict_file(args.model.as_ref(), args.mode, args.backend, scenarios)
+    crate::model::predict_file(args.model.as_ref(), args.run, scenarios)
 }
 
 #[cfg(not(feature = "model"))]

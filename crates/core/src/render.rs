@@ -6,6 +6,7 @@
 //! the wasm binding) draw the very same picture.
 
 use crate::geometry::{Frame, box_corners};
+use crate::metrics::eval::PredictionRecord;
 use crate::scenario::{CURRENT_STEP, ObjectType, Point, Scenario, ScenarioError, Track};
 use std::fmt::Write;
 
@@ -84,6 +85,34 @@ impl Viewport {
 
 /// Draws `scenario` as a standalone SVG document.
 pub fn render_svg(scenario: &Scenario, options: &RenderOptions) -> Result<String, ScenarioError> {
+    render_panel(scenario, options, None)
+}
+
+/// Panels side by side, one per `(title, predictions)`: the same scene, each with its
+/// method's K predicted pairs drawn over it (the best pair boldest).
+pub fn render_predictions_svg(
+    scenario: &Scenario,
+    options: &RenderOptions,
+    panels: &[(&str, &PredictionRecord)],
+) -> Result<String, ScenarioError> {
+    let (w, h) = (options.width, options.height);
+    let total = w * panels.len().max(1) as u32;
+    let mut svg = format!(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{total}" height="{h}" viewBox="0 0 {total} {h}" font-family="{FONT_FAMILY}">"#
+    );
+    for (i, (title, record)) in panels.iter().enumerate() {
+        let panel = render_panel(scenario, options, Some((title, record)))?;
+        let _ = write!(svg, r#"<g transform="translate({},0)">{panel}</g>"#, i as u32 * w);
+    }
+    svg.push_str("</svg>");
+    Ok(svg)
+}
+
+fn render_panel(
+    scenario: &Scenario,
+    options: &RenderOptions,
+    predictions: Option<(&str, &PredictionRecord)>,
+) -> Result<String, ScenarioError> {
     let [a, b] = scenario.pair_tracks()?;
     let frame = match options.frame {
         ViewFrame::AgentA => Frame::of_track(a, CURRENT_STEP),
@@ -147,6 +176,9 @@ pub fn render_svg(scenario: &Scenario, options: &RenderOptions) -> Result<String
             );
         }
     }
+    if let Some((_, record)) = predictions {
+        draw_predictions(&mut svg, &view, [a, b], record);
+    }
     draw_track(
         &mut svg,
         &view,
@@ -166,7 +198,16 @@ pub fn render_svg(scenario: &Scenario, options: &RenderOptions) -> Result<String
         true,
     );
 
-    draw_legend(&mut svg, scenario.has_future);
+    draw_legend(&mut svg, scenario.has_future, predictions.is_some());
+    if let Some((title, record)) = predictions {
+        let _ = write!(
+            svg,
+            r##"<text x="{}" y="28" font-size="18" font-weight="bold" fill="#222" text-anchor="end">{} ({} pairs)</text>"##,
+            w - 14,
+            xml_escape(title),
+            record.pairs.len()
+        );
+    }
     draw_scale_bar(&mut svg, &view, w, h);
     let _ = write!(
         svg,
@@ -309,7 +350,37 @@ fn star(svg: &mut String, x: f64, y: f64, r: f64, color: &str) {
     );
 }
 
-fn draw_legend(svg: &mut String, has_future: bool) {
+/// The K predicted pairs, from each agent's current position; the best pair boldest.
+fn draw_predictions(svg: &mut String, view: &Viewport, agents: [&Track; 2], record: &PredictionRecord) {
+    let best = record.pairs.iter().map(|p| p.score).fold(f64::MIN_POSITIVE, f64::max);
+    let mut order: Vec<usize> = (0..record.pairs.len()).collect();
+    order.sort_by(|&i, &j| record.pairs[i].score.total_cmp(&record.pairs[j].score));
+    for k in order {
+        let pair = &record.pairs[k];
+        let strength = (pair.score / best).clamp(0.0, 1.0);
+        for (x, color) in [COLOR_AGENT_A, COLOR_AGENT_B].into_iter().enumerate() {
+            let trajectory = &pair.trajectories[x];
+            let points = std::iter::once(agents[x].position(CURRENT_STEP)).chain(trajectory.iter().copied());
+            let _ = write!(
+                svg,
+                r#"<path d="{}" fill="none" stroke="{color}" stroke-width="{:.2}" opacity="{:.2}" stroke-linecap="round"/>"#,
+                view.path(points),
+                1.2 + 1.8 * strength,
+                0.3 + 0.6 * strength
+            );
+            if let Some(&end) = trajectory.last() {
+                let (x, y) = view.px(end);
+                let _ = write!(
+                    svg,
+                    r#"<circle cx="{x:.1}" cy="{y:.1}" r="3.2" fill="{color}" opacity="{:.2}"/>"#,
+                    0.4 + 0.6 * strength
+                );
+            }
+        }
+    }
+}
+
+fn draw_legend(svg: &mut String, has_future: bool, predictions: bool) {
     let mut rows: Vec<(&str, &str, bool)> = vec![("Agent A history", COLOR_AGENT_A, false)];
     if has_future {
         rows.push(("Agent A ground truth", COLOR_AGENT_A, true));
@@ -317,6 +388,9 @@ fn draw_legend(svg: &mut String, has_future: bool) {
     rows.push(("Agent B history", COLOR_AGENT_B, false));
     if has_future {
         rows.push(("Agent B ground truth", COLOR_AGENT_B, true));
+    }
+    if predictions {
+        rows.push(("Predicted (A, B) pairs", "#555", false));
     }
     rows.push(("Other objects", COLOR_OTHER, false));
     let row_h = 22.0;
@@ -396,6 +470,20 @@ mod tests {
         assert!(svg.contains(COLOR_AGENT_A) && svg.contains(COLOR_AGENT_B));
         assert!(svg.contains("Agent A ground truth") && svg.contains("stroke-dasharray"));
         assert!(svg.matches(COLOR_LANE).count() > 5, "lanes are drawn");
+    }
+
+    #[test]
+    fn prediction_panels_draw_every_pair_side_by_side() {
+        use crate::metrics::eval::constant_velocity;
+        let s = junction_scenario(3, &SyntheticConfig::default());
+        let record = constant_velocity(&s).unwrap();
+        let options = RenderOptions::default();
+        let svg = render_predictions_svg(&s, &options, &[("first", &record), ("second", &record)]).unwrap();
+        assert!(svg.contains(&format!("width=\"{}\"", 2 * options.width)));
+        assert!(svg.contains("first (1 pairs)") && svg.contains("second (1 pairs)"));
+        assert!(svg.contains("Predicted (A, B) pairs"));
+        // One circle per agent per pair per panel.
+        assert_eq!(svg.matches("<circle").count(), 4);
     }
 
     #[test]

@@ -1,0 +1,36 @@
+//! `cargo xtask train`: the shipped weights from scratch, then Table 1 on the test
+//! split. The steps are those of the shipped run (docs/training.md).
+
+use crate::{Result, run};
+use std::path::Path;
+use std::process::Command;
+
+pub const MARGINAL_STEPS: &str = "2400";
+pub const JOINT_STEPS: &str = "1200";
+pub const EVAL_EVERY: &str = "600";
+
+pub fn train(root: &Path, data: &Path, out: &Path, seed: u64) -> Result<()> {
+    if !data.join("manifest.json").exists() {
+        eprintln!("{} has no dataset: building it first", data.display());
+        crate::dataset::build(root, data, false)?;
+    }
+    let prospect = crate::build_prospect(root)?;
+    run(Command::new(&prospect)
+        .arg("train")
+        .arg("--data")
+        .arg(data)
+        .arg("--out")
+        .arg(out)
+        .args(["--marginal-steps", MARGINAL_STEPS, "--joint-steps", JOINT_STEPS])
+        .args(["--eval-every", EVAL_EVERY, "--seed", &seed.to_string()]))?;
+    let weights = |name: &str| format!("{name}={}", out.join(format!("{name}.safetensors")).display());
+    run(Command::new(&prospect)
+        .arg("eval")
+        .arg("--data")
+        .arg(data)
+        .args(["--split", "test"])
+        .args(["--model", &weights("marginal"), "--model", &weights("joint")])
+        .args(["--model", &weights("joint-no-candidates")])
+        .args(["--ci", "joint-marginal", "--ci", "joint-joint-no-candidates"])
+        .args(["--ci", "joint-constant_velocity"]))
+}
