@@ -395,3 +395,49 @@ fn targets_prints_the_bmd_table() {
         assert!(numbers.iter().all(|v| v.is_finite() && *v >= 0.0), "{row}");
     }
 }
+
+#[cfg(feature = "model")]
+#[test]
+fn shipped_weights_predict_evaluate_render_and_refuse_the_wrong_mode() {
+    let dir = tempfile::tempdir().unwrap();
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../weights");
+    let (joint, marginal) = (weights.join("joint.safetensors"), weights.join("marginal.safetensors"));
+    let preds = dir.path().join("joint.jsonl");
+    ok(&prospect(&[&"predict", &demo_dir(), &"--model", &joint, &"--out", &preds]));
+    let text = std::fs::read_to_string(&preds).unwrap();
+    assert_eq!(text.lines().count(), 20);
+    for line in text.lines() {
+        let record: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert_eq!(record["pairs"].as_array().unwrap().len(), 6);
+    }
+    // The joint file also serves the marginal product.
+    let marginal_preds = dir.path().join("marginal.jsonl");
+    ok(&prospect(&[
+        &"predict", &demo_dir(), &"--model", &joint, &"--mode", &"marginal", &"--out", &marginal_preds,
+    ]));
+    // A marginal file cannot run the joint stage.
+    let out = prospect(&[&"predict", &demo_dir(), &"--model", &marginal, &"--mode", &"joint", &"--out", &preds]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("needs a joint model"));
+    // Not a weights file.
+    let out = prospect(&[&"predict", &demo_dir(), &"--model", &first_demo(), &"--out", &preds]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a safetensors file"));
+    // eval runs the model itself.
+    let report = ok(&prospect(&[
+        &"eval", &"--data", &demo_dir(), &"--model", &format!("joint={}", joint.display()), &"--json",
+    ]));
+    let report: serde_json::Value = serde_json::from_str(&report).unwrap();
+    assert!(report["joint"]["8"]["minFDE"].as_f64().unwrap() > 0.0);
+    // info and render.
+    let info = ok(&prospect(&[&"info", &"--model", &joint]));
+    assert!(info.contains("total") && info.contains("parameters (joint stage)"), "{info}");
+    let picture = dir.path().join("panels.svg");
+    ok(&prospect(&[
+        &"render", &demo_dir(), &"--index", &"0", &"-o", &picture,
+        &"--predictions", &format!("Marginal={}", marginal_preds.display()),
+        &"--predictions", &format!("Joint={}", preds.display()),
+    ]));
+    let svg = std::fs::read_to_string(&picture).unwrap();
+    assert!(svg.contains("Marginal (6 pairs)") && svg.contains("Joint (6 pairs)"));
+}
