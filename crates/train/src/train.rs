@@ -134,10 +134,7 @@ pub fn train(
     while history.step < options.steps {
         let step = history.step;
         let lr = cosine(options.learning_rate, step, options.steps);
-        let (loss, terms) = match config.stage {
-            Stage::Marginal => marginal_step(&model, config, &usable, options, step, device),
-            Stage::Joint => joint_step(&model, config, &usable, options, step, device),
-        };
+        let (loss, terms) = step_loss(&model, config, &usable, options, step, device);
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         model = optimizer.step(lr, model, grads);
         let terms = StepLoss { step, ..terms };
@@ -220,7 +217,9 @@ fn batch_of<T: Copy>(items: &[T], size: usize, seed: u64, step: usize) -> Vec<T>
     order[k * size..(k + 1) * size].iter().map(|&i| items[i]).collect()
 }
 
-fn marginal_step(
+/// The loss of step `step` of `config.stage` and its terms. The marginal stage takes
+/// `2 · batch` single agents, the joint stage `batch` pairs.
+fn step_loss(
     model: &ProspectNet,
     config: &ModelConfig,
     pairs: &[&PairSample],
@@ -228,12 +227,22 @@ fn marginal_step(
     step: usize,
     device: &Device,
 ) -> (Tensor<1>, StepLoss) {
-    let agents: Vec<&AgentSample> = pairs.iter().flat_map(|p| p.agents.iter()).collect();
-    let chosen = batch_of(&agents, 2 * options.batch, options.seed, step);
-    let batch = AgentBatch::new(&chosen, config, device);
-    let loss = marginal_loss_of(model, config, &batch);
-    let terms = terms_of(&loss, None);
-    (loss.total(), terms)
+    match config.stage {
+        Stage::Marginal => {
+            let agents: Vec<&AgentSample> = pairs.iter().flat_map(|p| p.agents.iter()).collect();
+            let chosen = batch_of(&agents, 2 * options.batch, options.seed, step);
+            let batch = AgentBatch::new(&chosen, config, device);
+            let loss = marginal_loss_of(model, config, &batch);
+            let terms = terms_of(&loss, None);
+            (loss.total(), terms)
+        }
+        Stage::Joint => {
+            let chosen = batch_of(pairs, options.batch, options.seed, step);
+            let (loss, pair) = joint_loss_of(model, config, &chosen, device);
+            let terms = terms_of(&loss, Some(pair.clone()));
+            (loss.total() + pair, terms)
+        }
+    }
 }
 
 /// Encoder, heads and losses of a batch of agents.
@@ -242,20 +251,6 @@ pub fn marginal_loss_of(model: &ProspectNet, config: &ModelConfig, batch: &Agent
     let output = forward::heads(model, encoded.agent.clone(), batch, config);
     let truth = batch.truth.as_ref().expect("training agents have a future");
     forward::marginal_loss(model, encoded.agent, batch, truth, &output, config)
-}
-
-fn joint_step(
-    model: &ProspectNet,
-    config: &ModelConfig,
-    pairs: &[&PairSample],
-    options: &TrainOptions,
-    step: usize,
-    device: &Device,
-) -> (Tensor<1>, StepLoss) {
-    let chosen = batch_of(pairs, options.batch, options.seed, step);
-    let (loss, pair) = joint_loss_of(model, config, &chosen, device);
-    let terms = terms_of(&loss, Some(pair.clone()));
-    (loss.total() + pair, terms)
 }
 
 /// The joint-stage losses of a batch of pairs: the marginal losses of every
