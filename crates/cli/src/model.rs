@@ -251,13 +251,12 @@ pub fn curve_svg(name: &str, history: &History) -> String {
             ty = PAD + 4.0,
             lyy = H - PAD,
         );
-        for (i, (points, colour)) in series.iter().enumerate() {
+        for (points, colour) in series {
             let path: Vec<String> = points.iter().map(|&(s, y)| format!("{:.1},{:.1}", px(s), py(y))).collect();
             out += &format!(
                 r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="1.5"/>"#,
                 path.join(" ")
             );
-            let _ = i;
         }
         out
     };

@@ -38,6 +38,16 @@ pub struct Candidates {
     pub probs: Vec<f32>,
 }
 
+impl Candidates {
+    /// The same candidates with their trajectories moved from frame `from` into `to`.
+    pub fn in_frame(&self, from: &prospect_core::geometry::Frame, to: &prospect_core::geometry::Frame) -> Candidates {
+        Candidates {
+            trajectories: self.trajectories.iter().map(|t| frame_to_frame(from, to, t)).collect(),
+            probs: self.probs.clone(),
+        }
+    }
+}
+
 /// The marginal-stage loss terms (means over the batch).
 #[derive(Debug, Clone)]
 pub struct MarginalLoss {
@@ -260,14 +270,7 @@ pub fn joint(
     let in_a: Vec<Candidates> = pairs
         .iter()
         .zip(&candidates[1])
-        .map(|(pair, c)| Candidates {
-            trajectories: c
-                .trajectories
-                .iter()
-                .map(|t| frame_to_frame(&pair.agents[1].frame, &pair.agents[0].frame, t))
-                .collect(),
-            probs: c.probs.clone(),
-        })
+        .map(|(pair, c)| c.in_frame(&pair.agents[1].frame, &pair.agents[0].frame))
         .collect();
     let (probs_a, trajectories_a) = candidate_tensors(&candidates[0], 1, config, device);
     let (probs_b, trajectories_b) = candidate_tensors(&in_a, 1, config, device);
@@ -300,14 +303,7 @@ fn keys_of(
     let moved: Vec<Candidates> = pairs
         .iter()
         .zip(other)
-        .map(|(pair, c)| Candidates {
-            trajectories: c
-                .trajectories
-                .iter()
-                .map(|t| frame_to_frame(&pair.agents[y].frame, &pair.agents[x].frame, t))
-                .collect(),
-            probs: c.probs.clone(),
-        })
+        .map(|(pair, c)| c.in_frame(&pair.agents[y].frame, &pair.agents[x].frame))
         .collect();
     let (probs, points) = candidate_tensors(&moved, config.gru_stride, config, device);
     let embedded = block.embed_candidates(points);

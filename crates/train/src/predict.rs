@@ -17,7 +17,7 @@ use prospect_core::scenario::Scenario;
 use crate::error::ModelError;
 use crate::forward::{self, Candidates, to_vec};
 use crate::model::ProspectNet;
-use crate::sample::{AgentBatch, PairSample, frame_to_frame};
+use crate::sample::{AgentBatch, PairSample};
 
 /// Pairs per forward batch at inference.
 pub const INFERENCE_BATCH: usize = 32;
@@ -164,10 +164,10 @@ fn select_and_record(
 ) -> PredictionRecord {
     let [fa, fb] = [&pair.agents[0].frame, &pair.agents[1].frame];
     // Both agents in A's frame for the distances (they are rigid-invariant anyway).
-    let b_in_a: Vec<Vec<[f32; 2]>> = b.trajectories.iter().map(|t| frame_to_frame(fb, fa, t)).collect();
+    let b_in_a = b.in_frame(fb, fa);
     let trajectories: Vec<[&[[f32; 2]]; 2]> = pairs
         .iter()
-        .map(|&(i, j)| [a.trajectories[i].as_slice(), b_in_a[j].as_slice()])
+        .map(|&(i, j)| [a.trajectories[i].as_slice(), b_in_a.trajectories[j].as_slice()])
         .collect();
     let kept = select_pairs(scores, &trajectories, &config.selection);
     let world = |frame: &prospect_core::geometry::Frame, t: &[[f32; 2]]| -> Vec<[f64; 2]> {

@@ -144,7 +144,6 @@ impl AgentSample {
             }
             None => None,
         };
-        debug_assert_eq!(CURRENT_STEP + 1, HISTORY_STEPS);
         let seconds = FUTURE_STEPS as f64 / prospect_core::scenario::STEP_HZ;
         let now = track.position(CURRENT_STEP);
         let end = frame.to_local([
@@ -269,6 +268,7 @@ impl AgentBatch {
             chunk[3] = dy / DISPLACEMENT_UNIT_M;
         }
         let targets: Vec<f32> = cat(&|a| &a.targets).iter().map(|x| x / scale).collect();
+        let targets: Tensor<3> = Tensor::from_data(floats(targets, vec![b, t, 2]), device);
         let constant_velocity_end: Vec<f32> = agents.iter().flat_map(|a| a.constant_velocity_end).collect();
         let constant_velocity_end: Tensor<2> =
             Tensor::from_data(floats(constant_velocity_end, vec![b, 2]), device);
@@ -291,12 +291,8 @@ impl AgentBatch {
         AgentBatch {
             vectors: Tensor::from_data(floats(vectors, vec![b, p, v, VECTOR_FEATURES]), device),
             vector_mask: Tensor::from_data(floats(cat(&|a| &a.vector_mask), vec![b, p, v]), device),
-            targets: Tensor::from_data(floats(targets.clone(), vec![b, t, 2]), device),
-            target_features: point_features(
-                Tensor::from_data(floats(targets.clone(), vec![b, t, 2]), device),
-                constant_velocity_end.clone(),
-                scale,
-            ),
+            target_features: point_features(targets.clone(), constant_velocity_end.clone(), scale),
+            targets,
             constant_velocity_end,
             target_mask: Tensor::from_data(floats(cat(&|a| &a.target_mask), vec![b, t]), device),
             state: Tensor::from_data(floats(cat(&|a| &a.state), vec![b, STATE_FEATURES]), device),
