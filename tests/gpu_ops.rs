@@ -40,7 +40,7 @@ fn linear_matches_cpu_reference() {
             let x = random_vec(&mut r, rows * in_dim);
             let w = random_vec(&mut r, in_dim * out_dim);
             let b = random_vec(&mut r, out_dim);
-            let want = linear(&x, rows, in_dim, &w, &b, out_dim, activation);
+            let want = linear(&x, rows, in_dim, &w, &b, out_dim, activation).unwrap();
             let params = LinearParams::upload(ctx, &w, &b, in_dim, out_dim).unwrap();
             let got = pollster::block_on(kernel.run(ctx, &x, rows, &params, activation)).unwrap();
             let op = format!("linear case {case} ({rows}×{in_dim} → {out_dim}, {activation:?})");
@@ -64,7 +64,7 @@ fn linear_covers_rows_beyond_one_dispatch_dimension() {
     let x = random_vec(&mut r, rows * in_dim);
     let w = random_vec(&mut r, in_dim * out_dim);
     let b = random_vec(&mut r, out_dim);
-    let want = linear(&x, rows, in_dim, &w, &b, out_dim, Activation::Relu);
+    let want = linear(&x, rows, in_dim, &w, &b, out_dim, Activation::Relu).unwrap();
     let params = LinearParams::upload(ctx, &w, &b, in_dim, out_dim).unwrap();
     let got = pollster::block_on(kernel.run(ctx, &x, rows, &params, Activation::Relu)).unwrap();
     assert_close(
@@ -127,6 +127,7 @@ fn weighted_attention_matches_cpu_reference() {
                     &mask[b * m..(b + 1) * m],
                     e,
                 )
+                .unwrap()
             })
             .collect();
         let got =

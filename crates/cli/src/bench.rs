@@ -12,6 +12,9 @@ use std::time::Instant;
 
 #[derive(Subcommand)]
 pub enum BenchCommand {
+    /// Time the ProspectNet forward per pair (inputs built beforehand; the median of
+    /// --repeat passes over the scenarios after one warm-up pass).
+    Forward(crate::forward_bench::ForwardArgs),
     /// Size on disk and load time (every split, validated) of an existing dataset.
     Load {
         dataset: PathBuf,
@@ -39,6 +42,7 @@ pub enum BenchCommand {
 
 pub fn run(command: BenchCommand) -> Result<(), CliError> {
     match command {
+        BenchCommand::Forward(args) => crate::forward_bench::run(args),
         BenchCommand::Load { dataset, repeat } => load(&dataset, repeat),
         BenchCommand::Shards {
             scenarios,

@@ -27,12 +27,10 @@ pub struct EvalArgs {
     predictions: Vec<String>,
     /// A ProspectNet weights file to run and score, optionally named: NAME=FILE
     /// (its stage's mode unless --mode says otherwise). Repeatable.
-    #[cfg(feature = "model")]
     #[arg(long = "model")]
     models: Vec<String>,
-    #[cfg(feature = "model")]
     #[command(flatten)]
-    run: crate::model::RunArgs,
+    run: crate::run::RunArgs,
     /// Paired-bootstrap 95% interval of A − B (method names). Repeatable.
     #[arg(long = "ci")]
     ci: Vec<String>,
@@ -123,12 +121,11 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         "constant_velocity".into(),
         groups("constant_velocity", &scenarios, &baseline)?,
     ));
-    #[cfg(feature = "model")]
     for spec in &args.models {
         let (name, file) = named(spec, "model");
         check_unique(&methods, &name)?;
         let records: BTreeMap<String, PredictionRecord> =
-            crate::model::predict_file(file.as_ref(), args.run, &scenarios)?
+            crate::run::predict_file(file.as_ref(), args.run, &scenarios)?
                 .into_iter()
                 .map(|r| (r.scenario_id.clone(), r))
                 .collect();

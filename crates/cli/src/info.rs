@@ -337,16 +337,8 @@ pub fn model(spec: &str) -> Result<(), CliError> {
     Ok(())
 }
 
-#[cfg(feature = "model")]
+/// A weights file through core's loader: its config and parameter count.
 fn model_file(path: &str) -> Result<(prospect_core::model::config::ModelConfig, Option<usize>), CliError> {
-    use burn::module::Module;
-    let (model, config) = prospect_train::export::load(path.as_ref(), &burn::tensor::Device::flex())?;
-    Ok((config, Some(model.num_params())))
-}
-
-#[cfg(not(feature = "model"))]
-fn model_file(path: &str) -> Result<(prospect_core::model::config::ModelConfig, Option<usize>), CliError> {
-    Err(CliError::Usage(format!(
-        "--model {path}: reading weights needs the `model` feature; `--model default` works"
-    )))
+    let model = crate::run::load_model(path.as_ref())?;
+    Ok((model.config().clone(), Some(model.parameter_count())))
 }

@@ -3,11 +3,13 @@
 mod bench;
 mod dataset;
 mod eval;
+mod forward_bench;
 mod info;
 #[cfg(feature = "model")]
 mod model;
 mod picture;
 mod predict;
+mod run;
 mod table;
 mod targets;
 mod womd;
@@ -88,6 +90,13 @@ enum Command {
     /// WOMD interactive metrics (minADE, minFDE, MR, Overlap, mAP at 3/5/8 s) of the
     /// constant-velocity baseline and of any predictions files.
     Eval(eval::EvalArgs),
+    /// Compare two predictions files by the parity rules (docs/inference.md): pairs and
+    /// candidates within 1e-3 m and 1e-4, near-ties counted; exits non-zero on a
+    /// disagreement no near-tie explains.
+    Compare {
+        reference: PathBuf,
+        other: PathBuf,
+    },
     /// Best-mode displacement of the target candidates for several sampling parameter sets.
     Targets(targets::TargetsArgs),
     /// Train ProspectNet on a dataset: the marginal stage, then the joint stage from its
@@ -135,6 +144,16 @@ pub enum CliError {
     },
     #[error("{0}")]
     Usage(String),
+    #[error("{path}: {source}")]
+    Weights {
+        path: PathBuf,
+        source: prospect_core::model::WeightsError,
+    },
+    #[error("{path}: {source}")]
+    Predict {
+        path: PathBuf,
+        source: prospect_core::model::PredictError,
+    },
     #[cfg(feature = "model")]
     #[error(transparent)]
     Model(#[from] prospect_train::ModelError),
@@ -241,11 +260,36 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Bench(command) => bench::run(command),
         Command::Dataset(command) => dataset::run_command(command),
         Command::Eval(args) => eval::run(args),
+        Command::Compare { reference, other } => compare(&reference, &other),
         Command::Predict(args) => predict::run(args),
         Command::ImportWomd(args) => womd::run(args),
         Command::Targets(args) => targets::run(args),
         #[cfg(feature = "model")]
         Command::Train(args) => model::train(args),
+    }
+}
+
+fn compare(reference: &std::path::Path, other: &std::path::Path) -> Result<(), CliError> {
+    use prospect_core::model::compare::{Tolerances, compare};
+    let read = |path: &std::path::Path| -> Result<Vec<prospect_core::metrics::eval::PredictionRecord>, CliError> {
+        let text = std::fs::read_to_string(path).map_err(|source| CliError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let name = path.display().to_string();
+        Ok(prospect_core::metrics::eval::parse_predictions(&name, &text)?.into_values().collect())
+    };
+    let result = compare(&read(reference)?, &read(other)?, &Tolerances::default());
+    println!("{}", result.summary());
+    if result.passed() {
+        Ok(())
+    } else {
+        Err(CliError::Usage(format!(
+            "{} and {} disagree beyond the parity tolerances in {} scenario(s)",
+            reference.display(),
+            other.display(),
+            result.failures.len()
+        )))
     }
 }
 

@@ -1,5 +1,5 @@
-//! The trained model from the command line: `prospect train`, and the burn backends
-//! `predict`/`eval --model FILE` run on.
+//! burn from the command line: `prospect train`, and the burn backends `predict`/`eval
+//! --backend burn|burn-wgpu` run on.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -11,28 +11,29 @@ use prospect_core::scenario::Scenario;
 use prospect_data::dataset::{Dataset, Split};
 use prospect_train::ProspectNet;
 use prospect_train::export;
-use prospect_train::sample::PairSample;
+use prospect_core::model::input::PairInput;
 use prospect_train::train::{History, TrainOptions, ValidationSet, train as train_stage};
 use rayon::prelude::*;
 
 use crate::CliError;
 
+/// The burn backend training runs on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum Backend {
+pub enum TrainBackend {
     /// burn's pure-Rust CPU backend (flex).
     Burn,
     /// burn's WGPU backend (Vulkan, Metal, DX12 or GL; lavapipe works).
     BurnWgpu,
 }
 
-impl Backend {
+impl TrainBackend {
     pub fn device(self) -> Result<Device, CliError> {
         match self {
-            Backend::Burn => Ok(Device::flex()),
+            TrainBackend::Burn => Ok(Device::flex()),
             #[cfg(feature = "wgpu")]
-            Backend::BurnWgpu => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
+            TrainBackend::BurnWgpu => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
             #[cfg(not(feature = "wgpu"))]
-            Backend::BurnWgpu => Err(CliError::Usage(
+            TrainBackend::BurnWgpu => Err(CliError::Usage(
                 "--backend burn-wgpu: this build has no WGPU backend (build with `--features wgpu`)".into(),
             )),
         }
@@ -72,8 +73,8 @@ pub struct TrainArgs {
     /// Skip the ablation (joint stage without the other agent's candidates in K/V).
     #[arg(long)]
     no_ablation: bool,
-    #[arg(long, value_enum, default_value_t = Backend::Burn)]
-    backend: Backend,
+    #[arg(long, value_enum, default_value_t = TrainBackend::Burn)]
+    backend: TrainBackend,
 }
 
 /// One training stage of the run, its output file and what it starts from.
@@ -107,11 +108,12 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
         attend_other_candidates: false,
         ..ModelConfig::default()
     };
-    let features = |scenarios: &[Scenario]| -> Result<Vec<PairSample>, CliError> {
+    let features = |scenarios: &[Scenario]| -> Result<Vec<PairInput>, CliError> {
         Ok(scenarios
             .par_iter()
-            .map(|s| PairSample::new(s, &joint))
-            .collect::<Result<Vec<_>, _>>()?)
+            .map(|s| PairInput::new(s, &joint))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(prospect_train::ModelError::from)?)
     };
     let train_samples = features(&train_scenarios)?;
     let val_samples = features(&val_scenarios)?;
@@ -275,45 +277,24 @@ pub fn curve_svg(name: &str, history: &History) -> String {
     )
 }
 
-/// How a weights file runs: `predict` and `eval` flatten these in.
-#[derive(Args, Clone, Copy, Debug)]
-pub struct RunArgs {
-    /// With a weights file: `joint` or `marginal` (default: the file's stage).
-    #[arg(long, value_enum)]
-    pub mode: Option<ModeArg>,
-    /// With a weights file: the burn backend it runs on.
-    #[arg(long, value_enum, default_value_t = Backend::Burn)]
-    pub backend: Backend,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum ModeArg {
-    /// The joint stage and pair scoring (needs a joint model).
-    Joint,
-    /// The Cartesian product of both agents' marginal top K.
-    Marginal,
-}
-
-/// Predictions of a weights file; without `mode`, the file's own stage decides.
+/// Predictions of a weights file through burn (`--backend burn|burn-wgpu`).
 pub fn predict_file(
     path: &Path,
-    run: RunArgs,
+    run: crate::run::RunArgs,
     scenarios: &[Scenario],
 ) -> Result<Vec<prospect_core::metrics::eval::PredictionRecord>, CliError> {
-    use prospect_train::predict::{Mode, Predictor};
-    let RunArgs { mode, backend } = run;
-    let predictor = Predictor::load(path, &backend.device()?)?;
-    let mode = match mode {
-        Some(ModeArg::Joint) => Mode::Joint,
-        Some(ModeArg::Marginal) => Mode::Marginal,
-        None if predictor.config.stage == Stage::Joint => Mode::Joint,
-        None => Mode::Marginal,
+    use prospect_train::predict::Predictor;
+    let device = match run.backend {
+        crate::run::Backend::BurnWgpu => TrainBackend::BurnWgpu.device()?,
+        _ => TrainBackend::Burn.device()?,
     };
+    let predictor = Predictor::load(path, &device)?;
+    let mode = run.mode_for(&predictor.config);
     let spinner = crate::table::spinner(format!(
-        "{} ({} mode, {:?}): {} scenario(s)",
+        "{} ({} mode, {}): {} scenario(s)",
         path.display(),
         mode.name(),
-        backend,
+        run.backend.name(),
         scenarios.len()
     ));
     let records = predictor.predict(scenarios, mode)?;

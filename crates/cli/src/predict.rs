@@ -17,9 +17,11 @@ pub struct PredictArgs {
     /// `constant-velocity` (built in) or a ProspectNet weights file (`.safetensors`).
     #[arg(long)]
     model: String,
-    #[cfg(feature = "model")]
+    /// Also write each agent's N marginal candidates (with a weights file).
+    #[arg(long)]
+    candidates: bool,
     #[command(flatten)]
-    run: crate::model::RunArgs,
+    run: crate::run::RunArgs,
     #[arg(long)]
     out: PathBuf,
     #[arg(long, value_enum, default_value_t = Format::Jsonl)]
@@ -111,21 +113,12 @@ pub fn run(args: PredictArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-#[cfg(feature = "model")]
-fn model_predictions(
-    args: &PredictArgs,
-    scenarios: &[prospect_core::Scenario],
-) -> Result<Vec<PredictionRecord>, CliError> {
-    crate::model::predict_file(args.model.as_ref(), args.run, scenarios)
-}
-
-#[cfg(not(feature = "model"))]
-fn model_predictions(
-    args: &PredictArgs,
-    _: &[prospect_core::Scenario],
-) -> Result<Vec<PredictionRecord>, CliError> {
-    Err(CliError::Usage(format!(
-        "--model {}: this build has no model backend (built without the `model` feature); `constant-velocity` works",
-        args.model
-    )))
+fn model_predictions(args: &PredictArgs, scenarios: &[prospect_core::Scenario]) -> Result<Vec<PredictionRecord>, CliError> {
+    let mut records = crate::run::predict_file(args.model.as_ref(), args.run, scenarios)?;
+    if !args.candidates {
+        for r in &mut records {
+            r.candidates = None;
+        }
+    }
+    Ok(records)
 }

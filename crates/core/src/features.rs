@@ -6,28 +6,41 @@
 //! until they are centred; only then are they narrowed to `f32`.
 //!
 //! Polylines have fixed caps (`max_polylines` × `max_vectors`) with explicit masks, so
-//! every backend sees static shapes: the agent's own history comes first (when it has
-//! one: an agent seen only at the current step has no vector), then the other objects'
-//! histories and the lane pieces, nearest first.
+//! every backend sees static shapes: the agent's own history comes first (an agent seen
+//! only at the current step: one zero-length vector where it stands), then the other
+//! objects' histories and the lane pieces, nearest first.
 
 use crate::geometry::{Frame, distance, resample};
 use crate::scenario::{CURRENT_STEP, LaneType, ObjectType, Point, Scenario, ScenarioError};
 
-/// Features per vector (see [`VectorFeatures`] for the layout).
+/// Features per vector (see [`vector`] for the layout).
 pub const VECTOR_FEATURES: usize = 13;
 
-/// Layout of one vector's features.
+/// Layout of one vector's features, as [`polylines`] writes them (agent frame, metres;
+/// the model input replaces the end with the displacement, docs/weights.md).
 ///
 /// | index | meaning |
 /// |---|---|
-/// | 0–3 | start x, y, end x, y (agent frame, metres) |
+/// | 0–3 | start x, y, end x, y |
 /// | 4 | 1 for an object's history, 0 for a lane piece |
 /// | 5–8 | object type one-hot (vehicle, pedestrian, cyclist, other) or lane type one-hot (undefined, freeway, surface street, bike lane) |
 /// | 9 | time of the vector's end, seconds relative to now (history: −0.9 … 0; lanes: 0) |
 /// | 10 | 1 for the agent itself |
 /// | 11 | 1 for the other agent of the pair |
 /// | 12 | 1 for a lane inside a junction |
-pub struct VectorFeatures;
+pub mod vector {
+    pub const START_X: usize = 0;
+    pub const START_Y: usize = 1;
+    pub const END_X: usize = 2;
+    pub const END_Y: usize = 3;
+    pub const IS_OBJECT: usize = 4;
+    /// First of the four type slots.
+    pub const TYPE: usize = 5;
+    pub const TIME: usize = 9;
+    pub const IS_AGENT: usize = 10;
+    pub const IS_OTHER_AGENT: usize = 11;
+    pub const IN_JUNCTION: usize = 12;
+}
 
 /// Where targets are sampled: a box in the agent frame and a budget.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -152,7 +165,8 @@ fn lane_slot(t: LaneType) -> usize {
 }
 
 /// VectorNet polylines of `agent` (one of the pair): every nearby object's history and
-/// the nearby lanes cut into pieces, nearest kept, the agent's own history first.
+/// the nearby lanes cut into pieces, nearest kept, the agent's own history first (an
+/// agent seen only now: one zero-length vector where it stands).
 pub fn polylines(
     scenario: &Scenario,
     agent: i64,
@@ -172,6 +186,16 @@ pub fn polylines(
         {
             continue;
         }
+        let object_vector = |a: [f32; 2], b: [f32; 2], k: usize| {
+            let mut f = [0f32; VECTOR_FEATURES];
+            f[vector::START_X..=vector::END_Y].copy_from_slice(&[a[0], a[1], b[0], b[1]]);
+            f[vector::IS_OBJECT] = 1.0;
+            f[vector::TYPE + object_slot(track.object_type)] = 1.0;
+            f[vector::TIME] = (k as f32 - CURRENT_STEP as f32) / 10.0;
+            f[vector::IS_AGENT] = f32::from(u8::from(track.id == agent));
+            f[vector::IS_OTHER_AGENT] = f32::from(u8::from(Some(track.id) == partner));
+            f
+        };
         let mut vectors = Vec::new();
         for k in 1..=CURRENT_STEP {
             if !(track.valid[k - 1] && track.valid[k]) {
@@ -181,14 +205,12 @@ pub fn polylines(
                 local(&frame, track.position(k - 1)),
                 local(&frame, track.position(k)),
             );
-            let mut f = [0f32; VECTOR_FEATURES];
-            f[..4].copy_from_slice(&[a[0], a[1], b[0], b[1]]);
-            f[4] = 1.0;
-            f[5 + object_slot(track.object_type)] = 1.0;
-            f[9] = (k as f32 - CURRENT_STEP as f32) / 10.0;
-            f[10] = f32::from(u8::from(track.id == agent));
-            f[11] = f32::from(u8::from(Some(track.id) == partner));
-            vectors.push(f);
+            vectors.push(object_vector(a, b, k));
+        }
+        // An agent seen now but not a step before still heads its polylines: one
+        // zero-length vector where it stands, so row 0 is always the agent.
+        if track.id == agent && vectors.is_empty() {
+            vectors.push(object_vector([0.0, 0.0], [0.0, 0.0], CURRENT_STEP));
         }
         // Vectors beyond the cap: keep the most recent ones.
         let skip = vectors.len().saturating_sub(config.max_vectors);
@@ -219,9 +241,9 @@ pub fn polylines(
                 .map(|w| {
                     let (a, b) = (local(&frame, w[0]), local(&frame, w[1]));
                     let mut f = [0f32; VECTOR_FEATURES];
-                    f[..4].copy_from_slice(&[a[0], a[1], b[0], b[1]]);
-                    f[5 + lane_slot(lane.lane_type)] = 1.0;
-                    f[12] = f32::from(u8::from(lane.is_junction));
+                    f[vector::START_X..=vector::END_Y].copy_from_slice(&[a[0], a[1], b[0], b[1]]);
+                    f[vector::TYPE + lane_slot(lane.lane_type)] = 1.0;
+                    f[vector::IN_JUNCTION] = f32::from(u8::from(lane.is_junction));
                     f
                 })
                 .collect();

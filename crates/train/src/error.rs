@@ -1,4 +1,6 @@
 use prospect_core::model::config::{ConfigError, Stage};
+use prospect_core::model::input::InputError;
+use prospect_core::model::weights::WeightsError;
 use prospect_core::scenario::ScenarioError;
 
 #[derive(Debug, thiserror::Error)]
@@ -6,19 +8,13 @@ pub enum ModelError {
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
     #[error(transparent)]
+    Input(#[from] InputError),
+    #[error(transparent)]
     Config(#[from] ConfigError),
-    #[error("scenario {scenario_id}: agent {track_id} has no valid future step")]
-    NoValidFuture { scenario_id: String, track_id: i64 },
-    #[error("{path}: {message}")]
-    Weights { path: String, message: String },
-    #[error(
-        "{path}: weights format version {found}, this build reads version {expected} (docs/weights.md)"
-    )]
-    WeightsVersion {
-        path: String,
-        found: String,
-        expected: u32,
-    },
+    #[error("{path}: {source}")]
+    Weights { path: String, source: WeightsError },
+    #[error("{path}: burn could not load the weights: {message}")]
+    Store { path: String, message: String },
     #[error("--mode joint needs a joint model; {path} holds the {stage} stage only")]
     NotJoint { path: String, stage: &'static str },
     #[error("training data: {0}")]

@@ -2,19 +2,22 @@
 //! motion → scoring → duplicate rejection to N), the joint stage (Q weighted-attention
 //! layers, each followed by a re-prediction) and the pair scoring, with their losses.
 //!
-//! Duplicate rejection and the frame changes between agents run on the host (they are
-//! greedy and per-sample); what crosses back into the graph is data, so the joint block
-//! learns from the candidates without moving them.
+//! The selections (top-M, duplicate rejection) and the frame changes between agents run
+//! on the host, in core's code shared by every backend; what crosses back into the graph
+//! is data, so the joint block learns from the candidates without moving them.
 
 use burn::tensor::activation::log_softmax;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+pub use prospect_core::model::candidates::Candidates;
+use prospect_core::model::candidates::select_candidates;
 use prospect_core::model::config::ModelConfig;
+use prospect_core::model::input::{PairInput, point_features};
 use prospect_core::model::pairs::{l_inf, pair_target};
-use prospect_core::model::selection::{SelectionConfig, select_distinct, trajectory_distance};
+use prospect_core::model::selection::{Margins, top_k};
 use prospect_core::scenario::FUTURE_STEPS;
 
 use crate::model::{Encoded, ProspectNet};
-use crate::sample::{AgentBatch, PairSample, TruthBatch, frame_to_frame, point_features};
+use crate::sample::{AgentBatch, TruthBatch};
 
 /// Outputs of the marginal heads for a batch of agents.
 #[derive(Debug, Clone)]
@@ -27,25 +30,8 @@ pub struct HeadsOutput {
     pub trajectories: Tensor<4>,
     /// `[B, M]`.
     pub score_logits: Tensor<2>,
-}
-
-/// One agent's N candidates after duplicate rejection, on the host.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Candidates {
-    /// N trajectories of FUTURE_STEPS points, metres, in the agent's frame.
-    pub trajectories: Vec<Vec<[f32; 2]>>,
-    /// Their probabilities (softmax of the scores over the M, renormalized over the N).
-    pub probs: Vec<f32>,
-}
-
-impl Candidates {
-    /// The same candidates with their trajectories moved from frame `from` into `to`.
-    pub fn in_frame(&self, from: &prospect_core::geometry::Frame, to: &prospect_core::geometry::Frame) -> Candidates {
-        Candidates {
-            trajectories: self.trajectories.iter().map(|t| frame_to_frame(from, to, t)).collect(),
-            probs: self.probs.clone(),
-        }
-    }
+    /// Per agent: the margins of the top-M selection.
+    pub top_margins: Vec<Margins>,
 }
 
 /// The marginal-stage loss terms (means over the batch).
@@ -81,25 +67,61 @@ impl MarginalLoss {
 }
 
 /// Target prediction, the top M targets (moved by their offsets), a trajectory for
-/// each, and its score.
+/// each, and its score. The top M are chosen on the host (core's `top_k`, the tie-break
+/// of every backend), or given (`top`: per agent, M target indices).
 pub fn heads(model: &ProspectNet, agent: Tensor<2>, batch: &AgentBatch, config: &ModelConfig) -> HeadsOutput {
+    heads_with(model, agent, batch, config, None)
+}
+
+pub fn heads_with(
+    model: &ProspectNet,
+    agent: Tensor<2>,
+    batch: &AgentBatch,
+    config: &ModelConfig,
+    top: Option<&[Vec<usize>]>,
+) -> HeadsOutput {
     let (target_logits, offsets) =
         model
             .heads
             .targets(agent.clone(), batch.target_features.clone(), batch.target_mask.clone());
     let m = config.m;
     let log_probs = log_softmax(target_logits.clone().detach(), 1);
-    let (top_log_probs, top) = log_probs.topk_with_indices(m, 1); // [B, M]
-    let [b, _] = top.dims();
+    let [b, t] = log_probs.dims();
+    let (chosen, top_margins): (Vec<Vec<usize>>, Vec<Margins>) = match top {
+        Some(given) => (given.to_vec(), vec![Margins::NONE; b]),
+        None => {
+            let host = to_vec(log_probs.clone());
+            host.chunks_exact(t)
+                .map(|row| {
+                    let s = top_k(row, m);
+                    (s.kept, s.margins)
+                })
+                .unzip()
+        }
+    };
+    let device = agent.device();
+    let index: Vec<i64> = chosen.iter().flatten().map(|&i| i as i64).collect();
+    let top: Tensor<2, Int> = Tensor::from_data(TensorData::new(index, vec![b, m]), &device);
+    let top_log_probs = log_probs.gather(1, top.clone());
     let top = top.unsqueeze_dim::<3>(2).expand([b, m, 2]);
     let endpoints = (batch.targets.clone().gather(1, top.clone()) + offsets.clone().gather(1, top)).detach();
     let trajectories = model.heads.motion(agent.clone(), endpoints);
-    let ends = trajectories
-        .clone()
-        .detach()
-        .slice([0..b, 0..m, FUTURE_STEPS - 1..FUTURE_STEPS, 0..2])
-        .squeeze_dim::<3>(2);
-    let end_features = point_features(ends, batch.constant_velocity_end.clone(), config.coordinate_scale);
+    // The score head reads the features of each trajectory's end (core's point_features).
+    let ends = to_vec(
+        trajectories
+            .clone()
+            .detach()
+            .slice([0..b, 0..m, FUTURE_STEPS - 1..FUTURE_STEPS, 0..2]),
+    );
+    let end_features: Vec<f32> = ends
+        .chunks_exact(2 * m)
+        .zip(&batch.constant_velocity_end)
+        .flat_map(|(e, &cv)| point_features(e, cv, config.coordinate_scale))
+        .collect();
+    let end_features = Tensor::from_data(
+        TensorData::new(end_features, vec![b, m, prospect_core::model::input::TARGET_FEATURES]),
+        &device,
+    );
     let score_logits = model
         .heads
         .score(agent, trajectories.clone().detach(), end_features, top_log_probs);
@@ -108,41 +130,22 @@ pub fn heads(model: &ProspectNet, agent: Tensor<2>, batch: &AgentBatch, config: 
         offsets,
         trajectories,
         score_logits,
+        top_margins,
     }
 }
 
-/// Duplicate rejection of the M trajectories to N, per agent of the batch.
-pub fn candidates(output: &HeadsOutput, config: &ModelConfig) -> Vec<Candidates> {
+/// Duplicate rejection of the M trajectories to N, per agent of the batch (core's
+/// `select_candidates`), with the margins of each agent's decisions.
+pub fn candidates(output: &HeadsOutput, config: &ModelConfig) -> (Vec<Candidates>, Vec<Margins>) {
     let [b, m, t, _] = output.trajectories.dims();
-    let scale = config.coordinate_scale;
     let points: Vec<f32> = to_vec(output.trajectories.clone());
     let logits: Vec<f32> = to_vec(output.score_logits.clone());
-    let selection = SelectionConfig {
-        k: config.n,
-        ..config.duplicate
-    };
     (0..b)
         .map(|i| {
-            let trajectories: Vec<Vec<[f32; 2]>> = (0..m)
-                .map(|j| {
-                    let at = (i * m + j) * t * 2;
-                    points[at..at + 2 * t]
-                        .chunks_exact(2)
-                        .map(|p| [p[0] * scale, p[1] * scale])
-                        .collect()
-                })
-                .collect();
-            let probs = prospect_core::model::pairs::softmax(&logits[i * m..(i + 1) * m]);
-            let kept = select_distinct(&probs, &selection, |p, q| {
-                trajectory_distance(&trajectories[p], &trajectories[q])
-            });
-            let total: f32 = kept.iter().map(|&k| probs[k]).sum::<f32>().max(f32::MIN_POSITIVE);
-            Candidates {
-                probs: kept.iter().map(|&k| probs[k] / total).collect(),
-                trajectories: kept.into_iter().map(|k| trajectories[k].clone()).collect(),
-            }
+            let (c, margins) = select_candidates(&points[i * m * t * 2..(i + 1) * m * t * 2], &logits[i * m..(i + 1) * m], config);
+            (c, margins.min(output.top_margins[i]))
         })
-        .collect()
+        .unzip()
 }
 
 /// TNT's losses: target classification (the target nearest the ground-truth endpoint),
@@ -222,6 +225,8 @@ pub struct JointOutput {
     pub candidates: [Vec<Candidates>; 2],
     /// `[B, N²]` pair logits, pair (i, j) at i·N + j.
     pub pair_logits: Tensor<2>,
+    /// Per pair: the margins of every greedy decision so far.
+    pub margins: Vec<Margins>,
     /// The marginal losses of every re-prediction (training only).
     pub loss: Option<MarginalLoss>,
 }
@@ -231,20 +236,38 @@ pub struct JointOutput {
 /// through the marginal heads, then the pair scores of the final N × N candidates.
 pub fn joint(
     model: &ProspectNet,
-    pairs: &[&PairSample],
+    pairs: &[&PairInput],
     batches: &[AgentBatch; 2],
     config: &ModelConfig,
     with_loss: bool,
     device: &Device,
 ) -> JointOutput {
+    let encoded: [Encoded; 2] = [model.encoder.forward(&batches[0]), model.encoder.forward(&batches[1])];
+    let first = [0, 1].map(|x| candidates(&heads(model, encoded[x].agent.clone(), &batches[x], config), config));
+    let margins: Vec<Margins> = first[0].1.iter().zip(&first[1].1).map(|(a, b)| a.min(*b)).collect();
+    let [(a, _), (b, _)] = first;
+    let mut out = joint_from(model, pairs, batches, &encoded, [a, b], config, with_loss, device);
+    for (m, earlier) in out.margins.iter_mut().zip(margins) {
+        *m = m.min(earlier);
+    }
+    out
+}
+
+/// The joint stage from given marginal candidates (both agents', in their own frames).
+#[allow(clippy::too_many_arguments)]
+pub fn joint_from(
+    model: &ProspectNet,
+    pairs: &[&PairInput],
+    batches: &[AgentBatch; 2],
+    encoded: &[Encoded; 2],
+    mut candidates: [Vec<Candidates>; 2],
+    config: &ModelConfig,
+    with_loss: bool,
+    device: &Device,
+) -> JointOutput {
     let block = model.joint.as_ref().expect("a joint model");
-    let scorer = model.pair.as_ref().expect("a joint model");
-    let encoded: [Encoded; 2] = [
-        model.encoder.forward(&batches[0]),
-        model.encoder.forward(&batches[1]),
-    ];
     let mut agent = [encoded[0].agent.clone(), encoded[1].agent.clone()];
-    let mut candidates = [0, 1].map(|x| self::candidates(&heads(model, agent[x].clone(), &batches[x], config), config));
+    let mut margins = vec![Margins::NONE; pairs.len()];
     let mut loss: Option<MarginalLoss> = None;
     for layer in &block.layers {
         let updated = [0, 1].map(|x| {
@@ -263,10 +286,31 @@ pub fn joint(
                     None => l,
                 });
             }
-            candidates[x] = self::candidates(&output, config);
+            let (next, m) = self::candidates(&output, config);
+            for (acc, m) in margins.iter_mut().zip(m) {
+                *acc = acc.min(m);
+            }
+            candidates[x] = next;
         }
     }
-    // Pair scoring: both agents' candidates in A's frame.
+    let pair_logits = pair_logits(model, pairs, &candidates, config, device);
+    JointOutput {
+        candidates,
+        pair_logits,
+        margins,
+        loss,
+    }
+}
+
+/// ψ over both agents' candidates (B's moved into A's frame) → `[B, N²]` logits.
+pub fn pair_logits(
+    model: &ProspectNet,
+    pairs: &[&PairInput],
+    candidates: &[Vec<Candidates>; 2],
+    config: &ModelConfig,
+    device: &Device,
+) -> Tensor<2> {
+    let scorer = model.pair.as_ref().expect("a joint model");
     let in_a: Vec<Candidates> = pairs
         .iter()
         .zip(&candidates[1])
@@ -274,20 +318,15 @@ pub fn joint(
         .collect();
     let (probs_a, trajectories_a) = candidate_tensors(&candidates[0], 1, config, device);
     let (probs_b, trajectories_b) = candidate_tensors(&in_a, 1, config, device);
-    let pair_logits = scorer.forward(probs_a, trajectories_a, probs_b, trajectories_b);
-    JointOutput {
-        candidates,
-        pair_logits,
-        loss,
-    }
+    scorer.forward(probs_a, trajectories_a, probs_b, trajectories_b)
 }
 
 /// K/V rows, their K_b bias and mask for agent `x`: the other agent's candidates (in
 /// x's frame, GRU-embedded; bias p_j) and x's context rows (bias 1/H).
-fn keys_of(
+pub fn keys_of(
     block: &crate::model::JointBlock,
     encoded: &Encoded,
-    pairs: &[&PairSample],
+    pairs: &[&PairInput],
     other: &[Candidates],
     x: usize,
     config: &ModelConfig,
@@ -328,7 +367,7 @@ pub fn candidate_tensors(
     let mut probs = Vec::with_capacity(b * n);
     let mut points = Vec::with_capacity(b * n * s * 2);
     for c in candidates {
-        assert_eq!(c.probs.len(), n, "duplicate rejection keeps N candidates");
+        debug_assert_eq!(c.probs.len(), n, "duplicate rejection keeps N candidates");
         probs.extend_from_slice(&c.probs);
         for t in &c.trajectories {
             for k in 0..s {
@@ -347,7 +386,7 @@ pub fn candidate_tensors(
 /// The pair-scoring loss: cross-entropy of softmax(logits) against D = softmax(−l∞/2α).
 pub fn pair_loss(
     output: &JointOutput,
-    pairs: &[&PairSample],
+    pairs: &[&PairInput],
     config: &ModelConfig,
     device: &Device,
 ) -> Tensor<1> {
@@ -356,11 +395,10 @@ pub fn pair_loss(
         let per_agent = [0, 1].map(|x| {
             let truth = pair.agents[x].truth.as_ref().expect("training pairs have a future");
             let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
-            let valid: Vec<bool> = truth.valid.iter().map(|&v| v > 0.5).collect();
             output.candidates[x][i]
                 .trajectories
                 .iter()
-                .map(|t| l_inf(t, &future, &valid))
+                .map(|t| l_inf(t, &future, &truth.valid))
                 .collect::<Vec<f32>>()
         });
         target.extend(pair_target(&per_agent[0], &per_agent[1], config.pair_alpha));

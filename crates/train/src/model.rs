@@ -13,6 +13,7 @@ use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Device, Tensor};
 use prospect_core::features::VECTOR_FEATURES;
 use prospect_core::model::config::{ModelConfig, Stage};
+use prospect_core::model::input::{STATE_FEATURES, TARGET_FEATURES};
 use prospect_core::scenario::FUTURE_STEPS;
 
 /// Added to the logit of a padded item: exp() of it is exactly 0 in f32.
@@ -64,7 +65,7 @@ pub struct Encoder {
     pub value: Linear,
     pub output: Linear,
     pub norm: LayerNorm,
-    /// The agent's own state (`sample::STATE_FEATURES`), added to its embedding.
+    /// The agent's own state (`STATE_FEATURES`), added to its embedding.
     pub state: Mlp,
 }
 
@@ -97,7 +98,7 @@ impl Encoder {
             value: square(),
             output: square(),
             norm: LayerNormConfig::new(h).init(device),
-            state: Mlp::new(crate::sample::STATE_FEATURES, h, h, device),
+            state: Mlp::new(STATE_FEATURES, h, h, device),
         }
     }
 
@@ -128,9 +129,9 @@ impl Encoder {
         let q = self.query.forward(nodes.clone());
         let k = self.key.forward(nodes.clone());
         let val = self.value.forward(nodes.clone());
-        let key_bias = mask_bias(polyline_mask.clone().unsqueeze_dim::<3>(1));
-        let logits = q.matmul(k.swap_dims(1, 2)) / (h as f32).sqrt() + key_bias;
-        let attended = softmax(logits, 2).matmul(val);
+        let key_mask = polyline_mask.clone().unsqueeze_dim::<3>(1);
+        let logits = q.matmul(k.swap_dims(1, 2)) / (h as f32).sqrt() + mask_bias(key_mask.clone());
+        let attended = (softmax(logits, 2) * key_mask).matmul(val);
         let context = self.norm.forward(nodes + self.output.forward(attended)) * row_mask;
         let agent = context.clone().slice([0..b, 0..1, 0..h]).squeeze_dim::<2>(1)
             + self.state.forward(batch.state.clone());
@@ -157,9 +158,9 @@ impl MarginalHeads {
     pub fn new(config: &ModelConfig, device: &Device) -> MarginalHeads {
         let h = config.hidden;
         MarginalHeads {
-            target: Mlp::new(h + crate::sample::TARGET_FEATURES, h, 3, device),
+            target: Mlp::new(h + TARGET_FEATURES, h, 3, device),
             motion: Mlp::new(h + 2, h, 2 * FUTURE_STEPS, device),
-            score: Mlp::new(h + 2 * FUTURE_STEPS + crate::sample::TARGET_FEATURES + 1, h, 1, device),
+            score: Mlp::new(h + 2 * FUTURE_STEPS + TARGET_FEATURES + 1, h, 1, device),
         }
     }
 
@@ -288,10 +289,11 @@ impl JointLayer {
         let k = self.key.forward(keys.clone());
         let v = self.value.forward(keys);
         let q_sum = q.clone().sum_dim(2); // [B, 1, 1]
+        let key_mask = mask.unsqueeze_dim::<3>(1); // [B, 1, R]
         let logits = (q.matmul(k.swap_dims(1, 2)) + q_sum * bias.unsqueeze_dim::<3>(1))
             / (h as f32).sqrt()
-            + mask_bias(mask.unsqueeze_dim::<3>(1)); // [B, 1, R]
-        let attended = softmax(logits, 2).matmul(v).squeeze_dim::<2>(1);
+            + mask_bias(key_mask.clone());
+        let attended = (softmax(logits, 2) * key_mask).matmul(v).squeeze_dim::<2>(1);
         self.norm.forward(agent + self.output.forward(attended))
     }
 }

@@ -27,7 +27,8 @@ use crate::error::ModelError;
 use crate::forward::{self, MarginalLoss};
 use crate::model::ProspectNet;
 use crate::predict::{INFERENCE_BATCH, Mode, Predictor};
-use crate::sample::{AgentBatch, AgentSample, PairSample};
+use crate::sample::AgentBatch;
+use prospect_core::model::input::{AgentInput, PairInput};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct TrainOptions {
@@ -96,7 +97,7 @@ pub struct History {
 /// Validation data: scenarios (for the metrics) and their samples.
 pub struct ValidationSet<'a> {
     pub scenarios: &'a [Scenario],
-    pub samples: &'a [PairSample],
+    pub samples: &'a [PairInput],
 }
 
 /// Trains `model` for `options.steps` steps of `config.stage`, checkpointing into
@@ -104,14 +105,14 @@ pub struct ValidationSet<'a> {
 pub fn train(
     mut model: ProspectNet,
     config: &ModelConfig,
-    train_set: &[PairSample],
+    train_set: &[PairInput],
     validation: Option<&ValidationSet>,
     options: &TrainOptions,
     checkpoint: Option<&Path>,
     device: &Device,
 ) -> Result<(ProspectNet, History), ModelError> {
     config.validate()?;
-    let usable: Vec<&PairSample> = train_set.iter().filter(|p| p.has_truth()).collect();
+    let usable: Vec<&PairInput> = train_set.iter().filter(|p| p.has_truth()).collect();
     if usable.is_empty() {
         return Err(ModelError::Data("no training pair has a future".into()));
     }
@@ -222,14 +223,14 @@ fn batch_of<T: Copy>(items: &[T], size: usize, seed: u64, step: usize) -> Vec<T>
 fn step_loss(
     model: &ProspectNet,
     config: &ModelConfig,
-    pairs: &[&PairSample],
+    pairs: &[&PairInput],
     options: &TrainOptions,
     step: usize,
     device: &Device,
 ) -> (Tensor<1>, StepLoss) {
     match config.stage {
         Stage::Marginal => {
-            let agents: Vec<&AgentSample> = pairs.iter().flat_map(|p| p.agents.iter()).collect();
+            let agents: Vec<&AgentInput> = pairs.iter().flat_map(|p| p.agents.iter()).collect();
             let chosen = batch_of(&agents, 2 * options.batch, options.seed, step);
             let batch = AgentBatch::new(&chosen, config, device);
             let loss = marginal_loss_of(model, config, &batch);
@@ -258,11 +259,11 @@ pub fn marginal_loss_of(model: &ProspectNet, config: &ModelConfig, batch: &Agent
 pub fn joint_loss_of(
     model: &ProspectNet,
     config: &ModelConfig,
-    pairs: &[&PairSample],
+    pairs: &[&PairInput],
     device: &Device,
 ) -> (MarginalLoss, Tensor<1>) {
     let batches = [0, 1].map(|x| {
-        let agents: Vec<&AgentSample> = pairs.iter().map(|p| &p.agents[x]).collect();
+        let agents: Vec<&AgentInput> = pairs.iter().map(|p| &p.agents[x]).collect();
         AgentBatch::new(&agents, config, device)
     });
     let output = forward::joint(model, pairs, &batches, config, true, device);
@@ -302,7 +303,7 @@ pub fn validate(
         Stage::Marginal => Mode::Marginal,
         Stage::Joint => Mode::Joint,
     };
-    let refs: Vec<&PairSample> = validation.samples.iter().collect();
+    let refs: Vec<&PairInput> = validation.samples.iter().collect();
     let mut records = Vec::new();
     for chunk in refs.chunks(INFERENCE_BATCH) {
         records.extend(predictor.predict_samples(chunk, mode));
@@ -356,7 +357,7 @@ fn save_checkpoint(
     std::fs::create_dir_all(dir).map_err(io_error(dir))?;
     let (weights, optim, hist) = checkpoint_paths(dir);
     crate::export::save(model, config, &weights)?;
-    optimizer.save(&optim).map_err(|e| ModelError::Weights {
+    optimizer.save(&optim).map_err(|e| ModelError::Store {
         path: optim.display().to_string(),
         message: e.to_string(),
     })?;
@@ -378,18 +379,18 @@ fn resume(
         return Ok(None);
     }
     let text = std::fs::read_to_string(&hist).map_err(io_error(&hist))?;
-    let history: History = serde_json::from_str(&text).map_err(|e| ModelError::Weights {
+    let history: History = serde_json::from_str(&text).map_err(|e| ModelError::Store {
         path: hist.display().to_string(),
-        message: e.to_string(),
+        message: format!("checkpoint history: {e}"),
     })?;
     let (model, saved) = crate::export::load(&weights, device)?;
     if &saved != config {
-        return Err(ModelError::Weights {
+        return Err(ModelError::Store {
             path: weights.display().to_string(),
             message: "the checkpoint was trained with another model config".into(),
         });
     }
-    let optimizer = optimizer.load(&optim).map_err(|e| ModelError::Weights {
+    let optimizer = optimizer.load(&optim).map_err(|e| ModelError::Store {
         path: optim.display().to_string(),
         message: e.to_string(),
     })?;

@@ -12,7 +12,9 @@ use prospect_train::error::ModelError;
 use prospect_train::forward::{self, to_vec};
 use prospect_train::model::{JointLayer, ProspectNet};
 use prospect_train::predict::{Mode, Predictor};
-use prospect_train::sample::{AgentBatch, PairSample};
+use prospect_core::model::input::{AgentInput, PairInput};
+use prospect_core::model::weights::WeightsError;
+use prospect_train::sample::AgentBatch;
 use prospect_train::train::{TrainOptions, train};
 use prospect_train::export;
 use rand::{Rng, SeedableRng};
@@ -44,7 +46,6 @@ fn small(stage: Stage) -> ModelConfig {
     };
     config.features.max_polylines = 24;
     config.features.targets.count = 200;
-    config.duplicate.k = 4;
     config
 }
 
@@ -60,14 +61,14 @@ fn padding_never_reaches_a_result() {
     let device = device();
     let model = ProspectNet::new(&config, &device).valid();
     let scenarios = demo_scenarios(2);
-    let samples: Vec<PairSample> = scenarios.iter().map(|s| PairSample::new(s, &config).unwrap()).collect();
+    let samples: Vec<PairInput> = scenarios.iter().map(|s| PairInput::new(s, &config).unwrap()).collect();
     let agents: Vec<_> = samples.iter().map(|p| &p.agents[0]).collect();
     let mut garbage: Vec<_> = agents.iter().map(|a| (*a).clone()).collect();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut padded = (0, 0);
     for a in &mut garbage {
         for (i, m) in a.vector_mask.iter().enumerate() {
-            if *m == 0.0 {
+            if !*m {
                 padded.0 += 1;
                 for f in &mut a.vectors[i * 13..(i + 1) * 13] {
                     *f = rng.random_range(-1e3..1e3);
@@ -75,7 +76,7 @@ fn padding_never_reaches_a_result() {
             }
         }
         for (i, m) in a.target_mask.iter().enumerate() {
-            if *m == 0.0 {
+            if !*m {
                 padded.1 += 1;
                 a.targets[2 * i] = rng.random_range(-1e3..1e3);
                 a.targets[2 * i + 1] = rng.random_range(-1e3..1e3);
@@ -83,7 +84,7 @@ fn padding_never_reaches_a_result() {
         }
     }
     assert!(padded.0 > 0 && padded.1 > 0, "the scenes have padding to test: {padded:?}");
-    let run = |agents: Vec<&prospect_train::sample::AgentSample>| {
+    let run = |agents: Vec<&AgentInput>| {
         let batch = AgentBatch::new(&agents, &config, &device);
         let encoded = model.encoder.forward(&batch);
         let out = forward::heads(&model, encoded.agent.clone(), &batch, &config);
@@ -102,7 +103,7 @@ fn padding_never_reaches_a_result() {
     let t = config.features.targets.count;
     for (b, a) in agents.iter().enumerate() {
         for i in 0..t {
-            if a.target_mask[i] == 0.0 {
+            if !a.target_mask[i] {
                 assert_eq!(clean.1[b * t + i], 0.0);
             }
         }
@@ -161,7 +162,7 @@ fn weighted_attention_layer_matches_the_plain_loop_reference() {
             };
             let (k, v) = (rows_of(&wk), rows_of(&wv));
             let m: Vec<bool> = mask[s * rows..(s + 1) * rows].iter().map(|&x| x > 0.5).collect();
-            let attended = weighted_attention(&q, &k, &v, &bias[s * rows..(s + 1) * rows], &m, h);
+            let attended = weighted_attention(&q, &k, &v, &bias[s * rows..(s + 1) * rows], &m, h).unwrap();
             let o = project(&attended, &wo);
             let x: Vec<f32> = a.iter().zip(&o).map(|(a, o)| a + o).collect();
             let mean = x.iter().sum::<f32>() / h as f32;
@@ -242,11 +243,11 @@ fn export_round_trip_is_bit_exact_and_bad_files_are_typed_errors() {
     // Another format version is refused.
     let patched = replace_bytes(
         &bytes,
-        b"\"prospectnet_format_version\":\"1\"",
+        b"\"prospectnet_format_version\":\"2\"",
         b"\"prospectnet_format_version\":\"9\"",
     );
     let err = export::load_bytes(patched, "v9", &device).unwrap_err();
-    assert!(matches!(err, ModelError::WeightsVersion { .. }), "{err}");
+    assert!(matches!(err, ModelError::Weights { source: WeightsError::Version { .. }, .. }), "{err}");
     // Not a safetensors file at all.
     let err = export::load_bytes(b"hello".to_vec(), "hello", &device).unwrap_err();
     assert!(err.to_string().contains("not a safetensors file"), "{err}");
@@ -283,7 +284,7 @@ fn twenty_steps_on_eight_scenarios_lower_the_loss_in_both_stages() {
     let device = device().autodiff();
     let scenarios = demo_scenarios(8);
     let config = small(Stage::Marginal);
-    let samples: Vec<PairSample> = scenarios.iter().map(|s| PairSample::new(s, &config).unwrap()).collect();
+    let samples: Vec<PairInput> = scenarios.iter().map(|s| PairInput::new(s, &config).unwrap()).collect();
     let model = ProspectNet::new(&config, &device);
     let (model, history) = train(model, &config, &samples, None, &quick(20), None, &device).unwrap();
     let l = &history.losses;
@@ -308,7 +309,7 @@ fn training_resumes_from_its_checkpoint() {
     let device = device().autodiff();
     let scenarios = demo_scenarios(4);
     let config = small(Stage::Marginal);
-    let samples: Vec<PairSample> = scenarios.iter().map(|s| PairSample::new(s, &config).unwrap()).collect();
+    let samples: Vec<PairInput> = scenarios.iter().map(|s| PairInput::new(s, &config).unwrap()).collect();
     let dir = tempfile::tempdir().unwrap();
     let options = TrainOptions {
         eval_every: 3,

@@ -1,6 +1,9 @@
-//! The CPU reference backend: plain loops, one function per op of the forward pass.
+//! The CPU backend: plain Rust, `f32`, no dependencies, one thread per forward.
 //!
-//! These functions define what each op computes. The GPU kernels in
-//! `prospect-wgsl-kernels` are tested against them op by op.
+//! [`ops`] defines what each op computes (plain loops, the reference the GPU kernels
+//! are tested against); [`backend`] runs the forward on them.
 
+pub mod backend;
 pub mod ops;
+
+pub use backend::{CpuBackend, CpuError, CpuParams, CpuTensor};

@@ -18,6 +18,23 @@ pub struct PredictionRecord {
     pub scenario_id: String,
     pub agent_ids: [i64; 2],
     pub pairs: Vec<ScoredPair>,
+    /// A model's N marginal candidates of each agent (optional in files: `prospect
+    /// predict --candidates` writes them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub candidates: Option<[AgentCandidates; 2]>,
+    /// The narrowest margins of the model's greedy decisions (top-M, duplicate
+    /// rejection, pair selection): what the parity comparator needs to tell a
+    /// near-tie from a disagreement (docs/inference.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decisions: Option<crate::model::selection::Margins>,
+}
+
+/// One agent's candidates: world coordinates, 80 points each, with probabilities.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentCandidates {
+    pub probs: Vec<f64>,
+    pub trajectories: Vec<Vec<[f64; 2]>>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -137,6 +154,8 @@ pub fn constant_velocity(scenario: &Scenario) -> Result<PredictionRecord, EvalEr
             score: 1.0,
             trajectories: [extrapolate(tracks[0]), extrapolate(tracks[1])],
         }],
+        candidates: None,
+        decisions: None,
     })
 }
 

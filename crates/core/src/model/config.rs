@@ -7,7 +7,7 @@ use crate::scenario::FUTURE_STEPS;
 
 /// Version of the weights contract (tensor names, layouts, metadata keys) in
 /// docs/weights.md. A file of another version is refused.
-pub const WEIGHTS_FORMAT_VERSION: u32 = 1;
+pub const WEIGHTS_FORMAT_VERSION: u32 = 2;
 
 /// What a weights file holds: the marginal stage only, or the whole joint model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -40,8 +40,8 @@ pub struct ModelConfig {
     pub m: usize,
     /// Candidates per agent after duplicate rejection (N).
     pub n: usize,
-    /// Duplicate rejection of the M trajectories down to N (`k` is ignored: N is used).
-    pub duplicate: SelectionConfig,
+    /// Duplicate rejection of the M trajectories down to N.
+    pub duplicate: DuplicateConfig,
     /// Temperature of the trajectory-scoring target softmax(−D/α), metres.
     pub score_alpha: f32,
     /// Stacked joint layers (Q). Candidates are re-predicted after each.
@@ -68,8 +68,7 @@ impl Default for ModelConfig {
             subgraph_layers: 3,
             m: 50,
             n: 16,
-            duplicate: SelectionConfig {
-                k: 16,
+            duplicate: DuplicateConfig {
                 threshold_m: 2.0,
                 decay: 0.5,
             },
@@ -82,6 +81,17 @@ impl Default for ModelConfig {
             coordinate_scale: 50.0,
         }
     }
+}
+
+/// The separation rule of duplicate rejection (M trajectories → N); how many are kept
+/// is `ModelConfig::n`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DuplicateConfig {
+    /// Initial separation threshold, metres.
+    pub threshold_m: f32,
+    /// The threshold is multiplied by this after a pass that kept fewer than N.
+    pub decay: f32,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -150,12 +160,23 @@ impl ModelConfig {
             ("score_alpha", self.score_alpha),
             ("pair_alpha", self.pair_alpha),
             ("coordinate_scale", self.coordinate_scale),
+            ("duplicate.threshold_m", self.duplicate.threshold_m),
+            ("selection.threshold_m", self.selection.threshold_m),
         ] {
             if !(got.is_finite() && got > 0.0) {
                 return Err(ConfigError::NotPositive { field, got });
             }
         }
         Ok(())
+    }
+
+    /// Duplicate rejection as a selection of N.
+    pub fn duplicate_selection(&self) -> SelectionConfig {
+        SelectionConfig {
+            k: self.n,
+            threshold_m: self.duplicate.threshold_m,
+            decay: self.duplicate.decay,
+        }
     }
 
     /// Points per candidate the GRU sees.

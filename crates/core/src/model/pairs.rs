@@ -5,6 +5,8 @@
 //! pairs is D = softmax(−l∞ / (2α)), and the loss is the cross-entropy of the predicted
 //! pair distribution (softmax of the logits) against D.
 
+use crate::cpu::ops::softmax;
+
 /// The max-over-time distance of a trajectory to the ground truth (steps where the
 /// ground truth is valid; 0 when none is).
 pub fn l_inf(trajectory: &[[f32; 2]], truth: &[[f32; 2]], valid: &[bool]) -> f32 {
@@ -25,14 +27,6 @@ pub fn pair_target(l_inf_a: &[f32], l_inf_b: &[f32], alpha: f32) -> Vec<f32> {
         .flat_map(|&a| l_inf_b.iter().map(move |&b| -0.5 * (a + b) / (2.0 * alpha)))
         .collect();
     softmax(&logits)
-}
-
-/// Softmax, stable (the maximum is subtracted first).
-pub fn softmax(logits: &[f32]) -> Vec<f32> {
-    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let exp: Vec<f32> = logits.iter().map(|&l| (l - max).exp()).collect();
-    let sum: f32 = exp.iter().sum();
-    exp.into_iter().map(|e| e / sum).collect()
 }
 
 /// Cross-entropy −Σ D log softmax(logits).

@@ -27,15 +27,80 @@ impl Default for SelectionConfig {
     }
 }
 
+/// The narrowest margins of the greedy decisions of a selection (or of a whole
+/// forward): how far each score comparison and each distance-vs-threshold comparison
+/// was from going the other way. Two backends that agree on their inputs within less
+/// than these margins make the same decisions (the parity rules, docs/inference.md).
+///
+/// Scores are compared in log space (logits, log-probabilities): probabilities of
+/// unlikely items are tiny and nearly equal, their logits are not. `INFINITY` means no
+/// decision of that kind was made.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Margins {
+    #[serde(with = "finite_or_null")]
+    pub score: f32,
+    /// Metres.
+    #[serde(with = "finite_or_null")]
+    pub distance: f32,
+}
+
+impl Margins {
+    pub const NONE: Margins = Margins {
+        score: f32::INFINITY,
+        distance: f32::INFINITY,
+    };
+
+    pub fn min(self, other: Margins) -> Margins {
+        Margins {
+            score: nan_low_min(self.score, other.score),
+            distance: nan_low_min(self.distance, other.distance),
+        }
+    }
+
+    /// The margin of a score comparison between `a` and `b` folded in.
+    pub fn with_score_gap(self, a: f32, b: f32) -> Margins {
+        Margins {
+            score: nan_low_min(self.score, (a - b).abs()),
+            ..self
+        }
+    }
+}
+
+/// min, where NaN (e.g. −∞ − −∞: two impossible items) counts as a tie.
+fn nan_low_min(a: f32, b: f32) -> f32 {
+    if a.is_nan() || b.is_nan() { 0.0 } else { a.min(b) }
+}
+
+/// JSON has no infinity: "no decision" is written as null.
+mod finite_or_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() { s.serialize_f32(*v) } else { s.serialize_none() }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+        Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::INFINITY))
+    }
+}
+
+/// Items kept by a selection, best first, and the margins of its decisions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Selected {
+    pub kept: Vec<usize>,
+    pub margins: Margins,
+}
+
 /// Indices of the selected pairs, best first: min(K, number of pairs) distinct ones.
-/// `trajectories[p]` holds pair p's two trajectories.
+/// `rank[p]` orders the pairs (higher first; a log-score), `trajectories[p]` holds
+/// pair p's two trajectories.
 pub fn select_pairs(
-    scores: &[f32],
+    rank: &[f32],
     trajectories: &[[&[[f32; 2]]; 2]],
     config: &SelectionConfig,
-) -> Vec<usize> {
-    assert_eq!(scores.len(), trajectories.len(), "one score per pair");
-    select_distinct(scores, config, |p, q| {
+) -> Selected {
+    debug_assert_eq!(rank.len(), trajectories.len(), "one rank per pair");
+    select_distinct(rank, config, |p, q| {
         pair_distance(trajectories[p], trajectories[q])
     })
 }
@@ -48,44 +113,85 @@ pub fn trajectory_distance(a: &[[f32; 2]], b: &[[f32; 2]]) -> f32 {
         .fold(0.0, f32::max)
 }
 
+/// Indices ordered by `scores` descending, ties by index ascending: the tie-break
+/// every selection of every backend uses.
+pub fn rank_order(scores: &[f32]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+    order
+}
+
+/// The best `k` of `scores` ([`rank_order`]) and the margin of the decision at the
+/// boundary (the k-th against the next).
+pub fn top_k(scores: &[f32], k: usize) -> Selected {
+    let mut order = rank_order(scores);
+    let mut margins = Margins::NONE;
+    if k < order.len() && k > 0 {
+        margins = margins.with_score_gap(scores[order[k - 1]], scores[order[k]]);
+    }
+    order.truncate(k);
+    Selected { kept: order, margins }
+}
+
 /// Greedy selection with a decaying threshold, shared by the marginal duplicate
 /// rejection (M trajectories → N) and the final pair selection (N² pairs → K).
 ///
-/// Items sorted by score; the next item is kept if its `distance` to every kept item
-/// exceeds the threshold; a pass that keeps fewer than min(k, items) multiplies the
-/// threshold by `decay` and goes on. Returns exactly min(k, items) distinct indices.
+/// Items sorted by score ([`rank_order`]); the next item is kept if its `distance` to
+/// every kept item exceeds the threshold; a pass that keeps fewer than min(k, items)
+/// multiplies the threshold by `decay` and goes on. Returns exactly min(k, items)
+/// distinct indices, with the margins of every comparison the passes made (the score
+/// order among the items they reached, each distance against its threshold).
 pub fn select_distinct(
     scores: &[f32],
     config: &SelectionConfig,
     distance: impl Fn(usize, usize) -> f32,
-) -> Vec<usize> {
+) -> Selected {
     let want = config.k.min(scores.len());
-    let mut order: Vec<usize> = (0..scores.len()).collect();
-    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+    let order = rank_order(scores);
     let mut kept: Vec<usize> = Vec::with_capacity(want);
+    let mut reached = 0;
+    let mut margins = Margins::NONE;
     let mut threshold = config.threshold_m;
     // A threshold below a millimetre separates nothing real: fill by score from there,
     // so identical candidates still give `want` distinct items.
     while kept.len() < want && threshold >= 1e-3 {
-        for &p in &order {
+        for (position, &p) in order.iter().enumerate() {
             if kept.len() == want {
                 break;
             }
-            if !kept.contains(&p) && kept.iter().all(|&q| distance(p, q) > threshold) {
+            reached = reached.max(position + 1);
+            if kept.contains(&p) {
+                continue;
+            }
+            let mut separated = true;
+            for &q in &kept {
+                let d = distance(p, q);
+                margins.distance = nan_low_min(margins.distance, (d - threshold).abs());
+                if !(d > threshold) {
+                    separated = false;
+                    break;
+                }
+            }
+            if separated {
                 kept.push(p);
             }
         }
         threshold *= config.decay.clamp(0.0, 0.99);
     }
-    for &p in &order {
+    for (position, &p) in order.iter().enumerate() {
         if kept.len() == want {
             break;
         }
+        reached = reached.max(position + 1);
         if !kept.contains(&p) {
             kept.push(p);
         }
     }
-    kept
+    // The order decided among the items reached, and which items were reached.
+    for pair in order[..(reached + 1).min(order.len())].windows(2) {
+        margins = margins.with_score_gap(scores[pair[0]], scores[pair[1]]);
+    }
+    Selected { kept, margins }
 }
 
 #[cfg(test)]
@@ -105,7 +211,7 @@ mod tests {
                 .map(|_| [same.as_slice(), same.as_slice()])
                 .collect();
             let scores: Vec<f32> = (0..n * n).map(|i| i as f32).collect();
-            let picked = select_pairs(&scores, &trajectories, &SelectionConfig::default());
+            let picked = select_pairs(&scores, &trajectories, &SelectionConfig::default()).kept;
             assert_eq!(picked.len(), 6.min(n * n));
             let mut unique = picked.clone();
             unique.sort();
@@ -113,6 +219,18 @@ mod tests {
             assert_eq!(unique.len(), picked.len(), "distinct pairs");
             assert_eq!(picked[0], n * n - 1, "the best pair first");
         }
+    }
+
+    #[test]
+    fn top_k_breaks_ties_by_index_and_reports_the_boundary() {
+        let s = top_k(&[0.5, 2.0, 0.5, 1.0, 0.25], 3);
+        assert_eq!(s.kept, vec![1, 3, 0]);
+        assert_eq!(s.margins.score, 0.0, "index 0 and 2 tie at the boundary");
+        let s = top_k(&[3.0, 1.0], 2);
+        assert_eq!(s.margins, Margins::NONE, "nothing left out, nothing decided");
+        let json = serde_json::to_string(&Margins::NONE).unwrap();
+        assert_eq!(json, r#"{"score":null,"distance":null}"#);
+        assert_eq!(serde_json::from_str::<Margins>(&json).unwrap(), Margins::NONE);
     }
 
     #[test]
@@ -133,7 +251,10 @@ mod tests {
                 decay: 0.5,
             },
         );
-        assert_eq!(picked, vec![0, 2]);
+        assert_eq!(picked.kept, vec![0, 2]);
+        // Decisions: 0.5 m against 2 m, 10 m against 2 m; the order 0.9 > 0.8 > 0.1.
+        assert!((picked.margins.distance - 1.5).abs() < 1e-6, "{:?}", picked.margins);
+        assert!((picked.margins.score - 0.1).abs() < 1e-6, "{:?}", picked.margins);
         // With room for all three, the near duplicate comes last, once the threshold decayed.
         let picked = select_pairs(
             &[0.9, 0.8, 0.1],
@@ -143,7 +264,8 @@ mod tests {
                 threshold_m: 2.0,
                 decay: 0.5,
             },
-        );
+        )
+        .kept;
         assert_eq!(picked, vec![0, 2, 1]);
     }
 }

@@ -1,0 +1,126 @@
+//! How `predict` and `eval` run a weights file: the backend (`cpu` by default, in
+//! every build; `burn` and `burn-wgpu` with the `model` feature), the mode, threads.
+
+use std::path::Path;
+
+use clap::{Args, ValueEnum};
+use prospect_core::metrics::eval::PredictionRecord;
+use prospect_core::model::config::ModelConfig;
+use prospect_core::model::{Mode, Model};
+use prospect_core::scenario::Scenario;
+
+use crate::CliError;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Backend {
+    /// The pure-Rust CPU backend of prospect-core.
+    Cpu,
+    /// burn's pure-Rust CPU backend (flex); needs the `model` feature.
+    Burn,
+    /// burn's WGPU backend (Vulkan, Metal, DX12 or GL; lavapipe works); needs the `wgpu` feature.
+    BurnWgpu,
+}
+
+impl Backend {
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Cpu => "cpu",
+            Backend::Burn => "burn",
+            Backend::BurnWgpu => "burn-wgpu",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    /// The joint stage and pair scoring (needs a joint model).
+    Joint,
+    /// The Cartesian product of both agents' marginal top K.
+    Marginal,
+}
+
+/// How a weights file runs: `predict` and `eval` flatten these in.
+#[derive(Args, Clone, Copy, Debug)]
+pub struct RunArgs {
+    /// With a weights file: `joint` or `marginal` (default: the file's stage).
+    #[arg(long, value_enum)]
+    pub mode: Option<ModeArg>,
+    /// With a weights file: the backend it runs on.
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    pub backend: Backend,
+    /// Threads for the cpu backend (default: every core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+impl RunArgs {
+    /// The mode asked for, or the one the model's stage implies.
+    pub fn mode_for(&self, config: &ModelConfig) -> Mode {
+        match self.mode {
+            Some(ModeArg::Joint) => Mode::Joint,
+            Some(ModeArg::Marginal) => Mode::Marginal,
+            None => Mode::of_stage(config.stage),
+        }
+    }
+
+    pub fn threads(&self) -> usize {
+        self.threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+            .max(1)
+    }
+}
+
+/// Reads a weights file.
+pub fn read_weights(path: &Path) -> Result<Vec<u8>, CliError> {
+    std::fs::read(path).map_err(|source| CliError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// A weights file through core's loader, with the file named in any error.
+pub fn load_model(path: &Path) -> Result<Model, CliError> {
+    Model::from_safetensors(&read_weights(path)?).map_err(|source| CliError::Weights {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Predictions of a weights file on the chosen backend.
+pub fn predict_file(path: &Path, run: RunArgs, scenarios: &[Scenario]) -> Result<Vec<PredictionRecord>, CliError> {
+    match run.backend {
+        Backend::Cpu => {
+            let model = load_model(path)?;
+            let mode = run.mode_for(model.config());
+            let spinner = crate::table::spinner(format!(
+                "{} ({} mode, cpu, {} thread(s)): {} scenario(s)",
+                path.display(),
+                mode.name(),
+                run.threads(),
+                scenarios.len()
+            ));
+            let records = model
+                .predict_many(scenarios, mode, run.threads())
+                .map_err(|source| CliError::Predict {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+            spinner.finish_and_clear();
+            Ok(records)
+        }
+        Backend::Burn | Backend::BurnWgpu => burn_predictions(path, run, scenarios),
+    }
+}
+
+#[cfg(feature = "model")]
+fn burn_predictions(path: &Path, run: RunArgs, scenarios: &[Scenario]) -> Result<Vec<PredictionRecord>, CliError> {
+    crate::model::predict_file(path, run, scenarios)
+}
+
+#[cfg(not(feature = "model"))]
+fn burn_predictions(_: &Path, run: RunArgs, _: &[Scenario]) -> Result<Vec<PredictionRecord>, CliError> {
+    Err(CliError::Usage(format!(
+        "--backend {}: this build has no burn backend (built without the `model` feature); --backend cpu works",
+        run.backend.name()
+    )))
+}
