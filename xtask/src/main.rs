@@ -169,6 +169,41 @@ fn demo(port: u16) -> Result<()> {
     Ok(())
 }
 
+/// The inference stack's contract from the command line: the shipped joint model on
+/// the shipped test shard, predicted by the cpu backend of a `prospect` built without
+/// burn and by burn, agrees by the parity rules (`prospect compare`).
+fn parity(root: &Path) -> Result<()> {
+    let out = root.join("target/parity");
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let shard = root.join("data/test/sumo-berlin-test-200.shard");
+    let weights = root.join("weights/joint.safetensors");
+    let prospect = root.join("target/debug/prospect");
+    let predict = |backend: &str, file: &str| {
+        let mut cmd = Command::new(&prospect);
+        cmd.arg("predict")
+            .arg(&shard)
+            .arg("--model")
+            .arg(&weights)
+            .args(["--backend", backend, "--candidates", "--out"])
+            .arg(out.join(file));
+        run(&mut cmd)
+    };
+    let build = |features: &[&str]| {
+        run(Command::new(env!("CARGO"))
+            .current_dir(root)
+            .args(["build", "--package", "prospect-cli"])
+            .args(features))
+    };
+    build(&[])?;
+    predict("burn", "burn.jsonl")?;
+    build(&["--no-default-features"])?;
+    predict("cpu", "cpu.jsonl")?;
+    run(Command::new(&prospect)
+        .arg("compare")
+        .arg(out.join("burn.jsonl"))
+        .arg(out.join("cpu.jsonl")))
+}
+
 fn test() -> Result<()> {
     let root = root();
     let mut phases = Phases::new();
@@ -186,6 +221,10 @@ fn test() -> Result<()> {
                 setup::test_env(&mut cmd);
                 run(&mut cmd)
             },
+        )?;
+        phases.run(
+            "parity: prospect predict --backend cpu from a build without burn vs --backend burn",
+            || parity(&root),
         )?;
         phases.run("wasm binding (wasm32 build + wasm-bindgen)", || {
             wasm::build(&root)

@@ -415,6 +415,10 @@ pub enum ScenarioError {
     PairInvalidAtCurrent { track_id: i64 },
     #[error("tracks_to_predict: track {track_id} does not exist")]
     PredictTrackMissing { track_id: i64 },
+    #[error("step {step} is outside the scenario's {steps} steps")]
+    StepOutOfRange { step: usize, steps: usize },
+    #[error("interactive_pair: track {track_id} is not valid at step {step}, which cannot become the current step")]
+    PairInvalidAtStep { track_id: i64, step: usize },
 }
 
 impl Scenario {
@@ -450,6 +454,48 @@ impl Scenario {
 
     pub fn track(&self, id: i64) -> Option<&Track> {
         self.tracks.iter().find(|t| t.id == id)
+    }
+
+    /// The scenario re-indexed so that `step` is the current step (for replays): the
+    /// history is the 11 steps up to `step` (steps before 0 invalid), the future what
+    /// follows (padded with invalid steps to the same length), `traffic_lights` shifted
+    /// alike, the source window moved with it. Both agents of the pair must be valid at
+    /// `step`. The scene keeps what it holds: objects seen in its original history and
+    /// a map cropped around the original current positions, so late steps of a scene
+    /// made for step 10 miss later arrivals.
+    pub fn at_step(&self, step: usize) -> Result<Scenario, ScenarioError> {
+        let steps = self.num_steps();
+        if step >= steps {
+            return Err(ScenarioError::StepOutOfRange { step, steps });
+        }
+        for track in self.pair_tracks()? {
+            if !track.is_valid_at(step) {
+                return Err(ScenarioError::PairInvalidAtStep { track_id: track.id, step });
+            }
+        }
+        // New index k holds old step k + step − CURRENT_STEP, when that exists.
+        let old = |k: usize| (k + step).checked_sub(CURRENT_STEP).filter(|&o| o < steps);
+        fn shift<T: Copy + Default>(column: &[T], old: &dyn Fn(usize) -> Option<usize>) -> Vec<T> {
+            (0..column.len()).map(|k| old(k).map_or_else(T::default, |o| column[o])).collect()
+        }
+        let mut out = self.clone();
+        for track in &mut out.tracks {
+            let valid: Vec<bool> = (0..steps).map(|k| old(k).is_some_and(|o| track.valid[o])).collect();
+            track.x = shift(&track.x, &old);
+            track.y = shift(&track.y, &old);
+            for column in [&mut track.heading, &mut track.vx, &mut track.vy, &mut track.length, &mut track.width] {
+                *column = shift(column, &old);
+            }
+            track.valid = valid;
+        }
+        if !self.map.traffic_lights.is_empty() {
+            out.map.traffic_lights = (0..steps)
+                .map(|k| old(k).map(|o| self.map.traffic_lights[o].clone()).unwrap_or_default())
+                .collect();
+        }
+        let moved = (step as f64 - CURRENT_STEP as f64) / STEP_HZ;
+        out.source.window_s = [self.source.window_s[0] + moved, self.source.window_s[1] + moved];
+        Ok(out)
     }
 
     /// The two tracks of the interactive pair, `[A, B]`.

@@ -289,3 +289,46 @@ fn malformed_json_reports_line_and_column() {
     .unwrap_err();
     assert!(e.to_string().contains("has_futur"), "{e}");
 }
+
+#[test]
+fn at_step_re_indexes_tracks_and_signals() {
+    use prospect_core::scenario::{CURRENT_STEP, LaneSignal, NUM_STEPS, SignalState};
+    let mut s = scene();
+    // A signal state per step that names its step, to follow the shift.
+    let lane = s.map.lanes[0].id;
+    s.map.traffic_lights = (0..NUM_STEPS)
+        .map(|k| {
+            vec![LaneSignal {
+                lane_id: lane,
+                state: if k < 30 { SignalState::Stop } else { SignalState::Go },
+                stop_point: Some([k as f64, 0.0]),
+            }]
+        })
+        .collect();
+    s.validate().unwrap();
+    assert_eq!(s.at_step(CURRENT_STEP).unwrap(), s, "step 10 is the scenario itself");
+
+    let later = s.at_step(35).unwrap();
+    later.validate().unwrap();
+    let (a, b) = (s.track(s.interactive_pair[0]).unwrap(), later.track(s.interactive_pair[0]).unwrap());
+    assert_eq!(b.position(CURRENT_STEP), a.position(35));
+    assert_eq!(b.position(0), a.position(25));
+    assert_eq!(b.valid[NUM_STEPS - 25..], [false; 25], "the future past the end is invalid");
+    assert!(b.valid[..NUM_STEPS - 25].iter().zip(&a.valid[25..]).all(|(x, y)| x == y));
+    assert_eq!(later.map.traffic_lights[CURRENT_STEP][0].stop_point, Some([35.0, 0.0]));
+    assert_eq!(later.map.traffic_lights[CURRENT_STEP][0].state, SignalState::Go);
+    assert!(later.map.traffic_lights[NUM_STEPS - 1].is_empty());
+    assert!((later.source.window_s[0] - s.source.window_s[0] - 2.5).abs() < 1e-9);
+
+    let early = s.at_step(3).unwrap();
+    early.validate().unwrap();
+    let e = early.track(s.interactive_pair[0]).unwrap();
+    assert_eq!(e.valid[..7], [false; 7], "steps before 0 are invalid");
+    assert_eq!(e.position(CURRENT_STEP), a.position(3));
+
+    assert!(matches!(s.at_step(NUM_STEPS), Err(ScenarioError::StepOutOfRange { .. })));
+    let mut gone = s.clone();
+    let id = gone.interactive_pair[1];
+    gone.tracks.iter_mut().find(|t| t.id == id).unwrap().valid[50] = false;
+    assert!(matches!(gone.at_step(50), Err(ScenarioError::PairInvalidAtStep { track_id, step: 50 }) if track_id == id));
+}

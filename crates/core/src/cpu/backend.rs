@@ -327,7 +327,10 @@ impl Backend for CpuBackend {
         for b in 0..batch {
             let rows: Vec<usize> = real(polyline_mask.row(b)).collect();
             let nodes = polylines.row(b);
-            let x: Vec<f32> = rows.iter().flat_map(|&p| nodes[p * h..(p + 1) * h].iter().copied()).collect();
+            let mut x = Vec::with_capacity(rows.len() * h);
+            for &p in &rows {
+                x.extend_from_slice(&nodes[p * h..(p + 1) * h]);
+            }
             let q = self.affine(&x, &a.query);
             let (k, v) = self.attention_rows(a, &x);
             let count = rows.len();
@@ -385,10 +388,10 @@ impl Backend for CpuBackend {
             let mask = inputs.target_mask.row(b);
             let rows: Vec<usize> = real(mask).collect();
             let features = inputs.target_features.row(b);
-            let x: Vec<f32> = rows
-                .iter()
-                .flat_map(|&i| features[i * TARGET_FEATURES..(i + 1) * TARGET_FEATURES].iter().copied())
-                .collect();
+            let mut x = Vec::with_capacity(rows.len() * TARGET_FEATURES);
+            for &i in &rows {
+                x.extend_from_slice(&features[i * TARGET_FEATURES..(i + 1) * TARGET_FEATURES]);
+            }
             let out = self.split_mlp(&params.params.heads.target, agent.row(b), &x, TARGET_FEATURES);
             let mut logits = vec![0.0; t];
             let offs = offsets.row_mut(b);

@@ -79,8 +79,14 @@ pub fn linear(
 }
 
 /// `y += x · W` for `x` `[rows, in_dim]`, `W` `[in_dim, out_dim]`, `y` `[rows, out_dim]`
-/// (the callers check the shapes). The inner loop runs over the output row, which the
-/// compiler vectorises; on x86-64 a copy compiled for AVX2 + FMA is picked at run time.
+/// (the callers check the shapes).
+///
+/// Tiles of 4 rows × 16 columns are accumulated in fixed-size arrays the compiler keeps
+/// in vector registers (SSE2, AVX2 or wasm `simd128`), so every weight load serves four
+/// rows and every accumulator stays out of memory until the tile is done; layers with
+/// fewer than 8 outputs (the heads' logits) run as dot products instead. On x86-64 a
+/// copy compiled for AVX2 + FMA is picked at run time. Sums are in `k` order within a
+/// tile; the result differs from [`linear`] only in the last bits.
 pub fn matmul_acc(x: &[f32], in_dim: usize, w: &[f32], out_dim: usize, y: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     {
@@ -90,46 +96,97 @@ pub fn matmul_acc(x: &[f32], in_dim: usize, w: &[f32], out_dim: usize, y: &mut [
             return;
         }
     }
-    matmul_acc_plain(x, in_dim, w, out_dim, y);
+    matmul_acc_portable::<false>(x, in_dim, w, out_dim, y);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn matmul_acc_avx2(x: &[f32], in_dim: usize, w: &[f32], out_dim: usize, y: &mut [f32]) {
-    matmul_acc_plain(x, in_dim, w, out_dim, y);
+    matmul_acc_portable::<true>(x, in_dim, w, out_dim, y);
+}
+
+const TILE_ROWS: usize = 4;
+const TILE_COLS: usize = 16;
+
+/// `acc + a · b`, fused where the target has FMA (`mul_add` without it is a libm call).
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, acc: f32) -> f32 {
+    if FMA { a.mul_add(b, acc) } else { acc + a * b }
 }
 
 #[inline(always)]
-fn matmul_acc_plain(x: &[f32], in_dim: usize, w: &[f32], out_dim: usize, y: &mut [f32]) {
+fn matmul_acc_portable<const FMA: bool>(x: &[f32], in_dim: usize, w: &[f32], out_dim: usize, y: &mut [f32]) {
     if in_dim == 0 || out_dim == 0 {
         return;
     }
-    // Four rows at a time share every load of a weight row.
-    let mut xs = x.chunks_exact(4 * in_dim);
-    let mut ys = y.chunks_exact_mut(4 * out_dim);
-    for (x4, y4) in (&mut xs).zip(&mut ys) {
-        let (y0, rest) = y4.split_at_mut(out_dim);
-        let (y1, rest) = rest.split_at_mut(out_dim);
-        let (y2, y3) = rest.split_at_mut(out_dim);
+    let rows = y.len() / out_dim;
+    if out_dim < 8 {
+        for o in 0..out_dim {
+            let column: Vec<f32> = (0..in_dim).map(|k| w[k * out_dim + o]).collect();
+            for r in 0..rows {
+                y[r * out_dim + o] += dot::<FMA>(&x[r * in_dim..(r + 1) * in_dim], &column);
+            }
+        }
+        return;
+    }
+    let full = rows / TILE_ROWS * TILE_ROWS;
+    for r0 in (0..full).step_by(TILE_ROWS) {
+        tile_rows::<TILE_ROWS, FMA>(x, in_dim, w, out_dim, y, r0);
+    }
+    for r0 in full..rows {
+        tile_rows::<1, FMA>(x, in_dim, w, out_dim, y, r0);
+    }
+}
+
+/// Rows `r0..r0 + R` of `y += x · W`.
+#[inline(always)]
+fn tile_rows<const R: usize, const FMA: bool>(x: &[f32], in_dim: usize, w: &[f32], out_dim: usize, y: &mut [f32], r0: usize) {
+    let xs: [&[f32]; R] = std::array::from_fn(|r| &x[(r0 + r) * in_dim..(r0 + r + 1) * in_dim]);
+    let full = out_dim / TILE_COLS * TILE_COLS;
+    for c0 in (0..full).step_by(TILE_COLS) {
+        let mut acc = [[0.0f32; TILE_COLS]; R];
         for k in 0..in_dim {
-            let wk = &w[k * out_dim..(k + 1) * out_dim];
-            let (a, b, c, d) = (x4[k], x4[in_dim + k], x4[2 * in_dim + k], x4[3 * in_dim + k]);
-            for o in 0..out_dim {
-                let wv = wk[o];
-                y0[o] += a * wv;
-                y1[o] += b * wv;
-                y2[o] += c * wv;
-                y3[o] += d * wv;
+            let wk: &[f32; TILE_COLS] = w[k * out_dim + c0..k * out_dim + c0 + TILE_COLS]
+                .try_into()
+                .expect("a tile of TILE_COLS columns");
+            for r in 0..R {
+                let xv = xs[r][k];
+                for c in 0..TILE_COLS {
+                    acc[r][c] = madd::<FMA>(xv, wk[c], acc[r][c]);
+                }
+            }
+        }
+        for (r, a) in acc.iter().enumerate() {
+            let out = &mut y[(r0 + r) * out_dim + c0..(r0 + r) * out_dim + c0 + TILE_COLS];
+            for (o, v) in out.iter_mut().zip(a) {
+                *o += v;
             }
         }
     }
-    for (xr, yr) in xs.remainder().chunks_exact(in_dim).zip(ys.into_remainder().chunks_exact_mut(out_dim)) {
-        for (k, &xv) in xr.iter().enumerate() {
-            for (yo, &wv) in yr.iter_mut().zip(&w[k * out_dim..(k + 1) * out_dim]) {
-                *yo += xv * wv;
+    if full < out_dim {
+        for (r, xr) in xs.iter().enumerate() {
+            let out = &mut y[(r0 + r) * out_dim..(r0 + r + 1) * out_dim];
+            for (k, &xv) in xr.iter().enumerate() {
+                for c in full..out_dim {
+                    out[c] = madd::<FMA>(xv, w[k * out_dim + c], out[c]);
+                }
             }
         }
     }
+}
+
+/// `a · b` with eight partial sums.
+#[inline(always)]
+fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ca.zip(cb) {
+        for i in 0..8 {
+            acc[i] = madd::<FMA>(x[i], y[i], acc[i]);
+        }
+    }
+    acc.iter().sum::<f32>() + tail
 }
 
 /// Layer norm of every row of `x` (`[rows, d]`) in place: `(x − mean)/√(var + ε)·γ + β`,
@@ -140,14 +197,28 @@ pub fn layer_norm(x: &mut [f32], gamma: &[f32], beta: &[f32], relu: bool) {
         return;
     }
     for row in x.chunks_exact_mut(d) {
-        let mean = row.iter().sum::<f32>() / d as f32;
-        let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
+        let mean = sum8(row, |v| v) / d as f32;
+        let var = sum8(row, |v| (v - mean) * (v - mean)) / d as f32;
         let inv = 1.0 / (var + LN_EPS).sqrt();
         for ((v, &g), &b) in row.iter_mut().zip(gamma).zip(beta) {
             let n = (*v - mean) * inv * g + b;
             *v = if relu { n.max(0.0) } else { n };
         }
     }
+}
+
+/// `Σ f(v)` in eight interleaved partial sums (vectorisable, unlike a sum in order).
+#[inline(always)]
+fn sum8(values: &[f32], f: impl Fn(f32) -> f32) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let chunks = values.chunks_exact(8);
+    let tail: f32 = chunks.remainder().iter().map(|&v| f(v)).sum();
+    for c in chunks {
+        for i in 0..8 {
+            acc[i] += f(c[i]);
+        }
+    }
+    acc.iter().sum::<f32>() + tail
 }
 
 /// Softmax, stable (the maximum is subtracted first). Empty in, empty out.

@@ -105,12 +105,17 @@ pub fn select_pairs(
     })
 }
 
-/// The max-over-time distance between two trajectories.
+/// The max-over-time distance between two trajectories (the largest squared distance,
+/// then one square root: the same maximum, without a root per point).
 pub fn trajectory_distance(a: &[[f32; 2]], b: &[[f32; 2]]) -> f32 {
     a.iter()
         .zip(b)
-        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+        .map(|(p, q)| {
+            let (dx, dy) = (p[0] - q[0], p[1] - q[1]);
+            dx * dx + dy * dy
+        })
         .fold(0.0, f32::max)
+        .sqrt()
 }
 
 /// Indices ordered by `scores` descending, ties by index ascending: the tie-break
