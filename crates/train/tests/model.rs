@@ -125,8 +125,9 @@ fn weighted_attention_layer_matches_the_plain_loop_reference() {
         let agent: Vec<f32> = (0..b * h).map(|_| rng.random_range(-1.0..1.0)).collect();
         let keys: Vec<f32> = (0..b * rows * h).map(|_| rng.random_range(-1.0..1.0)).collect();
         let bias: Vec<f32> = (0..b * rows).map(|_| rng.random_range(0.0..1.0)).collect();
+        // Batch row 1 masks every key: attention over nothing is zero, as in core.
         let mask: Vec<f32> = (0..b * rows)
-            .map(|i| if i % rows == 0 || rng.random_bool(0.7) { 1.0 } else { 0.0 })
+            .map(|i| if i >= rows { 0.0 } else if i % rows == 0 || rng.random_bool(0.7) { 1.0 } else { 0.0 })
             .collect();
         let t2 = |v: &[f32], s: [usize; 2]| Tensor::<2>::from_data(TensorData::new(v.to_vec(), s.to_vec()), &device);
         let t3 = |v: &[f32], s: [usize; 3]| Tensor::<3>::from_data(TensorData::new(v.to_vec(), s.to_vec()), &device);

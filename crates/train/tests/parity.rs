@@ -96,6 +96,32 @@ fn cpu_backend_equals_burn_on_the_shipped_sets() {
     }
 }
 
+/// An agent valid now but not a step before (one zero-length vector heads its
+/// polylines) and a map out of reach (fallback targets): burn and core still agree.
+#[test]
+fn odd_scenes_agree() {
+    let device = Device::flex();
+    let path = root().join("weights/joint.safetensors");
+    let burn = Predictor::load(&path, &device).unwrap();
+    let cpu = Model::from_safetensors(&std::fs::read(&path).unwrap()).unwrap();
+    let mut scenes = demo_set();
+    scenes.truncate(4);
+    let a = scenes[0].interactive_pair[0];
+    let track = scenes[0].tracks.iter_mut().find(|t| t.id == a).unwrap();
+    for k in 0..prospect_core::scenario::CURRENT_STEP {
+        track.valid[k] = false;
+    }
+    for lane in &mut scenes[1].map.lanes {
+        for p in &mut lane.points {
+            p[1] += 5_000.0;
+        }
+    }
+    for mode in [Mode::Joint, Mode::Marginal] {
+        let result = compare(&burn.predict(&scenes, mode).unwrap(), &cpu.predict_many(&scenes, mode, 1).unwrap(), &Tolerances::default());
+        assert!(result.passed(), "{}", result.summary());
+    }
+}
+
 fn close(what: &str, burn: &[f32], cpu: &[f32], tol: f32) {
     assert_eq!(burn.len(), cpu.len(), "{what}: length");
     let worst = burn
