@@ -1,144 +1,294 @@
-//! Every GPU kernel against its CPU reference, on random inputs of awkward sizes:
-//! empty, 1, primes, and sizes that are not multiples of the workgroup size.
+//! Every GPU op against the CPU backend's same op, given the same inputs (the CPU's
+//! values of the step before, uploaded), on configs of awkward sizes: hidden widths
+//! 1, 5, 64, 67 and 128, one polyline of one vector, prime target counts, N = 1 and
+//! N = 64 (4,096 pairs), Q = 2, the ablation; and the kernels' own edge cases (no rows,
+//! every key masked, more rows than one dispatch dimension holds).
 //!
 //! Runs on any wgpu adapter; `cargo xtask test` runs it on lavapipe (software Vulkan).
 //! Under `CI=true` a missing adapter fails the test instead of skipping it.
 
 mod common;
 
-use common::{assert_close, gpu, random_vec, rng};
+use common::{assert_close, gpu_backend, random_vec, rng, worst};
 use prospect_core::cpu::ops::{Activation, linear};
-use prospect_wgsl_kernels::ops::linear::{Linear, LinearParams};
+use prospect_core::cpu::{CpuBackend, CpuTensor};
+use prospect_core::model::backend::{Backend, CandidateSet, SubgraphInput, SubgraphOutput, TopM};
+use prospect_core::model::config::{ModelConfig, Stage};
+use prospect_core::model::forward::moves;
+use prospect_core::model::input::{AgentInput, PairInput};
+use prospect_core::model::{Mode, Model, Weights, block_on};
+use prospect_core::scenario::Scenario;
+use prospect_wgsl_kernels::ops::{LinearOptions, SOURCES};
+use prospect_wgsl_kernels::params::LinearAt;
+use prospect_wgsl_kernels::{GpuBackend, GpuTensor};
 
-/// Per-op tolerance: both sides accumulate in f32 in the same order; the GPU may fuse
-/// multiply-adds, which moves the last bits.
-const LINEAR_ATOL: f32 = 1e-5;
-const LINEAR_RTOL: f32 = 1e-5;
+/// Per-op tolerances, relative to 1 + |value|: both sides sum in f32, in other orders;
+/// exp, tanh and sqrt differ in the last bits between implementations.
+const DENSE: f32 = 3e-5;
+const ATTENTION: f32 = 5e-5;
+const GRU: f32 = 5e-5;
+const SELECTION: f32 = 1e-5;
+
+fn demo() -> Vec<Scenario> {
+    prospect_data::files::read_scenarios(&common::root().join("data/demo")).unwrap()
+}
+
+fn up(g: &GpuBackend, t: &CpuTensor) -> GpuTensor {
+    g.upload(&t.data, &t.shape).unwrap()
+}
+
+fn rd(g: &GpuBackend, t: &GpuTensor) -> Vec<f32> {
+    block_on(g.read(&[t])).unwrap().remove(0)
+}
+
+fn check(what: String, got: &[f32], want: &[f32], tol: f32) {
+    eprintln!("{what}: worst relative difference {:.1e}", worst(got, want));
+    assert_close(&what, got, want, tol, tol);
+}
+
+fn set_up(g: &GpuBackend, c: &CandidateSet<CpuTensor>) -> CandidateSet<GpuTensor> {
+    CandidateSet {
+        trajectories: up(g, &c.trajectories),
+        probs: up(g, &c.probs),
+        margins: up(g, &c.margins),
+    }
+}
+
+/// Runs every op of the forward on both backends with the CPU's inputs to that op.
+fn ops_agree(label: &str, config: &ModelConfig, scenes: &[Scenario]) {
+    let Some(gpu) = gpu_backend() else { return };
+    let weights = Weights::random(config, 7);
+    let cpu_model = Model::new(CpuBackend::new(), &weights).unwrap();
+    let gpu_model = Model::new(gpu, &weights).unwrap();
+    let (cb, cp) = (cpu_model.backend(), cpu_model.params());
+    let (gb, gp) = (gpu_model.backend(), gpu_model.params());
+    let pairs: Vec<PairInput> = scenes.iter().map(|s| PairInput::new(s, config).unwrap()).collect();
+    let pair_refs: Vec<&PairInput> = pairs.iter().collect();
+    let agents: Vec<&AgentInput> = pairs.iter().map(|p| &p.agents[0]).collect();
+    let ci = cpu_model.forward().upload(&agents).unwrap();
+    let gi = gpu_model.forward().upload(&agents).unwrap();
+
+    let c0 = cb.subgraph_layer(cp, 0, SubgraphInput::Vectors(&ci.vectors), &ci.vector_mask).unwrap();
+    let g0 = gb.subgraph_layer(gp, 0, SubgraphInput::Vectors(&gi.vectors), &gi.vector_mask).unwrap();
+    check(format!("{label}: subgraph layer 0"), &rd(gb, &g0.vectors), &c0.vectors.data, DENSE);
+    check(format!("{label}: subgraph pool 0"), &rd(gb, &g0.pool), &c0.pool.data, DENSE);
+    let mut prev = c0;
+    for layer in 1..config.subgraph_layers {
+        let given = SubgraphOutput {
+            vectors: up(gb, &prev.vectors),
+            pool: up(gb, &prev.pool),
+        };
+        let c = cb.subgraph_layer(cp, layer, SubgraphInput::Previous(&prev), &ci.vector_mask).unwrap();
+        let g = gb.subgraph_layer(gp, layer, SubgraphInput::Previous(&given), &gi.vector_mask).unwrap();
+        check(format!("{label}: subgraph layer {layer}"), &rd(gb, &g.vectors), &c.vectors.data, DENSE);
+        check(format!("{label}: subgraph pool {layer}"), &rd(gb, &g.pool), &c.pool.data, DENSE);
+        prev = c;
+    }
+    let context = cb.self_attention(cp, &prev.pool, &ci.polyline_mask).unwrap();
+    let g = gb.self_attention(gp, &up(gb, &prev.pool), &gi.polyline_mask).unwrap();
+    check(format!("{label}: global graph"), &rd(gb, &g), &context.data, ATTENTION);
+    let agent = cb.agent_embedding(cp, &context, &ci.state).unwrap();
+    let g = gb.agent_embedding(gp, &up(gb, &context), &gi.state).unwrap();
+    check(format!("{label}: agent embedding"), &rd(gb, &g), &agent.data, DENSE);
+    let g_agent = up(gb, &agent);
+
+    let (log_probs, offsets) = cb.target_head(cp, &agent, &ci).unwrap();
+    let (g_lp, g_off) = gb.target_head(gp, &g_agent, &gi).unwrap();
+    check(format!("{label}: target log-probabilities"), &rd(gb, &g_lp), &log_probs.data, DENSE);
+    check(format!("{label}: target offsets"), &rd(gb, &g_off), &offsets.data, DENSE);
+
+    // Selections on identical inputs decide identically.
+    let top = block_on(cb.top_m(&log_probs, &offsets, &ci, config.m)).unwrap();
+    let g_top = block_on(gb.top_m(&up(gb, &log_probs), &up(gb, &offsets), &gi, config.m)).unwrap();
+    check(format!("{label}: top-M endpoints"), &rd(gb, &g_top.endpoints), &top.endpoints.data, SELECTION);
+    check(format!("{label}: top-M log-probabilities"), &rd(gb, &g_top.log_probs), &top.log_probs.data, SELECTION);
+    check(format!("{label}: top-M margins"), &rd(gb, &g_top.margins), &top.margins.data, SELECTION);
+    let given_top = TopM {
+        endpoints: up(gb, &top.endpoints),
+        log_probs: up(gb, &top.log_probs),
+        margins: up(gb, &top.margins),
+    };
+    let trajectories = cb.motion_head(cp, &agent, &top).unwrap();
+    let g = gb.motion_head(gp, &g_agent, &given_top).unwrap();
+    check(format!("{label}: motion head"), &rd(gb, &g), &trajectories.data, DENSE);
+    let g_traj = up(gb, &trajectories);
+    let scores = cb.score_head(cp, &agent, &trajectories, &top, &ci).unwrap();
+    let g = gb.score_head(gp, &g_agent, &g_traj, &given_top, &gi).unwrap();
+    check(format!("{label}: score head"), &rd(gb, &g), &scores.data, DENSE);
+
+    let set = block_on(cb.select_candidates(&trajectories, &scores, config)).unwrap();
+    let g_set = block_on(gb.select_candidates(&g_traj, &up(gb, &scores), config)).unwrap();
+    // Distances may round differently (fused multiply-adds): only a near-tie may differ.
+    let decided = set.margins.data.chunks(2).all(|m| m[0] > 1e-4 && m[1] > 1e-3);
+    let got = block_on(gb.read(&[&g_set.trajectories, &g_set.probs, &g_set.margins])).unwrap();
+    let same = worst(&got[0], &set.trajectories.data) <= SELECTION && worst(&got[1], &set.probs.data) <= SELECTION;
+    if decided || same {
+        check(format!("{label}: duplicate rejection"), &got[0], &set.trajectories.data, SELECTION);
+        check(format!("{label}: candidate probabilities"), &got[1], &set.probs.data, SELECTION);
+    } else {
+        eprintln!("{label}: duplicate rejection differs at a near-tie (margins {:?})", set.margins.data);
+    }
+    check(format!("{label}: duplicate-rejection margins"), &got[2], &set.margins.data, 1e-4);
+
+    // The joint block on the CPU's candidates, moved into the other agent's frame.
+    let frames = moves(&pair_refs, 1, 0);
+    let moved = cb.move_candidates(&set, &frames).unwrap();
+    let g_moved = gb.move_candidates(&set_up(gb, &set), &frames).unwrap();
+    check(format!("{label}: frame move"), &rd(gb, &g_moved.trajectories), &moved.trajectories.data, 1e-5);
+    if config.stage == Stage::Joint {
+        let embedded = cb.candidate_gru(cp, &moved).unwrap();
+        let g = gb.candidate_gru(gp, &set_up(gb, &moved)).unwrap();
+        check(format!("{label}: candidate GRU"), &rd(gb, &g), &embedded.data, GRU);
+        let g_embedded = up(gb, &embedded);
+        let g_probs = up(gb, &moved.probs);
+        for layer in 0..config.joint_layers {
+            for with_candidates in [true, false] {
+                let c = cb
+                    .weighted_attention(cp, layer, &agent, with_candidates.then_some((&embedded, &moved.probs)), &context, &ci.polyline_mask)
+                    .unwrap();
+                let g = gb
+                    .weighted_attention(gp, layer, &g_agent, with_candidates.then_some((&g_embedded, &g_probs)), &up(gb, &context), &gi.polyline_mask)
+                    .unwrap();
+                check(format!("{label}: joint layer {layer} (candidates: {with_candidates})"), &rd(gb, &g), &c.data, ATTENTION);
+            }
+        }
+        let logits = cb.pair_scorer(cp, &set, &moved).unwrap();
+        let (ga, gm) = (set_up(gb, &set), set_up(gb, &moved));
+        let split = gb.pair_scorer(gp, &ga, &gm).unwrap();
+        let naive = gb.pair_scorer_naive(gp, &ga, &gm).unwrap();
+        check(format!("{label}: pair scorer, split"), &rd(gb, &split), &logits.data, DENSE);
+        check(format!("{label}: pair scorer, naive"), &rd(gb, &naive), &logits.data, DENSE);
+    }
+    assert_eq!(gb.context().check(), Ok(()), "{label}: the device reported no error");
+}
+
+fn small(hidden: usize, polylines: usize, vectors: usize, targets: usize, m: usize, n: usize) -> ModelConfig {
+    let mut c = ModelConfig {
+        hidden,
+        m,
+        n,
+        ..ModelConfig::default()
+    };
+    c.features.max_polylines = polylines;
+    c.features.max_vectors = vectors;
+    c.features.targets.count = targets;
+    c
+}
+
+#[test]
+fn every_op_agrees_at_the_default_config() {
+    ops_agree("default", &ModelConfig::default(), &demo()[..3]);
+}
+
+#[test]
+fn every_op_agrees_at_odd_widths_and_counts() {
+    let scenes = demo();
+    // Width 5, 7 polylines of 3 vectors, 97 targets (prime), M = 13, N = 1.
+    ops_agree("h5", &small(5, 7, 3, 97, 13, 1), &scenes[3..5]);
+    // Width 67 (past one lane per channel), one polyline of one vector, M = T = 61.
+    ops_agree("h67", &ModelConfig { subgraph_layers: 2, ..small(67, 1, 1, 61, 61, 7) }, &scenes[5..6]);
+    // Width 1.
+    ops_agree("h1", &small(1, 5, 2, 53, 11, 3), &scenes[6..8]);
+}
+
+#[test]
+fn every_op_agrees_at_the_largest_sizes() {
+    // The widest hidden layer, N = 64 (4,096 pairs), Q = 2, the ablation.
+    let config = ModelConfig {
+        joint_layers: 2,
+        ..small(128, 64, 10, 400, 64, 64)
+    };
+    ops_agree("h128 N64", &config, &demo()[8..9]);
+    let ablation = ModelConfig {
+        attend_other_candidates: false,
+        ..small(64, 17, 10, 200, 23, 5)
+    };
+    ops_agree("ablation", &ablation, &demo()[9..11]);
+    ops_agree("marginal", &ModelConfig { stage: Stage::Marginal, ..small(16, 9, 4, 101, 7, 3) }, &demo()[11..12]);
+}
 
 #[test]
 fn linear_matches_cpu_reference() {
-    let Some(ctx) = gpu() else { return };
-    let kernel = Linear::new(ctx);
+    let Some(gpu) = gpu_backend() else { return };
     let mut r = rng(7);
-    // (rows, in, out): empty, one, primes, around the 64-wide workgroup.
-    let shapes = [
-        (0, 4, 3),
-        (3, 4, 0),
-        (1, 1, 1),
-        (1, 0, 5),
-        (2, 3, 5),
-        (7, 13, 1),
-        (13, 7, 63),
-        (17, 64, 64),
-        (31, 65, 67),
-        (64, 129, 65),
-        (67, 31, 130),
-        (257, 16, 7),
-    ];
-    for (case, &(rows, in_dim, out_dim)) in shapes.iter().enumerate() {
+    // (rows, in, out): one, primes, around the 64-wide workgroup, more rows than one
+    // dispatch dimension allows.
+    for (rows, in_dim, out_dim) in [(1, 1, 1), (2, 3, 5), (7, 13, 1), (13, 7, 63), (31, 65, 67), (67, 31, 130), (65_537 + 12, 3, 2)] {
         for activation in [Activation::Identity, Activation::Relu] {
             let x = random_vec(&mut r, rows * in_dim);
             let w = random_vec(&mut r, in_dim * out_dim);
             let b = random_vec(&mut r, out_dim);
             let want = linear(&x, rows, in_dim, &w, &b, out_dim, activation).unwrap();
-            let params = LinearParams::upload(ctx, &w, &b, in_dim, out_dim).unwrap();
-            let got = pollster::block_on(kernel.run(ctx, &x, rows, &params, activation)).unwrap();
-            let op = format!("linear case {case} ({rows}×{in_dim} → {out_dim}, {activation:?})");
-            assert_close(
-                &op,
-                &got,
-                &want,
-                LINEAR_ATOL * (1 + in_dim) as f32,
-                LINEAR_RTOL,
-            );
+            let weights = gpu.upload_tensor(&[w, b].concat(), &[in_dim * out_dim + out_dim]).unwrap();
+            let at = LinearAt {
+                w: 0,
+                b: (in_dim * out_dim) as u32,
+                in_dim: in_dim as u32,
+                out_dim: out_dim as u32,
+            };
+            let options = LinearOptions {
+                relu: activation == Activation::Relu,
+                ..LinearOptions::default()
+            };
+            let got = gpu.linear(&weights, &gpu.upload_tensor(&x, &[rows, in_dim]).unwrap(), at, &[rows, out_dim], options).unwrap();
+            assert_close(&format!("linear {rows}×{in_dim} → {out_dim}"), &rd(&gpu, &got), &want, 1e-5 * (1 + in_dim) as f32, 1e-5);
         }
     }
+    // Mismatched shapes are typed errors, not panics.
+    let weights = gpu.upload_tensor(&[0.0; 8], &[8]).unwrap();
+    let at = LinearAt { w: 0, b: 6, in_dim: 3, out_dim: 2 };
+    let e = gpu.linear(&weights, &gpu.upload_tensor(&[0.0; 7], &[7]).unwrap(), at, &[2, 2], LinearOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("not rows of 3"), "{e}");
 }
 
 #[test]
-fn linear_covers_rows_beyond_one_dispatch_dimension() {
-    let Some(ctx) = gpu() else { return };
-    let kernel = Linear::new(ctx);
-    let mut r = rng(11);
-    let (rows, in_dim, out_dim) = (65_537 + 12, 3, 2);
-    let x = random_vec(&mut r, rows * in_dim);
-    let w = random_vec(&mut r, in_dim * out_dim);
-    let b = random_vec(&mut r, out_dim);
-    let want = linear(&x, rows, in_dim, &w, &b, out_dim, Activation::Relu).unwrap();
-    let params = LinearParams::upload(ctx, &w, &b, in_dim, out_dim).unwrap();
-    let got = pollster::block_on(kernel.run(ctx, &x, rows, &params, Activation::Relu)).unwrap();
-    assert_close(
-        "linear (many rows)",
-        &got,
-        &want,
-        4.0 * LINEAR_ATOL,
-        LINEAR_RTOL,
-    );
+fn attention_over_only_masked_keys_is_zero_and_empty_batches_are_empty() {
+    let Some(gpu) = gpu_backend() else { return };
+    let mut r = rng(3);
+    let (b, keys, h) = (2, 37, 19);
+    let q = gpu.upload_tensor(&random_vec(&mut r, b * h), &[b, h]).unwrap();
+    let k = gpu.upload_tensor(&random_vec(&mut r, b * keys * h), &[b, keys, h]).unwrap();
+    let v = gpu.upload_tensor(&random_vec(&mut r, b * keys * h), &[b, keys, h]).unwrap();
+    let mut mask = vec![0.0; b * keys];
+    mask[keys + 36] = 1.0; // row 1: only the last key (in the third tile of 16)
+    let bias = gpu.upload_tensor(&vec![0.5; b * keys], &[b, keys]).unwrap();
+    let out = gpu.attention(&q, &k, &v, Some(&bias), &gpu.upload_tensor(&mask, &[b, keys]).unwrap(), b, 1, keys).unwrap();
+    let got = rd(&gpu, &out);
+    assert!(got[..h].iter().all(|&x| x == 0.0), "every key masked gives zero: {:?}", &got[..h]);
+    let values = rd(&gpu, &v);
+    assert_close("the one key", &got[h..], &values[(keys + 36) * h..(keys + 37) * h], 1e-6, 1e-6);
+    // No rows, no batch: nothing to do, no error.
+    let empty = gpu.upload_tensor(&[], &[0, h]).unwrap();
+    let none = gpu.attention(&empty, &gpu.upload_tensor(&[], &[0, keys, h]).unwrap(), &gpu.upload_tensor(&[], &[0, keys, h]).unwrap(), None, &gpu.upload_tensor(&[], &[0, keys]).unwrap(), 0, 1, keys).unwrap();
+    assert!(rd(&gpu, &none).is_empty());
+    let weights = Weights::random(&small(8, 4, 3, 30, 5, 2), 1);
+    let model = Model::new(gpu, &weights).unwrap();
+    assert!(block_on(model.forward().run(&[], Mode::Joint)).unwrap().is_empty());
 }
 
 #[test]
-fn linear_rejects_mismatched_shapes() {
-    let Some(ctx) = gpu() else { return };
-    assert!(LinearParams::upload(ctx, &[0.0; 5], &[0.0; 2], 3, 2).is_err());
-    let params = LinearParams::upload(ctx, &[0.0; 6], &[0.0; 2], 3, 2).unwrap();
-    let e =
-        pollster::block_on(Linear::new(ctx).run(ctx, &[0.0; 7], 2, &params, Activation::Identity))
-            .unwrap_err();
-    assert!(e.to_string().contains("expected 2×3"), "{e}");
-}
-
-/// Weighted attention: logits and softmax in f32 on both sides; exp differs in the last
-/// bits between implementations.
-const ATTENTION_ATOL: f32 = 2e-5;
-const ATTENTION_RTOL: f32 = 1e-4;
-
-#[test]
-fn weighted_attention_matches_cpu_reference() {
-    use prospect_core::cpu::ops::weighted_attention;
-    use prospect_wgsl_kernels::ops::weighted_attention::WeightedAttention;
-    let Some(ctx) = gpu() else { return };
-    let kernel = WeightedAttention::new(ctx);
-    let mut r = rng(13);
-    // (batch, keys, dim): empty, one, primes, around the workgroup, N = 16 + context rows.
-    for &(batch, m, e) in &[
-        (0, 3, 4),
-        (1, 1, 1),
-        (2, 0, 5),
-        (3, 7, 13),
-        (5, 17, 64),
-        (2, 80, 65),
-        (7, 31, 129),
-    ] {
-        let q = random_vec(&mut r, batch * e);
-        let keys = random_vec(&mut r, batch * m * e);
-        let values = random_vec(&mut r, batch * m * e);
-        let bias: Vec<f32> = random_vec(&mut r, batch * m)
+fn kernels_fit_the_webgpu_default_limits() {
+    // Workgroup storage: WebGPU guarantees 16 KiB per workgroup; invocations: 256.
+    for (name, source) in SOURCES {
+        let module = naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let bytes: u32 = module
+            .global_variables
             .iter()
-            .map(|v| v.abs())
-            .collect();
-        let mask: Vec<bool> = (0..batch * m).map(|i| (i * 7 + 3) % 5 != 0).collect();
-        let want: Vec<f32> = (0..batch)
-            .flat_map(|b| {
-                weighted_attention(
-                    &q[b * e..(b + 1) * e],
-                    &keys[b * m * e..(b + 1) * m * e],
-                    &values[b * m * e..(b + 1) * m * e],
-                    &bias[b * m..(b + 1) * m],
-                    &mask[b * m..(b + 1) * m],
-                    e,
-                )
-                .unwrap()
-            })
-            .collect();
-        let got =
-            pollster::block_on(kernel.run(ctx, &q, &keys, &values, &bias, &mask, batch, m, e))
-                .unwrap();
-        assert_close(
-            &format!("weighted_attention ({batch}×{m}×{e})"),
-            &got,
-            &want,
-            ATTENTION_ATOL,
-            ATTENTION_RTOL,
-        );
+            .filter(|(_, v)| v.space == naga::AddressSpace::WorkGroup)
+            .map(|(_, v)| module.types[v.ty].inner.size(module.to_ctx()))
+            .sum();
+        eprintln!("{name}: {bytes} bytes of workgroup storage");
+        assert!(bytes <= 16 * 1024, "{name} uses {bytes} bytes of workgroup storage");
+        let storage = module
+            .global_variables
+            .iter()
+            .filter(|(_, v)| matches!(v.space, naga::AddressSpace::Storage { .. }))
+            .count();
+        assert!(storage <= 8, "{name} binds {storage} storage buffers");
+        assert!(source.contains("@workgroup_size(64)"), "{name}: 64 invocations per workgroup");
     }
+    // And they compile on a device that has exactly the default limits.
+    let Some(gpu) = gpu_backend() else { return };
+    assert_eq!(gpu.context().limits, wgpu::Limits::default());
+    assert_eq!(gpu.context().check(), Ok(()));
 }

@@ -88,6 +88,11 @@ pub trait Backend {
     /// Brings the parameters onto the device (once per model).
     fn prepare(&self, params: &ModelParams, config: &ModelConfig) -> Result<Self::Params, Self::Error>;
 
+    /// The most pairs one forward may take (the forward splits larger batches).
+    fn max_batch(&self, _config: &ModelConfig) -> usize {
+        usize::MAX
+    }
+
     /// `data` as a tensor of `shape`.
     fn upload(&self, data: &[f32], shape: &[usize]) -> Result<Self::Tensor, Self::Error>;
 

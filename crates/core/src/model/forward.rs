@@ -154,8 +154,18 @@ impl<B: Backend> Forward<'_, B> {
     }
 
     /// The whole forward over a batch of pairs → one record per pair, with both agents'
-    /// candidates and the margins of every greedy decision.
+    /// candidates and the margins of every greedy decision. Batches larger than the
+    /// backend takes run as several forwards.
     pub async fn run(&self, pairs: &[&PairInput], mode: Mode) -> Result<Vec<PredictionRecord>, B::Error> {
+        let most = self.backend.max_batch(self.config).max(1);
+        let mut out = Vec::with_capacity(pairs.len());
+        for chunk in pairs.chunks(most) {
+            out.extend(self.run_batch(chunk, mode).await?);
+        }
+        Ok(out)
+    }
+
+    async fn run_batch(&self, pairs: &[&PairInput], mode: Mode) -> Result<Vec<PredictionRecord>, B::Error> {
         if pairs.is_empty() {
             return Ok(Vec::new());
         }

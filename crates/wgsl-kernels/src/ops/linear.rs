@@ -1,144 +1,107 @@
-//! `linear`: `y = act(x · W + b)`. CPU reference: `prospect_core::cpu::ops::linear`.
+//! `linear.wgsl`: `y = act(x · W + b [+ add])`. CPU reference:
+//! `prospect_core::cpu::ops::linear`.
 
-use crate::context::{GpuContext, GpuError};
-use crate::tensor::{GpuTensor, info_buffer};
-use prospect_core::cpu::ops::Activation;
+use crate::backend::GpuBackend;
+use crate::context::GpuError;
+use crate::params::LinearAt;
+use crate::tensor::GpuTensor;
 
-const WORKGROUP: u32 = 64;
-const MAX_GROUPS_PER_DIM: u32 = 65_535;
-
-/// The compiled kernel.
-pub struct Linear {
-    pipeline: wgpu::ComputePipeline,
+#[derive(Clone, Copy)]
+pub struct LinearOptions<'a> {
+    pub relu: bool,
+    pub bias: bool,
+    /// Added to output row r: `add[r · stride + offset + o]`.
+    pub add: Option<(&'a GpuTensor, usize, usize)>,
 }
 
-/// A layer's weight and bias packed in one buffer: `W [in, out]` then `b [out]`.
-pub struct LinearParams {
-    pub packed: GpuTensor,
-    pub in_dim: usize,
-    pub out_dim: usize,
+impl Default for LinearOptions<'_> {
+    fn default() -> Self {
+        LinearOptions {
+            relu: false,
+            bias: true,
+            add: None,
+        }
+    }
 }
 
-impl LinearParams {
-    pub fn upload(
-        ctx: &GpuContext,
-        weight: &[f32],
-        bias: &[f32],
-        in_dim: usize,
-        out_dim: usize,
-    ) -> Result<LinearParams, GpuError> {
-        if weight.len() != in_dim * out_dim || bias.len() != out_dim {
+impl GpuBackend {
+    /// `x · W + b` for every row of `x` into a new tensor of `shape`; `W` and `b` sit in
+    /// `weights` where `l` says.
+    pub fn linear(&self, weights: &GpuTensor, x: &GpuTensor, l: LinearAt, shape: &[usize], o: LinearOptions) -> Result<GpuTensor, GpuError> {
+        let rows = rows_of(x, l)?;
+        let out = self.empty(shape)?;
+        if out.len != rows * l.out_dim as usize {
             return Err(GpuError::Shape {
                 op: "linear",
-                message: format!(
-                    "weight has {} values and bias {}, expected {in_dim}×{out_dim} and {out_dim}",
-                    weight.len(),
-                    bias.len()
-                ),
+                message: format!("{rows} rows of {} outputs into shape {shape:?}", l.out_dim),
             });
         }
-        let mut packed = Vec::with_capacity(weight.len() + bias.len());
-        packed.extend_from_slice(weight);
-        packed.extend_from_slice(bias);
-        Ok(LinearParams {
-            packed: GpuTensor::upload(ctx, &packed),
-            in_dim,
-            out_dim,
-        })
-    }
-}
-
-impl Linear {
-    pub fn new(ctx: &GpuContext) -> Linear {
-        Linear {
-            pipeline: ctx.pipeline("linear", include_str!("../kernels/linear.wgsl")),
-        }
+        self.linear_into(weights, x, l, &out, rows.max(1), rows.max(1), 0, o)?;
+        Ok(out)
     }
 
-    /// Records `y = act(x · W + b)` for `rows` rows of `x` into `encoder`.
-    pub fn encode(
+    /// `x · W + b` into rows of `out`: input row r of batch row r / in_rows lands at
+    /// out row (r / in_rows) · out_rows + offset + r % in_rows.
+    #[allow(clippy::too_many_arguments)]
+    pub fn linear_into(
         &self,
-        ctx: &GpuContext,
-        encoder: &mut wgpu::CommandEncoder,
+        weights: &GpuTensor,
         x: &GpuTensor,
-        rows: usize,
-        params: &LinearParams,
-        activation: Activation,
-    ) -> Result<GpuTensor, GpuError> {
-        let (in_dim, out_dim) = (params.in_dim, params.out_dim);
-        if x.len != rows * in_dim {
+        l: LinearAt,
+        out: &GpuTensor,
+        in_rows: usize,
+        out_rows: usize,
+        offset: usize,
+        o: LinearOptions,
+    ) -> Result<(), GpuError> {
+        let rows = rows_of(x, l)?;
+        if rows == 0 || l.out_dim == 0 {
+            return Ok(());
+        }
+        let batches = rows.div_ceil(in_rows);
+        if batches * out_rows * l.out_dim as usize > out.len || offset + in_rows > out_rows {
             return Err(GpuError::Shape {
                 op: "linear",
-                message: format!("x has {} values, expected {rows}×{in_dim}", x.len),
+                message: format!("{rows} rows do not fit an output of {} values", out.len),
             });
         }
-        let y = GpuTensor::zeros(ctx, rows * out_dim);
-        if rows == 0 || out_dim == 0 {
-            return Ok(y);
-        }
-        let info = info_buffer(
-            ctx,
-            &[
-                rows as u32,
-                in_dim as u32,
-                out_dim as u32,
-                match activation {
-                    Activation::Identity => 0,
-                    Activation::Relu => 1,
-                },
-                0,
-                (in_dim * out_dim) as u32,
-            ],
-        );
-        let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("linear"),
-            layout: &self.pipeline.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: info.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: x.buffer.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: params.packed.buffer.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: y.buffer.as_entire_binding(),
-                },
-            ],
-        });
-        let rows = rows as u32;
-        let groups_y = rows.min(MAX_GROUPS_PER_DIM);
-        let groups_z = rows.div_ceil(groups_y);
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("linear"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, &bind_group, &[]);
-        pass.dispatch_workgroups((out_dim as u32).div_ceil(WORKGROUP), groups_y, groups_z);
-        drop(pass);
-        Ok(y)
+        let (add, add_stride, add_offset) = match o.add {
+            Some((t, stride, offset)) => (t, stride, offset),
+            None => (&self.dummy, 0, 0),
+        };
+        let info = [
+            rows as u32,
+            l.in_dim,
+            l.out_dim,
+            u32::from(o.relu),
+            l.w,
+            l.b,
+            u32::from(o.bias),
+            u32::from(o.add.is_some()),
+            in_rows as u32,
+            out_rows as u32,
+            offset as u32,
+            add_stride as u32,
+            add_offset as u32,
+        ];
+        let y = (rows as u32).min(65_535);
+        let z = (rows as u32).div_ceil(y);
+        self.dispatch_grid(
+            self.kernels.get("linear"),
+            &info,
+            &[x, weights, add, out],
+            [l.out_dim.div_ceil(64), y, z],
+        )
     }
+}
 
-    /// Uploads, runs and reads back in one call (tests and small jobs).
-    pub async fn run(
-        &self,
-        ctx: &GpuContext,
-        x: &[f32],
-        rows: usize,
-        params: &LinearParams,
-        activation: Activation,
-    ) -> Result<Vec<f32>, GpuError> {
-        let x = GpuTensor::upload(ctx, x);
-        let mut encoder = ctx.device.create_command_encoder(&Default::default());
-        let y = self.encode(ctx, &mut encoder, &x, rows, params, activation)?;
-        ctx.queue.submit([encoder.finish()]);
-        y.read(ctx).await
+pub(crate) fn rows_of(x: &GpuTensor, l: LinearAt) -> Result<usize, GpuError> {
+    let width = l.in_dim as usize;
+    if width == 0 || x.len % width != 0 {
+        return Err(GpuError::Shape {
+            op: "linear",
+            message: format!("{} values are not rows of {width}", x.len),
+        });
     }
+    Ok(x.len / width)
 }

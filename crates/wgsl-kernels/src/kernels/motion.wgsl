@@ -1,0 +1,29 @@
+// Trajectories from the motion head's residuals: point t of trajectory m is its end
+// point × (t + 1)/F plus the residual (a uniform ramp to the target, then the learned
+// shape). One invocation per coordinate.
+
+struct Info {
+    count: u32, // B · M · F · 2
+    steps: u32, // F
+    _pad0: u32,
+    _pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> info: Info;
+@group(0) @binding(1) var<storage, read> endpoints: array<f32>; // [B·M, 2]
+@group(0) @binding(2) var<storage, read> residual: array<f32>;  // [B·M, F·2]
+@group(0) @binding(3) var<storage, read_write> trajectories: array<f32>; // [B·M, F, 2]
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = gid.x + gid.y * groups.x * 64u;
+    if (i >= info.count) {
+        return;
+    }
+    let per = 2u * info.steps;
+    let row = i / per;
+    let t = (i % per) / 2u;
+    let c = i % 2u;
+    let ramp = f32(t + 1u) / f32(info.steps);
+    trajectories[i] = endpoints[2u * row + c] * ramp + residual[i];
+}
