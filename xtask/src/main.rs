@@ -226,6 +226,17 @@ fn test() -> Result<()> {
             "parity: prospect predict --backend cpu from a build without burn vs --backend burn",
             || parity(&root),
         )?;
+        phases.run("wasm32 builds of prospect-core and prospect-wgsl-kernels", || {
+            run(Command::new(env!("CARGO")).current_dir(&root).args([
+                "build",
+                "--target",
+                "wasm32-unknown-unknown",
+                "--package",
+                "prospect-core",
+                "--package",
+                "prospect-wgsl-kernels",
+            ]))
+        })?;
         phases.run("wasm binding (wasm32 build + wasm-bindgen)", || {
             wasm::build(&root)
         })?;

@@ -15,6 +15,9 @@ pub enum BenchCommand {
     /// Time the ProspectNet forward per pair (inputs built beforehand; the median of
     /// --repeat passes over the scenarios after one warm-up pass).
     Forward(crate::forward_bench::ForwardArgs),
+    /// The forward against pairs per forward (1 … 256) and the polyline cap, and the
+    /// pair scorer decomposed against naive at N = 8 … 64, on the cpu or gpu backend.
+    Scaling(crate::scaling_bench::ScalingArgs),
     /// Size on disk and load time (every split, validated) of an existing dataset.
     Load {
         dataset: PathBuf,
@@ -43,6 +46,7 @@ pub enum BenchCommand {
 pub fn run(command: BenchCommand) -> Result<(), CliError> {
     match command {
         BenchCommand::Forward(args) => crate::forward_bench::run(args),
+        BenchCommand::Scaling(args) => crate::scaling_bench::run(args),
         BenchCommand::Load { dataset, repeat } => load(&dataset, repeat),
         BenchCommand::Shards {
             scenarios,

@@ -1,5 +1,7 @@
 //! `prospect bench forward`: the forward per pair on one backend, inputs built
-//! beforehand, the median of `--repeat` passes after one warm-up pass (docs/perf.md).
+//! beforehand; every forward (one batch of pairs: on the GPU one submit and one
+//! readback) is timed, over `--repeat` passes after one warm-up pass, and the median
+//! forward divided by its pairs is reported (docs/perf.md).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -40,7 +42,7 @@ pub struct ForwardArgs {
 
 /// What a timed run measured.
 pub struct Timing {
-    /// Milliseconds per pair of every timed pass.
+    /// Milliseconds per pair of every timed forward.
     pub passes_ms: Vec<f64>,
     /// FLOPs per pair the backend actually executed, when it counts them.
     pub flops_per_pair: Option<f64>,
@@ -49,7 +51,7 @@ pub struct Timing {
 }
 
 /// Times `forward` (one call per batch of pairs) over `pairs`, `repeat` times after
-/// one untimed pass; milliseconds per pair of each pass.
+/// one untimed pass; milliseconds per pair of every timed call.
 pub fn time_passes(
     pairs: &[PairInput],
     batch: usize,
@@ -57,17 +59,17 @@ pub fn time_passes(
     mut forward: impl FnMut(&[&PairInput]) -> Result<(), CliError>,
 ) -> Result<Vec<f64>, CliError> {
     let refs: Vec<&PairInput> = pairs.iter().collect();
-    let mut passes = Vec::with_capacity(repeat);
+    let mut calls = Vec::new();
     for pass in 0..=repeat.max(1) {
-        let started = Instant::now();
         for chunk in refs.chunks(batch.max(1)) {
+            let started = Instant::now();
             forward(chunk)?;
-        }
-        if pass > 0 {
-            passes.push(started.elapsed().as_secs_f64() * 1e3 / pairs.len().max(1) as f64);
+            if pass > 0 {
+                calls.push(started.elapsed().as_secs_f64() * 1e3 / chunk.len() as f64);
+            }
         }
     }
-    Ok(passes)
+    Ok(calls)
 }
 
 pub fn run(args: ForwardArgs) -> Result<(), CliError> {
@@ -90,13 +92,34 @@ pub fn run(args: ForwardArgs) -> Result<(), CliError> {
             let passes = time_passes(&pairs, args.batch, args.repeat, |chunk| {
                 block_on(forward.run(chunk, mode)).map(|_| ()).map_err(|e| CliError::Usage(e.to_string()))
             })?;
-            let runs = (passes.len() + 1) * pairs.len();
+            let runs = (args.repeat.max(1) + 1) * pairs.len();
             let flops = (model.backend().flops() - before) as f64 / runs as f64;
             (
                 Timing {
                     passes_ms: passes,
                     flops_per_pair: Some(flops),
                     detail: "1 thread".into(),
+                },
+                mode,
+            )
+        }
+        Backend::Gpu => {
+            let model = crate::run::gpu_model(&args.model)?;
+            let mode = args.run.mode_for(model.config());
+            model.check_mode(mode).map_err(|source| CliError::Predict {
+                path: args.model.clone(),
+                source,
+            })?;
+            let pairs = inputs(&scenarios, model.config())?;
+            let forward = model.forward();
+            let passes = time_passes(&pairs, args.batch, args.repeat, |chunk| {
+                block_on(forward.run(chunk, mode)).map(|_| ()).map_err(|e| CliError::Usage(e.to_string()))
+            })?;
+            (
+                Timing {
+                    passes_ms: passes,
+                    flops_per_pair: None,
+                    detail: model.backend().context().describe(),
                 },
                 mode,
             )
@@ -169,7 +192,7 @@ fn report(args: &ForwardArgs, mode: Mode, timing: &Timing) {
             "model": args.model.display().to_string(),
             "pairs": args.count,
             "batch": args.batch,
-            "repeat": timing.passes_ms.len(),
+            "timed_forwards": timing.passes_ms.len(),
             "median_ms_per_pair": ms,
             "min_ms_per_pair": min,
             "mflop_per_pair": mflop,
@@ -181,8 +204,8 @@ fn report(args: &ForwardArgs, mode: Mode, timing: &Timing) {
     let mut t = Table::text(["measure", "value"]);
     t.row(["backend".to_string(), format!("{} ({})", args.run.backend.name(), timing.detail)]);
     t.row(["mode".to_string(), mode.name().to_string()]);
-    t.row(["pairs × passes".to_string(), format!("{} × {} (batch {})", args.count, timing.passes_ms.len(), args.batch)]);
-    t.row(["median per pair".to_string(), format!("{ms:.2} ms (best pass {min:.2} ms)")]);
+    t.row(["pairs, batch".to_string(), format!("{} pairs, {} per forward, {} timed forwards", args.count, args.batch, timing.passes_ms.len())]);
+    t.row(["median per pair".to_string(), format!("{ms:.3} ms (best forward {min:.3} ms per pair)")]);
     if let (Some(m), Some(g)) = (mflop, gflops) {
         t.row(["executed per pair".to_string(), format!("{m:.1} MFLOP ({g:.1} GFLOP/s)")]);
     }

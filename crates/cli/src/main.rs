@@ -10,6 +10,7 @@ mod model;
 mod picture;
 mod predict;
 mod run;
+mod scaling_bench;
 mod table;
 mod targets;
 mod womd;
@@ -149,6 +150,8 @@ pub enum CliError {
         path: PathBuf,
         source: prospect_core::model::WeightsError,
     },
+    #[error(transparent)]
+    Gpu(#[from] prospect_wgsl_kernels::GpuError),
     #[error("{path}: {source}")]
     Predict {
         path: PathBuf,

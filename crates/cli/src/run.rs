@@ -15,6 +15,9 @@ use crate::CliError;
 pub enum Backend {
     /// The pure-Rust CPU backend of prospect-core.
     Cpu,
+    /// The WGSL kernels of prospect-wgsl-kernels on the system's GPU adapter (any
+    /// Vulkan, Metal, DX12 or GL device; Mesa's lavapipe works).
+    Gpu,
     /// burn's pure-Rust CPU backend (flex); needs the `model` feature.
     Burn,
     /// burn's WGPU backend (Vulkan, Metal, DX12 or GL; lavapipe works); needs the `wgpu` feature.
@@ -25,6 +28,7 @@ impl Backend {
     pub fn name(self) -> &'static str {
         match self {
             Backend::Cpu => "cpu",
+            Backend::Gpu => "gpu",
             Backend::Burn => "burn",
             Backend::BurnWgpu => "burn-wgpu",
         }
@@ -108,8 +112,36 @@ pub fn predict_file(path: &Path, run: RunArgs, scenarios: &[Scenario]) -> Result
             spinner.finish_and_clear();
             Ok(records)
         }
+        Backend::Gpu => {
+            let model = gpu_model(path)?;
+            let mode = run.mode_for(model.config());
+            let spinner = crate::table::spinner(format!(
+                "{} ({} mode, gpu: {}): {} scenario(s)",
+                path.display(),
+                mode.name(),
+                model.backend().context().describe(),
+                scenarios.len()
+            ));
+            let refs: Vec<&Scenario> = scenarios.iter().collect();
+            let records = prospect_core::model::block_on(model.predict_batch(&refs, mode)).map_err(|source| CliError::Predict {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            spinner.finish_and_clear();
+            Ok(records)
+        }
         Backend::Burn | Backend::BurnWgpu => burn_predictions(path, run, scenarios),
     }
+}
+
+/// A weights file on the GPU backend (the system's default adapter).
+pub fn gpu_model(path: &Path) -> Result<Model<prospect_wgsl_kernels::GpuBackend>, CliError> {
+    let weights = prospect_core::model::Weights::from_safetensors(&read_weights(path)?).map_err(|source| CliError::Weights {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let backend = prospect_core::model::block_on(prospect_wgsl_kernels::GpuBackend::create())?;
+    Ok(Model::new(backend, &weights)?)
 }
 
 #[cfg(feature = "model")]

@@ -28,6 +28,8 @@ pub const MAX_HIDDEN: usize = 128;
 pub const MAX_TRAJECTORIES: usize = 256;
 /// Most targets per agent top-M takes (T).
 pub const MAX_TARGETS: usize = 16384;
+/// Most vectors per polyline a subgraph workgroup holds.
+pub const MAX_VECTORS: usize = 16;
 
 /// What is recorded and not yet submitted.
 #[derive(Default)]
@@ -262,6 +264,7 @@ fn check_supported(config: &ModelConfig) -> Result<(), GpuError> {
         ("hidden", config.hidden, MAX_HIDDEN),
         ("m", config.m, MAX_TRAJECTORIES),
         ("features.targets.count", config.features.targets.count, MAX_TARGETS),
+        ("features.max_vectors", config.features.max_vectors, MAX_VECTORS),
     ];
     for (field, got, max) in limits {
         if got > max {

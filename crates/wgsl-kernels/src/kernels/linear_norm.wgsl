@@ -1,12 +1,17 @@
-// y = act(LN(x · W [+ b] [+ add])) per row, one workgroup of 64 per row: the MLP's
-// hidden layer (act = relu), and the residual layer norm of the attention layers
-// (add = the residual, act = identity). The layer norm is over the out_dim outputs,
-// biased variance, ε = 1e-5. `add` is read at (r / add_rows) · add_stride +
-// add_offset + c, so one shared row (an agent's part of `[agent ; row]`) serves
-// add_rows rows. Masked rows (has_mask, mask[r] = 0) are written as zero.
+// y = act(LN(x · W [+ b] [+ add])) per row: the MLP's hidden layer (act = relu), and
+// the residual layer norm of the attention layers (add = the residual, act =
+// identity). The layer norm is over the out_dim outputs, biased variance, ε = 1e-5.
+// `add` is read at (r / add_rows) · add_stride + add_offset + c, so one shared row (an
+// agent's part of `[agent ; row]`) serves add_rows rows. Masked rows (has_mask,
+// mask[r] = 0) are written as zero.
+//
+// A workgroup takes ROWS rows: the invocations share out its (row, channel) outputs,
+// then one invocation per row takes its mean and variance — two barriers per
+// workgroup, not a reduction tree per row.
 
 const MAX_OUT: u32 = 128u;
 const LANES: u32 = 64u;
+const ROWS: u32 = 16u;
 
 struct Info {
     rows: u32,
@@ -34,22 +39,8 @@ struct Info {
 @group(0) @binding(4) var<storage, read> mask: array<f32>;
 @group(0) @binding(5) var<storage, read_write> y: array<f32>;
 
-var<workgroup> pre: array<f32, MAX_OUT>;
-var<workgroup> red: array<f32, LANES>;
-
-fn reduce_sum(lid: u32, value: f32) -> f32 {
-    red[lid] = value;
-    workgroupBarrier();
-    for (var s = LANES / 2u; s > 0u; s = s >> 1u) {
-        if (lid < s) {
-            red[lid] = red[lid] + red[lid + s];
-        }
-        workgroupBarrier();
-    }
-    let total = red[0];
-    workgroupBarrier();
-    return total;
-}
+var<workgroup> pre: array<f32, 2048>; // ROWS × MAX_OUT
+var<workgroup> stats: array<f32, 32>; // per row: mean, 1/σ
 
 @compute @workgroup_size(64)
 fn main(
@@ -58,13 +49,16 @@ fn main(
     @builtin(num_workgroups) groups: vec3<u32>,
 ) {
     let lid = lid3.x;
-    let r = wid.x + wid.y * groups.x;
-    if (r >= info.rows) {
+    let r0 = (wid.x + wid.y * groups.x) * ROWS;
+    if (r0 >= info.rows) {
         return;
     }
+    let count = min(ROWS, info.rows - r0);
     let d = info.out_dim;
-    var partial = 0.0;
-    for (var c = lid; c < d; c = c + LANES) {
+    // One (row, channel) output per step of each invocation.
+    for (var i = lid; i < count * d; i = i + LANES) {
+        let r = r0 + i / d;
+        let c = i % d;
         var acc = 0.0;
         if (info.has_bias == 1u) {
             acc = params[info.b_offset + c];
@@ -75,28 +69,36 @@ fn main(
         if (info.has_add == 1u) {
             acc = acc + add[(r / info.add_rows) * info.add_stride + info.add_offset + c];
         }
-        pre[c] = acc;
-        partial = partial + acc;
+        pre[i] = acc;
     }
-    let mean = reduce_sum(lid, partial) / f32(d);
-    var squares = 0.0;
-    for (var c = lid; c < d; c = c + LANES) {
-        let t = pre[c] - mean;
-        squares = squares + t * t;
-    }
-    let inv = 1.0 / sqrt(reduce_sum(lid, squares) / f32(d) + 1e-5);
-    var keep = true;
-    if (info.has_mask == 1u) {
-        keep = mask[r] > 0.5;
-    }
-    for (var c = lid; c < d; c = c + LANES) {
-        var v = (pre[c] - mean) * inv * params[info.gamma_offset + c] + params[info.beta_offset + c];
-        if (info.relu == 1u) {
-            v = max(v, 0.0);
+    workgroupBarrier();
+    if (lid < count) {
+        var sum = 0.0;
+        for (var c = 0u; c < d; c = c + 1u) {
+            sum = sum + pre[lid * d + c];
         }
-        if (!keep) {
-            v = 0.0;
+        let mean = sum / f32(d);
+        var squares = 0.0;
+        for (var c = 0u; c < d; c = c + 1u) {
+            let t = pre[lid * d + c] - mean;
+            squares = squares + t * t;
         }
-        y[r * d + c] = v;
+        stats[2u * lid] = mean;
+        stats[2u * lid + 1u] = 1.0 / sqrt(squares / f32(d) + 1e-5);
+    }
+    workgroupBarrier();
+    for (var c = lid; c < d; c = c + LANES) {
+        let g = params[info.gamma_offset + c];
+        let b = params[info.beta_offset + c];
+        for (var i = 0u; i < count; i = i + 1u) {
+            var v = (pre[i * d + c] - stats[2u * i]) * stats[2u * i + 1u] * g + b;
+            if (info.relu == 1u) {
+                v = max(v, 0.0);
+            }
+            if (info.has_mask == 1u && mask[r0 + i] < 0.5) {
+                v = 0.0;
+            }
+            y[(r0 + i) * d + c] = v;
+        }
     }
 }

@@ -3,11 +3,12 @@
 // the real vectors (zero for a polyline without any: values after the ReLU are ≥ 0).
 // The first layer reads the vector features alone (first = 1); later layers read the
 // previous layer's vectors and pool, and the pool's part of the product, pool · W_bottom,
-// is computed once per polyline.
+// is computed once per polyline. The invocations share out the polyline's
+// (vector, channel) outputs; one invocation per vector takes its layer-norm statistics.
 
 const MAX_H: u32 = 128u;
+const MAX_V: u32 = 16u;
 const LANES: u32 = 64u;
-const PER_LANE: u32 = 2u; // MAX_H / LANES
 
 struct Info {
     polylines: u32, // B · P
@@ -33,22 +34,8 @@ struct Info {
 @group(0) @binding(6) var<storage, read_write> pool: array<f32>; // [B·P, h]
 
 var<workgroup> base: array<f32, MAX_H>;
-var<workgroup> pre: array<f32, MAX_H>;
-var<workgroup> red: array<f32, LANES>;
-
-fn reduce_sum(lid: u32, value: f32) -> f32 {
-    red[lid] = value;
-    workgroupBarrier();
-    for (var s = LANES / 2u; s > 0u; s = s >> 1u) {
-        if (lid < s) {
-            red[lid] = red[lid] + red[lid + s];
-        }
-        workgroupBarrier();
-    }
-    let total = red[0];
-    workgroupBarrier();
-    return total;
-}
+var<workgroup> pre: array<f32, 2048>; // MAX_V × MAX_H
+var<workgroup> stats: array<f32, 32>; // per vector: mean, 1/σ
 
 @compute @workgroup_size(64)
 fn main(
@@ -62,6 +49,7 @@ fn main(
         return;
     }
     let h = info.h;
+    let vectors = info.vectors;
     for (var c = lid; c < h; c = c + LANES) {
         var acc = params[info.b_offset + c];
         if (info.first == 0u) {
@@ -71,40 +59,47 @@ fn main(
         }
         base[c] = acc;
     }
-    var pooled: array<f32, PER_LANE>;
-    for (var v = 0u; v < info.vectors; v = v + 1u) {
-        let row = g * info.vectors + v;
-        var partial = 0.0;
-        for (var c = lid; c < h; c = c + LANES) {
-            var acc = base[c];
-            for (var k = 0u; k < info.in_dim; k = k + 1u) {
-                acc = acc + x[row * info.in_dim + k] * params[info.w_offset + k * h + c];
-            }
-            pre[c] = acc;
-            partial = partial + acc;
+    workgroupBarrier();
+    // One (vector, channel) output per step of each invocation.
+    for (var i = lid; i < vectors * h; i = i + LANES) {
+        let v = i / h;
+        let c = i % h;
+        let row = (g * vectors + v) * info.in_dim;
+        var acc = base[c];
+        for (var k = 0u; k < info.in_dim; k = k + 1u) {
+            acc = acc + x[row + k] * params[info.w_offset + k * h + c];
         }
-        let mean = reduce_sum(lid, partial) / f32(h);
+        pre[i] = acc;
+    }
+    workgroupBarrier();
+    if (lid < vectors) {
+        var sum = 0.0;
+        for (var c = 0u; c < h; c = c + 1u) {
+            sum = sum + pre[lid * h + c];
+        }
+        let mean = sum / f32(h);
         var squares = 0.0;
-        for (var c = lid; c < h; c = c + LANES) {
-            let t = pre[c] - mean;
+        for (var c = 0u; c < h; c = c + 1u) {
+            let t = pre[lid * h + c] - mean;
             squares = squares + t * t;
         }
-        let inv = 1.0 / sqrt(reduce_sum(lid, squares) / f32(h) + 1e-5);
-        let real = mask[row] > 0.5;
-        var j = 0u;
-        for (var c = lid; c < h; c = c + LANES) {
-            var value = max((pre[c] - mean) * inv * params[info.gamma_offset + c] + params[info.beta_offset + c], 0.0);
-            if (!real) {
+        stats[2u * lid] = mean;
+        stats[2u * lid + 1u] = 1.0 / sqrt(squares / f32(h) + 1e-5);
+    }
+    workgroupBarrier();
+    for (var c = lid; c < h; c = c + LANES) {
+        let gamma = params[info.gamma_offset + c];
+        let beta = params[info.beta_offset + c];
+        var pooled = 0.0;
+        for (var v = 0u; v < vectors; v = v + 1u) {
+            let row = g * vectors + v;
+            var value = max((pre[v * h + c] - stats[2u * v]) * stats[2u * v + 1u] * gamma + beta, 0.0);
+            if (mask[row] < 0.5) {
                 value = 0.0;
             }
             y[row * h + c] = value;
-            pooled[j] = max(pooled[j], value);
-            j = j + 1u;
+            pooled = max(pooled, value);
         }
-    }
-    var j = 0u;
-    for (var c = lid; c < h; c = c + LANES) {
-        pool[g * h + c] = pooled[j];
-        j = j + 1u;
+        pool[g * h + c] = pooled;
     }
 }

@@ -70,7 +70,8 @@ impl GpuBackend {
             u32::from(o.mask.is_some()),
         ];
         let mask = o.mask.unwrap_or(&self.dummy);
-        self.dispatch(self.kernels.get("linear_norm"), &info, &[x, weights, add, mask, &out], rows as u64)?;
+        // Sixteen rows per workgroup (ROWS in the kernel).
+        self.dispatch(self.kernels.get("linear_norm"), &info, &[x, weights, add, mask, &out], rows.div_ceil(16) as u64)?;
         Ok(out)
     }
 
