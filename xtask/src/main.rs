@@ -38,6 +38,8 @@ enum Task {
     Test,
     /// Build the wasm binding into target/web/pkg.
     Wasm,
+    /// The demo's latency in headless Chromium on the wasm CPU path (docs/perf.md).
+    BenchWeb,
     /// Simulate and mine the full SUMO dataset (about half an hour on 2 cores).
     Dataset {
         #[arg(long, default_value = "datasets/sumo")]
@@ -66,6 +68,7 @@ fn main() -> ExitCode {
         Task::Demo { port } => demo(port),
         Task::Test => test(),
         Task::Wasm => setup::for_wasm().and_then(|()| wasm::build(&root())),
+        Task::BenchWeb => bench_web(),
         Task::Dataset { out, ship } => {
             let out = if out.is_absolute() {
                 out
@@ -204,6 +207,20 @@ fn parity(root: &Path) -> Result<()> {
         .arg(out.join("cpu.jsonl")))
 }
 
+fn bench_web() -> Result<()> {
+    let root = root();
+    setup::for_tests()?;
+    wasm::build(&root)?;
+    let server = serve::Server::bind(&root, 0)?;
+    let addr = server.addr();
+    std::thread::spawn(move || server.serve_forever());
+    run(Command::new("node")
+        .current_dir(root.join("web"))
+        .arg("bench/latency.mjs")
+        .env("DEMO_URL", format!("http://{addr}/"))
+        .env("PROSPECT_BIN", root.join("target/debug/prospect")))
+}
+
 fn test() -> Result<()> {
     let root = root();
     let mut phases = Phases::new();
@@ -247,7 +264,9 @@ fn test() -> Result<()> {
             let mut cmd = Command::new("node");
             cmd.current_dir(root.join("web"))
                 .args(["--test", "--test-concurrency=1", "tests/"])
-                .env("DEMO_URL", format!("http://{addr}/"));
+                .env("DEMO_URL", format!("http://{addr}/"))
+                .env("PROSPECT_BIN", root.join("target/debug/prospect"))
+                .env("BROWSER_ARTIFACTS", root.join("target/browser-artifacts"));
             setup::test_env(&mut cmd);
             let result = run(&mut cmd);
             drop(handle); // the server thread ends with the process

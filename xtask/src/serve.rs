@@ -1,5 +1,6 @@
 //! A small static file server for the demo: `web/` at `/`, the wasm binding at
-//! `/pkg/`, the bundled scenarios at `/scenarios/` (with a generated `index.json`).
+//! `/pkg/`, the bundled scenarios at `/scenarios/` (with a generated `index.json`),
+//! the shipped weights at `/weights/`.
 
 use crate::Result;
 use std::path::{Component, Path, PathBuf};
@@ -10,6 +11,7 @@ pub struct Server {
     web: PathBuf,
     pkg: PathBuf,
     scenarios: PathBuf,
+    weights: PathBuf,
 }
 
 impl Server {
@@ -22,6 +24,7 @@ impl Server {
             web: root.join("web"),
             pkg: root.join("target/web/pkg"),
             scenarios: root.join("data/demo"),
+            weights: root.join("weights"),
         })
     }
 
@@ -55,6 +58,8 @@ impl Server {
             safe_join(&self.pkg, rest)
         } else if let Some(rest) = path.strip_prefix("scenarios/") {
             safe_join(&self.scenarios, rest)
+        } else if let Some(rest) = path.strip_prefix("weights/") {
+            safe_join(&self.weights, rest)
         } else {
             safe_join(&self.web, path)
         };
@@ -97,6 +102,7 @@ fn content_type(path: &Path) -> &'static str {
         Some("json") => "application/json",
         Some("svg") => "image/svg+xml",
         Some("png") => "image/png",
+        Some("ts") => "text/plain; charset=utf-8",
         _ => "application/octet-stream",
     }
 }

@@ -1,5 +1,7 @@
-//! Building the wasm binding: `cargo build --target wasm32-unknown-unknown` then
-//! `wasm-bindgen --target web` into `target/web/pkg`, which the demo serves at `/pkg/`.
+//! Building the wasm binding: `cargo build --target wasm32-unknown-unknown` (with
+//! `+simd128`, `.cargo/config.toml`) then `wasm-bindgen --target web` (JS and
+//! TypeScript types) into `target/web/pkg`, which the demo serves at `/pkg/`; the
+//! module's size, raw and gzipped, is printed.
 
 use crate::{Result, run};
 use std::path::Path;
@@ -19,13 +21,20 @@ pub fn build(root: &Path) -> Result<()> {
     run(Command::new("wasm-bindgen")
         .arg("--target")
         .arg("web")
-        .arg("--no-typescript")
         .arg("--out-dir")
         .arg(&out)
         .arg(&module))?;
-    let size = std::fs::metadata(out.join("prospect_wasm_bg.wasm"))
-        .map(|m| m.len())
-        .unwrap_or(0);
-    eprintln!("wasm binding: {} ({} kB)", out.display(), size / 1024);
+    let wasm = std::fs::read(out.join("prospect_wasm_bg.wasm")).map_err(|e| format!("the built module: {e}"))?;
+    let gzipped = {
+        use std::io::Write;
+        let mut z = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+        z.write_all(&wasm).and_then(|()| z.finish()).map_err(|e| e.to_string())?
+    };
+    eprintln!(
+        "wasm binding: {} — prospect_wasm_bg.wasm {:.0} kB, {:.0} kB gzipped (weights not included)",
+        out.display(),
+        wasm.len() as f64 / 1e3,
+        gzipped.len() as f64 / 1e3
+    );
     Ok(())
 }

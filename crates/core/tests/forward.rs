@@ -477,5 +477,10 @@ fn odd_configs_and_scenes_predict() {
     assert_eq!(pair.agents[0].state[2..4], [0.0, 0.0], "no change of speed or heading");
     let records = predict_all(&config, &[fresh], Mode::Joint);
     assert_eq!(records[0].pairs.len(), config.selection.k);
+    // A replay at the last step: no future left to know, still a prediction.
+    let last = scenarios[2].at_step(prospect_core::scenario::NUM_STEPS - 1).unwrap();
+    let pair = PairInput::new(&last, &config).unwrap();
+    assert!(!pair.has_truth());
+    assert_eq!(predict_all(&config, &[last], Mode::Joint)[0].pairs.len(), config.selection.k);
     let _ = STATE_FEATURES;
 }

@@ -76,8 +76,6 @@ pub struct PairInput {
 pub enum InputError {
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
-    #[error("scenario {scenario_id}: agent {track_id} has no valid future step")]
-    NoValidFuture { scenario_id: String, track_id: i64 },
 }
 
 impl PairInput {
@@ -142,11 +140,7 @@ impl AgentInput {
                 f.fill(0.0);
             }
         }
-        let truth = if scenario.has_future {
-            Some(truth(scenario, track, &frame, &points)?)
-        } else {
-            None
-        };
+        let truth = if scenario.has_future { truth(track, &frame, &points) } else { None };
         Ok(AgentInput {
             track_id: agent,
             state: agent_state(track, &frame),
@@ -167,7 +161,9 @@ impl AgentInput {
     }
 }
 
-fn truth(scenario: &Scenario, track: &Track, frame: &Frame, targets: &[[f32; 2]]) -> Result<Truth, InputError> {
+/// The agent's future, when it has a valid step (a replay near the end of a scene has
+/// none: it is predicted, not trained on).
+fn truth(track: &Track, frame: &Frame, targets: &[[f32; 2]]) -> Option<Truth> {
     let mut future = vec![0.0; FUTURE_STEPS * 2];
     let mut valid = vec![false; FUTURE_STEPS];
     let mut endpoint = None;
@@ -181,12 +177,8 @@ fn truth(scenario: &Scenario, track: &Track, frame: &Frame, targets: &[[f32; 2]]
             endpoint = Some(p);
         }
     }
-    // A future without one valid step of this agent teaches nothing.
-    let endpoint = endpoint.ok_or_else(|| InputError::NoValidFuture {
-        scenario_id: scenario.scenario_id.clone(),
-        track_id: track.id,
-    })?;
-    Ok(Truth {
+    let endpoint = endpoint?;
+    Some(Truth {
         future,
         valid,
         endpoint,

@@ -1,0 +1,49 @@
+// The embeddable <prospect-view>: three views on one dashboard each predict, sharing
+// one predictor per model; attributes re-predict; bad attributes give an error event.
+
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { demoUrl, inCI, launch, newPage, screenshot, unavailable } from './browser.mjs';
+
+const reason = unavailable();
+if (reason && inCI) {
+  test('browser tests can run', () => assert.fail(`CI=true but ${reason}`));
+}
+const skip = reason ? `skipped (CI not set): ${reason}` : false;
+
+let browser;
+before(async () => { if (!reason) browser = await launch(); });
+after(async () => { await browser?.close(); });
+
+test('three views on the dashboard each predict', { skip }, async () => {
+  const { page, problems } = await newPage(browser);
+  await page.goto(new URL('embed.html', demoUrl).href);
+  await page.waitForFunction(() => [...document.querySelectorAll('prospect-view')].every((v) => v.dataset.state === 'ready' || v.dataset.state === 'error'), null, { timeout: 60_000 });
+  const states = await page.$$eval('prospect-view', (views) => views.map((v) => [v.id, v.dataset.state, v.dataset.backend, v.querySelector('svg') !== null]));
+  assert.deepEqual(states, [
+    ['view-1', 'ready', 'webgpu', true],
+    ['view-2', 'ready', 'webgpu', true],
+    ['view-3', 'ready', 'webgpu', true],
+  ]);
+  const log = await page.textContent('#log');
+  assert.equal(log.trim().split('\n').length, 3, log);
+  assert.match(log, /view-3: 6 pairs of .* on webgpu/);
+  await screenshot(page, 'embed-dashboard');
+  assert.deepEqual(problems, []);
+
+  // Changing an attribute re-predicts; a bad one is an error event with a kind.
+  const again = await page.evaluate(() => new Promise((resolve) => {
+    const view = document.getElementById('view-1');
+    view.addEventListener('prediction', (e) => resolve(`${e.detail.current}:${e.detail.pairs.length}`), { once: true });
+    view.setAttribute('current', '25');
+  }));
+  assert.equal(again, '25:6');
+  const failure = await page.evaluate(() => new Promise((resolve) => {
+    const view = document.getElementById('view-2');
+    view.addEventListener('error', (e) => resolve(`${e.detail.kind}: ${e.detail.message}`), { once: true });
+    view.setAttribute('current', 'soon');
+  }));
+  assert.equal(failure, 'argument: <prospect-view> current="soon": expected a whole number');
+  assert.equal(await page.getAttribute('#view-2', 'data-state'), 'error');
+  await page.close();
+});
