@@ -78,7 +78,8 @@ pub fn build(root: &Path, out: &Path, ship: bool) -> Result<()> {
 }
 
 /// The sets the repository ships: 200 test scenarios (one shard) and 20 demo scenarios
-/// (JSON, kinds in turn, clearest first), both from the test-only network.
+/// (JSON, kinds in turn, clearest first), both from the test-only network; the demo's
+/// as a replay export (`demo_set`).
 fn ship_fixtures(root: &Path, prospect: &PathBuf, dataset: &Path) -> Result<()> {
     let test_shard = root.join("data/test/sumo-berlin-test-200.shard");
     std::fs::create_dir_all(test_shard.parent().unwrap()).map_err(|e| e.to_string())?;
@@ -89,22 +90,34 @@ fn ship_fixtures(root: &Path, prospect: &PathBuf, dataset: &Path) -> Result<()> 
         .arg(dataset)
         .arg("--out")
         .arg(&test_shard))?;
+    let _ = dataset;
+    demo_set(root, prospect)
+}
+
+/// The demo's 20 scenes: the test network's simulation (the plan's Berlin job, so the
+/// same pairs) exported for replays — every object near the pair at any step, a map
+/// around its whole window — then the same balanced sample.
+pub fn demo_set(root: &Path, prospect: &Path) -> Result<()> {
+    let &(net, seed, hours, split) = PLAN
+        .iter()
+        .find(|p| p.3 == "test")
+        .ok_or("the plan has no test network")?;
+    let export = root.join("target/demo-export");
+    if export.is_dir() {
+        std::fs::remove_dir_all(&export).map_err(|e| e.to_string())?;
+    }
+    run(Command::new(prospect)
+        .args(["dataset", "sumo", "--net", net, "--seed", &seed.to_string()])
+        .args(["--hours", &hours.to_string(), "--split", split, "--replay"])
+        .arg("--out")
+        .arg(&export))?;
     let demo = root.join("data/demo");
     if demo.is_dir() {
         std::fs::remove_dir_all(&demo).map_err(|e| e.to_string())?;
     }
     run(Command::new(prospect)
-        .args([
-            "dataset",
-            "sample",
-            "--split",
-            "test",
-            "--count",
-            "20",
-            "--balanced",
-            "--from",
-        ])
-        .arg(dataset)
+        .args(["dataset", "sample", "--split", "test", "--count", "20", "--balanced", "--from"])
+        .arg(&export)
         .arg("--out")
         .arg(&demo))
 }

@@ -40,6 +40,8 @@ enum Task {
     Wasm,
     /// The demo's latency in headless Chromium on the wasm CPU path (docs/perf.md).
     BenchWeb,
+    /// Remake the demo's scenes (data/demo) as a replay export of the test network.
+    DemoSet,
     /// Simulate and mine the full SUMO dataset (about half an hour on 2 cores).
     Dataset {
         #[arg(long, default_value = "datasets/sumo")]
@@ -69,6 +71,7 @@ fn main() -> ExitCode {
         Task::Test => test(),
         Task::Wasm => setup::for_wasm().and_then(|()| wasm::build(&root())),
         Task::BenchWeb => bench_web(),
+        Task::DemoSet => build_prospect(&root()).and_then(|p| dataset::demo_set(&root(), &p)),
         Task::Dataset { out, ship } => {
             let out = if out.is_absolute() {
                 out

@@ -6,6 +6,7 @@ use clap::Subcommand;
 use indicatif::ProgressBar;
 use prospect_data::dataset::{Split, append_simulation};
 use prospect_data::sumo::simulate::{NetSource, SimulationConfig};
+use prospect_data::sumo::assemble::Extent;
 use prospect_data::sumo::{Phase, RunConfig, run};
 use std::cell::RefCell;
 use std::path::PathBuf;
@@ -69,6 +70,12 @@ pub enum DatasetCommand {
         /// Where SUMO's files go (default: OUT/.work).
         #[arg(long)]
         work: Option<PathBuf>,
+        /// A replay export (for demos): each scene keeps the objects near the pair at
+        /// any step and a map around the pair's whole window, so every step can be
+        /// replayed as the current one. Not for training or evaluation: what a scene
+        /// holds then depends on the future.
+        #[arg(long)]
+        replay: bool,
     },
 }
 
@@ -126,6 +133,7 @@ pub fn run_command(command: DatasetCommand) -> Result<(), CliError> {
             demand,
             shard_size,
             work,
+            replay,
         } => {
             let source = NetSource::parse(&net).map_err(CliError::Usage)?;
             if !(hours > 0.0 && hours.is_finite()) {
@@ -141,6 +149,7 @@ pub fn run_command(command: DatasetCommand) -> Result<(), CliError> {
                     demand_per_km2: demand,
                     ..Default::default()
                 },
+                extent: if replay { Extent::Replay } else { Extent::Prediction },
                 ..Default::default()
             };
             let work = work.unwrap_or_else(|| out.join(".work"));

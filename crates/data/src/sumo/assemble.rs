@@ -109,6 +109,19 @@ impl<'a> CropMap<'a> {
     }
 }
 
+/// What a scenario covers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Extent {
+    /// For learning and evaluating a predictor: objects seen near the pair during the
+    /// history, a map around the pair's current positions — the future decides nothing.
+    #[default]
+    Prediction,
+    /// For replays (`Scenario::at_step`, the demo): objects near the pair at any step
+    /// of the window, a map around the pair's positions over the whole window, so any
+    /// step can be the current one.
+    Replay,
+}
+
 /// Where the scenarios of one simulation come from.
 #[derive(Debug, Clone)]
 pub struct Provenance {
@@ -150,6 +163,7 @@ pub fn assemble(
     tracks: &[SimTrack],
     pair: &MinedPair,
     provenance: &Provenance,
+    extent: Extent,
 ) -> Scenario {
     let start = pair.window_start;
     let end = start + NUM_STEPS as u32 - 1;
@@ -170,15 +184,40 @@ pub fn assemble(
         if t.id == a.id || t.id == b.id || t.last_step() < start || t.first_step > end {
             continue;
         }
-        // Seen near the pair during the history: whether an object comes close later is
-        // the future, and must not decide what the scenario shows.
-        let near = (start..=now)
-            .filter_map(|step| t.at(step))
-            .any(|s| distance(s.center, a_now) <= radius || distance(s.center, b_now) <= radius);
+        let near = match extent {
+            // Seen near the pair during the history: whether an object comes close later
+            // is the future, and must not decide what the scenario shows.
+            Extent::Prediction => (start..=now)
+                .filter_map(|step| t.at(step))
+                .any(|s| distance(s.center, a_now) <= radius || distance(s.center, b_now) <= radius),
+            // Near either agent where that agent is, at any step of the window.
+            Extent::Replay => (start..=end).any(|step| {
+                t.at(step).is_some_and(|s| {
+                    [a, b]
+                        .iter()
+                        .filter_map(|agent| agent.at(step))
+                        .any(|agent| distance(s.center, agent.center) <= radius)
+                })
+            }),
+        };
         if near {
             scenario_tracks.push(track_columns(t, start));
         }
     }
+    let map = match extent {
+        Extent::Prediction => crop.crop(&[a_now, b_now], crop.radius(speed)),
+        // The pair's positions every second of the window, each with the map radius.
+        Extent::Replay => {
+            let centers: Vec<Point> = (start..=end)
+                .step_by(10)
+                .chain([end])
+                .flat_map(|step| [a.at(step), b.at(step)])
+                .flatten()
+                .map(|s| s.center)
+                .collect();
+            crop.crop(&centers, crop.radius(speed))
+        }
+    };
     let window_s = [f64::from(start) * DT, f64::from(end) * DT];
     Scenario {
         format_version: FORMAT_VERSION,
@@ -195,7 +234,7 @@ pub fn assemble(
         },
         has_future: true,
         tracks: scenario_tracks,
-        map: crop.crop(&[a_now, b_now], crop.radius(speed)),
+        map,
         interactive_pair: [a.id, b.id],
         tracks_to_predict: vec![a.id, b.id],
         interaction: Some(pair.kind),

@@ -12,7 +12,7 @@ pub mod simulate;
 pub mod tracks;
 
 use crate::dataset::SimulationRecord;
-use assemble::{CropConfig, CropMap, Provenance, assemble};
+use assemble::{CropConfig, CropMap, Extent, Provenance, assemble};
 use install::{InstallError, Sumo, cache_dir};
 use mining::{MiningConfig, mine};
 use net::{Net, NetError};
@@ -43,6 +43,8 @@ pub struct RunConfig {
     pub simulation: SimulationConfig,
     pub mining: MiningConfig,
     pub crop: CropConfig,
+    /// What each scenario covers (a replay export for demos).
+    pub extent: Extent,
 }
 
 /// Progress of a run, for bars and logs.
@@ -111,7 +113,7 @@ pub fn run(
     };
     let scenarios: Vec<Scenario> = pairs
         .iter()
-        .map(|p| assemble(&crop, &tracks, p, &provenance))
+        .map(|p| assemble(&crop, &tracks, p, &provenance, config.extent))
         .collect();
     for s in &scenarios {
         s.validate().map_err(|source| SumoError::Invalid {
