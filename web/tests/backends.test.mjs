@@ -5,13 +5,9 @@
 
 import { test, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { compareWithNative, inCI, launch, newPage, demoUrl, unavailable } from './browser.mjs';
+import { compareWithNative, gate, launch, newPage, demoUrl } from './browser.mjs';
 
-const reason = unavailable();
-if (reason && inCI) {
-  test('browser tests can run', () => assert.fail(`CI=true but ${reason}`));
-}
-const skip = reason ? `skipped (CI not set): ${reason}` : false;
+const skip = gate(test, assert);
 const browsers = [];
 after(async () => { await Promise.all(browsers.map((b) => b.close())); });
 

@@ -25,6 +25,16 @@ export function unavailable() {
   return null;
 }
 
+/**
+ * The `skip` option of this file's tests: false when they can run. Under CI a reason
+ * not to run is a failing test, never a skip.
+ */
+export function gate(test, assert) {
+  const reason = unavailable();
+  if (reason && inCI) test('browser tests can run', () => assert.fail(`CI=true but ${reason}`));
+  return reason ? `skipped (CI not set): ${reason}` : false;
+}
+
 /** Chromium; `webgpu: false` leaves out --enable-unsafe-webgpu, so no adapter exists. */
 export async function launch({ webgpu = true } = {}) {
   const args = [

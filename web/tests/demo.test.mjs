@@ -4,16 +4,12 @@
 
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { demoUrl, inCI, launch, openDemo, screenshot, unavailable } from './browser.mjs';
+import { demoUrl, gate, launch, openDemo, screenshot } from './browser.mjs';
 
-const reason = unavailable();
-if (reason && inCI) {
-  test('browser tests can run', () => assert.fail(`CI=true but ${reason}`));
-}
-const skip = reason ? `skipped (CI not set): ${reason}` : false;
+const skip = gate(test, assert);
 
 let browser;
-before(async () => { if (!reason) browser = await launch(); });
+before(async () => { if (!skip) browser = await launch(); });
 after(async () => { await browser?.close(); });
 
 const names = () => fetch(new URL('scenarios/index.json', demoUrl)).then((r) => r.json());

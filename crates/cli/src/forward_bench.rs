@@ -81,53 +81,50 @@ pub fn run(args: ForwardArgs) -> Result<(), CliError> {
     let (timing, mode) = match args.run.backend {
         Backend::Cpu => {
             let model = load_model(&args.model)?;
-            let mode = args.run.mode_for(model.config());
-            model.check_mode(mode).map_err(|source| CliError::Predict {
-                path: args.model.clone(),
-                source,
-            })?;
-            let pairs = inputs(&scenarios, model.config())?;
-            let forward = model.forward();
             let before = model.backend().flops();
-            let passes = time_passes(&pairs, args.batch, args.repeat, |chunk| {
-                block_on(forward.run(chunk, mode)).map(|_| ()).map_err(|e| CliError::Usage(e.to_string()))
-            })?;
-            let runs = (args.repeat.max(1) + 1) * pairs.len();
-            let flops = (model.backend().flops() - before) as f64 / runs as f64;
-            (
-                Timing {
-                    passes_ms: passes,
-                    flops_per_pair: Some(flops),
-                    detail: "1 thread".into(),
-                },
-                mode,
-            )
+            let (passes, mode, pairs) = time_model(&args, &scenarios, &model)?;
+            let runs = (args.repeat.max(1) + 1) * pairs;
+            let timing = Timing {
+                passes_ms: passes,
+                flops_per_pair: Some((model.backend().flops() - before) as f64 / runs as f64),
+                detail: "1 thread".into(),
+            };
+            (timing, mode)
         }
         Backend::Gpu => {
             let model = crate::run::gpu_model(&args.model)?;
-            let mode = args.run.mode_for(model.config());
-            model.check_mode(mode).map_err(|source| CliError::Predict {
-                path: args.model.clone(),
-                source,
-            })?;
-            let pairs = inputs(&scenarios, model.config())?;
-            let forward = model.forward();
-            let passes = time_passes(&pairs, args.batch, args.repeat, |chunk| {
-                block_on(forward.run(chunk, mode)).map(|_| ()).map_err(|e| CliError::Usage(e.to_string()))
-            })?;
-            (
-                Timing {
-                    passes_ms: passes,
-                    flops_per_pair: None,
-                    detail: model.backend().context().describe(),
-                },
-                mode,
-            )
+            let (passes, mode, _) = time_model(&args, &scenarios, &model)?;
+            let timing = Timing {
+                passes_ms: passes,
+                flops_per_pair: None,
+                detail: model.backend().context().describe(),
+            };
+            (timing, mode)
         }
         Backend::Burn | Backend::BurnWgpu => burn_timing(&args, &scenarios)?,
     };
     report(&args, mode, &timing);
     Ok(())
+}
+
+/// Times `model`'s forward over the scenarios: per-forward milliseconds per pair, the
+/// mode, the number of pairs.
+fn time_model<B: prospect_core::model::Backend>(
+    args: &ForwardArgs,
+    scenarios: &[prospect_core::Scenario],
+    model: &prospect_core::model::Model<B>,
+) -> Result<(Vec<f64>, Mode, usize), CliError> {
+    let mode = args.run.mode_for(model.config());
+    model.check_mode(mode).map_err(|source| CliError::Predict {
+        path: args.model.clone(),
+        source,
+    })?;
+    let pairs = inputs(scenarios, model.config())?;
+    let forward = model.forward();
+    let passes = time_passes(&pairs, args.batch, args.repeat, |chunk| {
+        block_on(forward.run(chunk, mode)).map(|_| ()).map_err(|e| CliError::Usage(e.to_string()))
+    })?;
+    Ok((passes, mode, pairs.len()))
 }
 
 fn inputs(scenarios: &[prospect_core::Scenario], config: &prospect_core::model::config::ModelConfig) -> Result<Vec<PairInput>, CliError> {

@@ -39,8 +39,6 @@ struct Info {
 @group(0) @binding(4) var<storage, read> mask: array<f32>;
 @group(0) @binding(5) var<storage, read_write> y: array<f32>;
 
-var<workgroup> pre: array<f32, 2048>; // ROWS × MAX_OUT
-var<workgroup> stats: array<f32, 32>; // per row: mean, 1/σ
 
 @compute @workgroup_size(64)
 fn main(
@@ -72,20 +70,7 @@ fn main(
         pre[i] = acc;
     }
     workgroupBarrier();
-    if (lid < count) {
-        var sum = 0.0;
-        for (var c = 0u; c < d; c = c + 1u) {
-            sum = sum + pre[lid * d + c];
-        }
-        let mean = sum / f32(d);
-        var squares = 0.0;
-        for (var c = 0u; c < d; c = c + 1u) {
-            let t = pre[lid * d + c] - mean;
-            squares = squares + t * t;
-        }
-        stats[2u * lid] = mean;
-        stats[2u * lid + 1u] = 1.0 / sqrt(squares / f32(d) + 1e-5);
-    }
+    row_stats(lid, count, d);
     workgroupBarrier();
     for (var c = lid; c < d; c = c + LANES) {
         let g = params[info.gamma_offset + c];

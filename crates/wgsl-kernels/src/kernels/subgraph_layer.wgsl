@@ -34,8 +34,6 @@ struct Info {
 @group(0) @binding(6) var<storage, read_write> pool: array<f32>; // [B·P, h]
 
 var<workgroup> base: array<f32, MAX_H>;
-var<workgroup> pre: array<f32, 2048>; // MAX_V × MAX_H
-var<workgroup> stats: array<f32, 32>; // per vector: mean, 1/σ
 
 @compute @workgroup_size(64)
 fn main(
@@ -72,20 +70,7 @@ fn main(
         pre[i] = acc;
     }
     workgroupBarrier();
-    if (lid < vectors) {
-        var sum = 0.0;
-        for (var c = 0u; c < h; c = c + 1u) {
-            sum = sum + pre[lid * h + c];
-        }
-        let mean = sum / f32(h);
-        var squares = 0.0;
-        for (var c = 0u; c < h; c = c + 1u) {
-            let t = pre[lid * h + c] - mean;
-            squares = squares + t * t;
-        }
-        stats[2u * lid] = mean;
-        stats[2u * lid + 1u] = 1.0 / sqrt(squares / f32(h) + 1e-5);
-    }
+    row_stats(lid, vectors, h);
     workgroupBarrier();
     for (var c = lid; c < h; c = c + LANES) {
         let gamma = params[info.gamma_offset + c];

@@ -40,8 +40,8 @@ impl Kernel {
 /// tests check against the WebGPU limits.
 pub const SOURCES: [(&str, &str); 15] = [
     ("linear", include_str!("../kernels/linear.wgsl")),
-    ("linear_norm", include_str!("../kernels/linear_norm.wgsl")),
-    ("subgraph_layer", include_str!("../kernels/subgraph_layer.wgsl")),
+    ("linear_norm", concat!(include_str!("../kernels/shared/row_norm.wgsl"), include_str!("../kernels/linear_norm.wgsl"))),
+    ("subgraph_layer", concat!(include_str!("../kernels/shared/row_norm.wgsl"), include_str!("../kernels/subgraph_layer.wgsl"))),
     ("attention", include_str!("../kernels/attention.wgsl")),
     ("target_outputs", include_str!("../kernels/target_outputs.wgsl")),
     ("top_m", include_str!("../kernels/top_m.wgsl")),
