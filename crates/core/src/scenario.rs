@@ -340,6 +340,31 @@ pub enum SignalState {
     FlashingCaution,
 }
 
+/// Bounds on what a scenario may hold (docs/reliability.md). Beyond one, a scenario is
+/// refused with [`ScenarioError::Limit`] naming it, so no input can make parsing,
+/// features or the forward take unbounded time or memory.
+pub mod limits {
+    /// Bytes of scenario JSON text.
+    pub const MAX_JSON_BYTES: usize = 64 * 1024 * 1024;
+    /// Bytes of an id or name (scenario id, network, generator).
+    pub const MAX_TEXT_BYTES: usize = 1024;
+    pub const MAX_TRACKS: usize = 10_000;
+    /// Lanes, road edges, road lines and stop lines together.
+    pub const MAX_MAP_FEATURES: usize = 50_000;
+    /// Points of all map features together.
+    pub const MAX_MAP_POINTS: usize = 2_000_000;
+    /// Length of one map feature's polyline, metres.
+    pub const MAX_FEATURE_LENGTH_M: f64 = 50_000.0;
+    /// |x| and |y| of any position, metres (UTM northings stay below 1e7).
+    pub const MAX_COORDINATE_M: f64 = 2.0e7;
+    /// |vx| and |vy|, metres per second.
+    pub const MAX_SPEED_MPS: f32 = 300.0;
+    /// A box's length or width, metres.
+    pub const MAX_SIZE_M: f32 = 200.0;
+    /// Signal states at one step.
+    pub const MAX_SIGNALS_PER_STEP: usize = 10_000;
+}
+
 /// Every way a scenario can be rejected. Each variant names the offending field and the
 /// track or lane id, so a user can find the value in the file.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -415,6 +440,8 @@ pub enum ScenarioError {
     PairInvalidAtCurrent { track_id: i64 },
     #[error("tracks_to_predict: track {track_id} does not exist")]
     PredictTrackMissing { track_id: i64 },
+    #[error("{what}: {found} is beyond the limit of {limit} (docs/reliability.md)")]
+    Limit { what: String, found: String, limit: String },
     #[error("step {step} is outside the scenario's {steps} steps")]
     StepOutOfRange { step: usize, steps: usize },
     #[error("interactive_pair: track {track_id} is not valid at step {step}, which cannot become the current step")]
@@ -424,6 +451,9 @@ pub enum ScenarioError {
 impl Scenario {
     /// Parses a JSON scenario and validates it.
     pub fn from_json_str(text: &str) -> Result<Scenario, ScenarioError> {
+        if text.len() > limits::MAX_JSON_BYTES {
+            return Err(limit("scenario JSON", format!("{} bytes", text.len()), format!("{} bytes", limits::MAX_JSON_BYTES)));
+        }
         let scenario: Scenario = serde_json::from_str(text).map_err(|e| ScenarioError::Json {
             line: e.line(),
             column: e.column(),
@@ -521,6 +551,7 @@ impl Scenario {
         if self.scenario_id.is_empty() {
             return Err(ScenarioError::EmptyScenarioId);
         }
+        self.validate_limits()?;
         if !self.source.window_s.iter().all(|v| v.is_finite()) {
             return Err(ScenarioError::NonFiniteSource { field: "window_s" });
         }
@@ -534,6 +565,78 @@ impl Scenario {
         }
         self.validate_map(steps)?;
         self.validate_agents()
+    }
+
+    /// The bounds of [`limits`], checked before anything costs time in proportion to them.
+    fn validate_limits(&self) -> Result<(), ScenarioError> {
+        use limits::*;
+        for (what, text) in [
+            ("scenario_id", &self.scenario_id),
+            ("source.network", &self.source.network),
+            ("source.generator", &self.source.generator),
+        ] {
+            if text.len() > MAX_TEXT_BYTES {
+                return Err(limit(what, format!("{} bytes", text.len()), format!("{MAX_TEXT_BYTES} bytes")));
+            }
+        }
+        if self.tracks.len() > MAX_TRACKS {
+            return Err(limit("tracks", format!("{} tracks", self.tracks.len()), format!("{MAX_TRACKS} tracks")));
+        }
+        if self.tracks_to_predict.len() > MAX_TRACKS {
+            return Err(limit("tracks_to_predict", format!("{} ids", self.tracks_to_predict.len()), format!("{MAX_TRACKS} ids")));
+        }
+        for t in &self.tracks {
+            let beyond = |field: &str, step: usize, v: f64, max: f64| {
+                limit(&format!("track {}: `{field}` at step {step}", t.id), format!("{v:e}"), format!("±{max:e}"))
+            };
+            for (field, column) in t.f64_columns() {
+                if let Some((step, &v)) = column.iter().enumerate().find(|(_, v)| v.is_finite() && v.abs() > MAX_COORDINATE_M) {
+                    return Err(beyond(field, step, v, MAX_COORDINATE_M));
+                }
+            }
+            for (field, column, max) in [("vx", &t.vx, MAX_SPEED_MPS), ("vy", &t.vy, MAX_SPEED_MPS), ("length", &t.length, MAX_SIZE_M), ("width", &t.width, MAX_SIZE_M)] {
+                if let Some((step, &v)) = column.iter().enumerate().find(|(_, v)| v.is_finite() && v.abs() > max) {
+                    return Err(beyond(field, step, f64::from(v), f64::from(max)));
+                }
+            }
+        }
+        let map = &self.map;
+        let features: Vec<(&str, i64, &[Point])> = map
+            .lanes
+            .iter()
+            .map(|l| ("lane", l.id, l.points.as_slice()))
+            .chain(map.road_edges.iter().map(|e| ("road_edge", e.id, e.points.as_slice())))
+            .chain(map.road_lines.iter().map(|l| ("road_line", l.id, l.points.as_slice())))
+            .chain(map.stop_lines.iter().map(|s| ("stop_line", s.id, s.points.as_slice())))
+            .collect();
+        if features.len() > MAX_MAP_FEATURES {
+            return Err(limit("map", format!("{} features", features.len()), format!("{MAX_MAP_FEATURES} features")));
+        }
+        let points: usize = features.iter().map(|(_, _, p)| p.len()).sum();
+        if points > MAX_MAP_POINTS {
+            return Err(limit("map", format!("{points} points"), format!("{MAX_MAP_POINTS} points")));
+        }
+        for (feature, id, pts) in features {
+            if let Some((index, p)) = pts.iter().enumerate().find(|(_, p)| (p[0].is_finite() && p[0].abs() > MAX_COORDINATE_M) || (p[1].is_finite() && p[1].abs() > MAX_COORDINATE_M)) {
+                return Err(limit(
+                    &format!("{feature} {id}: point {index}"),
+                    format!("({:e}, {:e})", p[0], p[1]),
+                    format!("±{MAX_COORDINATE_M:e} per coordinate"),
+                ));
+            }
+            let length: f64 = pts.windows(2).map(|w| crate::geometry::distance(w[0], w[1])).sum();
+            if length.is_finite() && length > MAX_FEATURE_LENGTH_M {
+                return Err(limit(&format!("{feature} {id}"), format!("{length:.0} m long"), format!("{MAX_FEATURE_LENGTH_M} m")));
+            }
+        }
+        if let Some((step, signals)) = map.traffic_lights.iter().enumerate().find(|(_, s)| s.len() > MAX_SIGNALS_PER_STEP) {
+            return Err(limit(
+                &format!("map.traffic_lights step {step}"),
+                format!("{} states", signals.len()),
+                format!("{MAX_SIGNALS_PER_STEP} states"),
+            ));
+        }
+        Ok(())
     }
 
     fn validate_map(&self, steps: usize) -> Result<(), ScenarioError> {
@@ -686,6 +789,14 @@ fn validate_track(track: &Track, steps: usize) -> Result<(), ScenarioError> {
         }
     }
     Ok(())
+}
+
+fn limit(what: &str, found: String, limit: String) -> ScenarioError {
+    ScenarioError::Limit {
+        what: what.to_string(),
+        found,
+        limit,
+    }
 }
 
 fn check_points(

@@ -332,3 +332,38 @@ fn at_step_re_indexes_tracks_and_signals() {
     gone.tracks.iter_mut().find(|t| t.id == id).unwrap().valid[50] = false;
     assert!(matches!(gone.at_step(50), Err(ScenarioError::PairInvalidAtStep { track_id, step: 50 }) if track_id == id));
 }
+
+#[test]
+fn absurd_sizes_and_magnitudes_are_refused_naming_the_limit() {
+    use prospect_core::scenario::limits;
+    let good = scene();
+    let limit_of = |s: &Scenario| match s.validate() {
+        Err(ScenarioError::Limit { what, found, limit }) => format!("{what}: {found} > {limit}"),
+        other => panic!("expected a limit error, got {other:?}"),
+    };
+    let mut s = good.clone();
+    s.tracks[0].x[3] = 1e38;
+    assert!(limit_of(&s).starts_with(&format!("track {}: `x` at step 3", s.tracks[0].id)), "{}", limit_of(&s));
+    let mut s = good.clone();
+    s.tracks[1].vy[50] = 1e6;
+    assert!(limit_of(&s).contains("`vy` at step 50"));
+    let mut s = good.clone();
+    let far = s.map.lanes[0].points[0];
+    s.map.lanes[0].points.push([far[0] + 80_000.0, far[1]]);
+    assert!(limit_of(&s).contains("m long"), "{}", limit_of(&s));
+    let mut s = good.clone();
+    s.scenario_id = "x".repeat(5000);
+    assert!(limit_of(&s).starts_with("scenario_id: 5000 bytes"));
+    let mut s = good.clone();
+    let track = s.tracks[2].clone();
+    s.tracks = (0..limits::MAX_TRACKS as i64 + 1).map(|i| prospect_core::scenario::Track { id: 10_000 + i, ..track.clone() }).collect();
+    assert!(limit_of(&s).starts_with("tracks: 10001 tracks"));
+    // Text beyond the JSON limit is refused before it is parsed.
+    let huge = " ".repeat(limits::MAX_JSON_BYTES + 1);
+    assert!(matches!(Scenario::from_json_str(&huge), Err(ScenarioError::Limit { .. })));
+    // Deep nesting is a JSON error, not a stack overflow.
+    let deep = format!("{}{}", "[".repeat(100_000), "]".repeat(100_000));
+    assert!(matches!(Scenario::from_json_str(&deep), Err(ScenarioError::Json { .. })));
+    // The scene itself passes, with its coordinates near UTM's.
+    good.validate().unwrap();
+}

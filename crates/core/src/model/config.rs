@@ -102,6 +102,19 @@ pub enum ConfigError {
         min: usize,
         got: usize,
     },
+    #[error("model config: {field} must be at most {max}, got {got}")]
+    TooLarge {
+        field: &'static str,
+        max: usize,
+        got: usize,
+    },
+    #[error("model config: {field} must be within {min} … {max}, got {got}")]
+    OutOfRange {
+        field: &'static str,
+        min: f64,
+        max: f64,
+        got: f64,
+    },
     #[error("model config: n ({n}) must not exceed m ({m}) nor the target count ({targets})")]
     Candidates { n: usize, m: usize, targets: usize },
     #[error("model config: gru_stride {stride} must divide the {steps} future steps")]
@@ -140,6 +153,35 @@ impl ModelConfig {
         at_least("features.max_vectors", 1, self.features.max_vectors)?;
         at_least("n", 1, self.n)?;
         at_least("selection.k", 1, self.selection.k)?;
+        // Bounds well above any sensible model, so a config read from a file can never
+        // ask for an allocation or a loop beyond reason.
+        for (field, max, got) in [
+            ("hidden", 4096, self.hidden),
+            ("subgraph_layers", 64, self.subgraph_layers),
+            ("features.max_polylines", 4096, self.features.max_polylines),
+            ("features.max_vectors", 1024, self.features.max_vectors),
+            ("features.targets.count", 100_000, self.features.targets.count),
+            ("m", 10_000, self.m),
+            ("n", 1024, self.n),
+            ("joint_layers", 64, self.joint_layers),
+            ("selection.k", 1024, self.selection.k),
+        ] {
+            if got > max {
+                return Err(ConfigError::TooLarge { field, max, got });
+            }
+        }
+        for (field, got) in [
+            ("features.lane_spacing_m", self.features.lane_spacing_m),
+            ("features.lane_radius_m", self.features.lane_radius_m),
+            ("features.object_radius_m", self.features.object_radius_m),
+            ("features.targets.lane_radius_m", self.features.targets.lane_radius_m),
+            ("features.targets.min_spacing_m", self.features.targets.min_spacing_m),
+        ] {
+            // Resampling at a spacing below 1 cm would make every lane millions of points.
+            if !(got.is_finite() && (0.01..=10_000.0).contains(&got)) {
+                return Err(ConfigError::OutOfRange { field, min: 0.01, max: 10_000.0, got });
+            }
+        }
         if self.stage == Stage::Joint {
             at_least("joint_layers", 1, self.joint_layers)?;
         }
@@ -261,8 +303,16 @@ mod tests {
         assert!(matches!(bad.validate(), Err(ConfigError::Stride { .. })));
         let bad = ModelConfig {
             pair_alpha: 0.0,
-            ..config
+            ..config.clone()
         };
         assert!(matches!(bad.validate(), Err(ConfigError::NotPositive { .. })));
+        let bad = ModelConfig {
+            hidden: 1 << 30,
+            ..config.clone()
+        };
+        assert!(matches!(bad.validate(), Err(ConfigError::TooLarge { field: "hidden", .. })));
+        let mut bad = config;
+        bad.features.lane_spacing_m = 1e-9;
+        assert!(matches!(bad.validate(), Err(ConfigError::OutOfRange { .. })));
     }
 }

@@ -61,8 +61,9 @@ pub fn expected_tensors(config: &ModelConfig) -> Vec<(String, Vec<usize>)> {
     struct Names(Vec<(String, Vec<usize>)>);
     impl TensorSource for Names {
         fn take(&mut self, name: &str, shape: &[usize]) -> Vec<f32> {
+            // Names and shapes only: nothing is allocated for the values.
             self.0.push((name.to_string(), shape.to_vec()));
-            vec![0.0; shape.iter().product()]
+            Vec::new()
         }
     }
     let mut names = Names(Vec::new());
