@@ -81,6 +81,20 @@ impl InputKind {
 }
 
 pub fn read_json(path: &Path) -> Result<Scenario, InputError> {
+    // The size first: a file beyond the JSON limit is refused before it is read.
+    if let Ok(meta) = std::fs::metadata(path) {
+        let max = prospect_core::scenario::limits::MAX_JSON_BYTES as u64;
+        if meta.len() > max {
+            return Err(InputError::Scenario {
+                path: path.to_path_buf(),
+                source: prospect_core::ScenarioError::Limit {
+                    what: "scenario JSON".into(),
+                    found: format!("{} bytes", meta.len()),
+                    limit: format!("{max} bytes"),
+                },
+            });
+        }
+    }
     let text = std::fs::read_to_string(path).map_err(|source| InputError::Io {
         path: path.to_path_buf(),
         source,
