@@ -6,11 +6,20 @@
 import init, { Predictor as WasmPredictor, Scenario, version as wasmVersion } from './pkg/prospect_wasm.js';
 
 let ready = null;
+let exports = null;
 
 /** Loads the wasm module once; resolves to its version string. */
 export function initProspect() {
-  ready ??= init().then(() => wasmVersion());
+  ready ??= init().then((e) => {
+    exports = e;
+    return wasmVersion();
+  });
   return ready;
+}
+
+/** Bytes of the wasm module's linear memory (for soak tests; 0 before it loads). */
+export function wasmMemoryBytes() {
+  return exports?.memory?.buffer?.byteLength ?? 0;
 }
 
 /** An Error with a kind, as the wasm binding throws them. */
@@ -40,8 +49,8 @@ export async function loadScenarioText(text) {
   }
 }
 
-/** Fetches, parses and validates a scenario JSON file. */
-export async function loadScenarioUrl(url) {
+/** `fetch(url)`, its failures as errors of kind `network`. */
+async function fetchOk(url) {
   let response;
   try {
     response = await fetch(url);
@@ -49,7 +58,12 @@ export async function loadScenarioUrl(url) {
     throw prospectError('network', `${url}: ${asError(e).message}`);
   }
   if (!response.ok) throw prospectError('network', `${url}: HTTP ${response.status}`);
-  return loadScenarioText(await response.text());
+  return response;
+}
+
+/** Fetches, parses and validates a scenario JSON file. */
+export async function loadScenarioUrl(url) {
+  return loadScenarioText(await (await fetchOk(url)).text());
 }
 
 export class LoadedScenario {
@@ -98,14 +112,7 @@ async function weightBytes(weights) {
   if (weights instanceof ArrayBuffer) return new Uint8Array(weights);
   if (ArrayBuffer.isView(weights)) return new Uint8Array(weights.buffer, weights.byteOffset, weights.byteLength);
   if (typeof weights === 'string' || weights instanceof URL) {
-    let response;
-    try {
-      response = await fetch(weights);
-    } catch (e) {
-      throw prospectError('network', `${weights}: ${asError(e).message}`);
-    }
-    if (!response.ok) throw prospectError('network', `${weights}: HTTP ${response.status}`);
-    return new Uint8Array(await response.arrayBuffer());
+    return new Uint8Array(await (await fetchOk(weights)).arrayBuffer());
   }
   throw prospectError('argument', 'weights must be an ArrayBuffer, a typed array or a URL');
 }

@@ -42,6 +42,14 @@ enum Task {
     BenchWeb,
     /// Remake the demo's scenes (data/demo) as a replay export of the test network.
     DemoSet,
+    /// 10,000 predictions natively on the CPU and the GPU backend and 1,000 in the
+    /// browser on each path, memory watched (docs/reliability.md).
+    Soak {
+        #[arg(long, default_value_t = 10_000)]
+        calls: usize,
+        #[arg(long, default_value_t = 1_000)]
+        browser_calls: usize,
+    },
     /// Simulate and mine the full SUMO dataset (about half an hour on 2 cores).
     Dataset {
         #[arg(long, default_value = "datasets/sumo")]
@@ -72,6 +80,12 @@ fn main() -> ExitCode {
         Task::Wasm => setup::for_wasm().and_then(|()| wasm::build(&root())),
         Task::BenchWeb => bench_web(),
         Task::DemoSet => build_prospect(&root()).and_then(|p| dataset::demo_set(&root(), &p)),
+        Task::Soak { calls, browser_calls } => {
+            let root = root();
+            setup::for_tests()
+                .and_then(|()| build_prospect(&root))
+                .and_then(|p| soak(&root, &p, calls, browser_calls, "cpu,webgpu"))
+        }
         Task::Dataset { out, ship } => {
             let out = if out.is_absolute() {
                 out
@@ -177,7 +191,8 @@ fn demo(port: u16) -> Result<()> {
 
 /// The inference stack's contract from the command line: the shipped joint model on
 /// the shipped test shard, predicted by the cpu backend of a `prospect` built without
-/// burn and by burn, agrees by the parity rules (`prospect compare`).
+/// burn, by burn, and by the gpu backend (lavapipe here), agrees by the parity rules
+/// (`prospect compare`).
 fn parity(root: &Path) -> Result<()> {
     let out = root.join("target/parity");
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
@@ -192,6 +207,7 @@ fn parity(root: &Path) -> Result<()> {
             .arg(&weights)
             .args(["--backend", backend, "--candidates", "--out"])
             .arg(out.join(file));
+        setup::test_env(&mut cmd);
         run(&mut cmd)
     };
     let build = |features: &[&str]| {
@@ -204,10 +220,33 @@ fn parity(root: &Path) -> Result<()> {
     predict("burn", "burn.jsonl")?;
     build(&["--no-default-features"])?;
     predict("cpu", "cpu.jsonl")?;
-    run(Command::new(&prospect)
-        .arg("compare")
-        .arg(out.join("burn.jsonl"))
-        .arg(out.join("cpu.jsonl")))
+    predict("gpu", "gpu.jsonl")?;
+    let compare = |a: &str, b: &str| run(Command::new(&prospect).arg("compare").arg(out.join(a)).arg(out.join(b)));
+    compare("burn.jsonl", "cpu.jsonl")?;
+    compare("cpu.jsonl", "gpu.jsonl")
+}
+
+/// The soak: native on both backends, then in the browser.
+fn soak(root: &Path, prospect: &Path, calls: usize, browser_calls: usize, paths: &str) -> Result<()> {
+    for backend in ["cpu", "gpu"] {
+        let mut cmd = Command::new(prospect);
+        cmd.current_dir(root)
+            .args(["bench", "soak", "--backend", backend, "--calls", &calls.to_string()]);
+        setup::test_env(&mut cmd);
+        run(&mut cmd)?;
+    }
+    wasm::build(root)?;
+    let server = serve::Server::bind(root, 0)?;
+    let addr = server.addr();
+    std::thread::spawn(move || server.serve_forever());
+    let mut cmd = Command::new("node");
+    cmd.current_dir(root.join("web"))
+        .arg("bench/soak.mjs")
+        .env("DEMO_URL", format!("http://{addr}/"))
+        .env("CALLS", browser_calls.to_string())
+        .env("PATHS", paths);
+    setup::test_env(&mut cmd);
+    run(&mut cmd)
 }
 
 fn bench_web() -> Result<()> {
@@ -243,7 +282,7 @@ fn test() -> Result<()> {
             },
         )?;
         phases.run(
-            "parity: prospect predict --backend cpu from a build without burn vs --backend burn",
+            "parity: prospect predict --backend cpu (a build without burn) vs burn and vs gpu",
             || parity(&root),
         )?;
         phases.run("wasm32 builds of prospect-core and prospect-wgsl-kernels", || {
@@ -259,6 +298,9 @@ fn test() -> Result<()> {
         })?;
         phases.run("wasm binding (wasm32 build + wasm-bindgen)", || {
             wasm::build(&root)
+        })?;
+        phases.run("soak, short: 200 predictions on the CPU, the GPU and in the browser", || {
+            soak(&root, &root.join("target/debug/prospect"), 200, 200, "cpu")
         })?;
         phases.run("browser tests (headless Chromium, WebGPU)", || {
             let server = serve::Server::bind(&root, 0)?;

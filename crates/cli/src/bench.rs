@@ -18,6 +18,9 @@ pub enum BenchCommand {
     /// The forward against pairs per forward (1 … 256) and the polyline cap, and the
     /// pair scorer decomposed against naive at N = 8 … 64, on the cpu or gpu backend.
     Scaling(crate::scaling_bench::ScalingArgs),
+    /// Many predictions in one process with memory watched: fails if resident memory
+    /// (or the GPU buffer pool) grows after the warm-up.
+    Soak(crate::soak::SoakArgs),
     /// Size on disk and load time (every split, validated) of an existing dataset.
     Load {
         dataset: PathBuf,
@@ -47,6 +50,7 @@ pub fn run(command: BenchCommand) -> Result<(), CliError> {
     match command {
         BenchCommand::Forward(args) => crate::forward_bench::run(args),
         BenchCommand::Scaling(args) => crate::scaling_bench::run(args),
+        BenchCommand::Soak(args) => crate::soak::run(args),
         BenchCommand::Load { dataset, repeat } => load(&dataset, repeat),
         BenchCommand::Shards {
             scenarios,

@@ -11,6 +11,7 @@ mod picture;
 mod predict;
 mod run;
 mod scaling_bench;
+mod soak;
 mod table;
 mod targets;
 mod womd;

@@ -30,6 +30,12 @@ pub struct ScalingArgs {
     /// Timed calls per figure.
     #[arg(long, default_value_t = 20)]
     calls: usize,
+    /// Pairs per forward to time.
+    #[arg(long, value_delimiter = ',', default_values_t = [1usize, 4, 16, 64, 256])]
+    batches: Vec<usize>,
+    /// Timed calls for batches above 16 (a software GPU takes minutes per call there).
+    #[arg(long)]
+    large_batch_calls: Option<usize>,
     #[arg(long)]
     json: bool,
 }
@@ -63,15 +69,23 @@ struct Row {
     per_pair_ms: f64,
 }
 
-fn forward_rows<B: Backend>(model: &Model<B>, label: &str, scenarios: &[Scenario], batches: &[usize], calls: usize) -> Result<Vec<Row>, CliError> {
+fn forward_rows<B: Backend>(
+    model: &Model<B>,
+    label: &str,
+    scenarios: &[Scenario],
+    batches: &[usize],
+    calls: usize,
+    large_batch_calls: Option<usize>,
+) -> Result<Vec<Row>, CliError> {
     let mut rows = Vec::new();
     for &batch in batches {
+        let calls = if batch > 16 { large_batch_calls.unwrap_or(calls) } else { calls };
         let pairs = pairs_of(scenarios, model.config(), batch)?;
         let refs: Vec<&PairInput> = pairs.iter().collect();
         let forward = model.forward();
         let ms = median_ms(calls, || block_on(forward.run(&refs, Mode::Joint)).map(|_| ()).map_err(err))?;
         rows.push(Row {
-            what: format!("{label}, {batch} pair(s) per forward"),
+            what: format!("{label}, {batch} pair(s) per forward ({calls} calls)"),
             ms,
             per_pair_ms: ms / batch as f64,
         });
@@ -151,7 +165,7 @@ pub fn run(args: ScalingArgs) -> Result<(), CliError> {
         path: args.model.clone(),
         source,
     })?;
-    let batches = [1usize, 4, 16, 64, 256];
+    let batches = args.batches.clone();
     let polylines = [16usize, 32, 64, 128];
     let mut rows = Vec::new();
     let mut adapter = "the CPU (1 thread)".to_string();
@@ -167,20 +181,20 @@ pub fn run(args: ScalingArgs) -> Result<(), CliError> {
             };
             let model = make(&weights)?;
             adapter = model.backend().context().describe();
-            rows.extend(forward_rows(&model, "joint model", &scenarios, &batches, args.calls)?);
+            rows.extend(forward_rows(&model, "joint model", &scenarios, &batches, args.calls, args.large_batch_calls)?);
             for &p in &polylines {
                 let mut config = weights.config.clone();
                 config.features.max_polylines = p;
-                rows.extend(forward_rows(&make(&Weights::random(&config, 2))?, &format!("{p} polylines"), &scenarios, &[16], args.calls)?);
+                rows.extend(forward_rows(&make(&Weights::random(&config, 2))?, &format!("{p} polylines"), &scenarios, &[16], args.calls, None)?);
             }
         }
         None => {
             let model = Model::on_cpu(&weights);
-            rows.extend(forward_rows(&model, "joint model", &scenarios, &batches, args.calls)?);
+            rows.extend(forward_rows(&model, "joint model", &scenarios, &batches, args.calls, args.large_batch_calls)?);
             for &p in &polylines {
                 let mut config = weights.config.clone();
                 config.features.max_polylines = p;
-                rows.extend(forward_rows(&Model::on_cpu(&Weights::random(&config, 2)), &format!("{p} polylines"), &scenarios, &[16], args.calls)?);
+                rows.extend(forward_rows(&Model::on_cpu(&Weights::random(&config, 2)), &format!("{p} polylines"), &scenarios, &[16], args.calls, None)?);
             }
         }
     }

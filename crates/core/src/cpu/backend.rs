@@ -60,7 +60,7 @@ impl CpuTensor {
         &mut self.data[b * s..(b + 1) * s]
     }
 
-    fn expect(&self, op: &'static str, what: &'static str, shape: &[usize]) -> Result<(), CpuError> {
+    fn check_shape(&self, op: &'static str, what: &'static str, shape: &[usize]) -> Result<(), CpuError> {
         if self.shape == shape && self.data.len() == shape.iter().product::<usize>() {
             Ok(())
         } else {
@@ -203,9 +203,9 @@ fn pair_setup<'a>(
     })?;
     let (n, batch) = (params.config.n, a.probs.batch());
     for (what, t) in [("A's candidates", &a.trajectories), ("B's candidates", &b_in_a.trajectories)] {
-        t.expect("pair_scorer", what, &[batch, n, FUTURE_STEPS, 2])?;
+        t.check_shape("pair_scorer", what, &[batch, n, FUTURE_STEPS, 2])?;
     }
-    b_in_a.probs.expect("pair_scorer", "B's probabilities", &[batch, n])?;
+    b_in_a.probs.check_shape("pair_scorer", "B's probabilities", &[batch, n])?;
     Ok((mlp, n, batch))
 }
 
@@ -257,7 +257,7 @@ impl Backend for CpuBackend {
         let c = &params.config;
         let (p_max, v_max, h) = (c.features.max_polylines, c.features.max_vectors, c.hidden);
         let batch = vector_mask.batch();
-        vector_mask.expect("subgraph_layer", "vector mask", &[batch, p_max, v_max])?;
+        vector_mask.check_shape("subgraph_layer", "vector mask", &[batch, p_max, v_max])?;
         let sub = params.params.encoder.subgraph.get(layer).ok_or(CpuError::Missing {
             op: "subgraph_layer",
             what: format!("subgraph layer {layer}"),
@@ -270,7 +270,7 @@ impl Backend for CpuBackend {
             let rows: Vec<(usize, usize)> = real(mask).map(|i| (i / v_max, i % v_max)).collect();
             let mut pre = match &input {
                 SubgraphInput::Vectors(x) => {
-                    x.expect("subgraph_layer", "vectors", &[batch, p_max, v_max, VECTOR_FEATURES])?;
+                    x.check_shape("subgraph_layer", "vectors", &[batch, p_max, v_max, VECTOR_FEATURES])?;
                     let x = x.row(b);
                     let mut gathered = Vec::with_capacity(rows.len() * VECTOR_FEATURES);
                     for &(p, v) in &rows {
@@ -280,7 +280,7 @@ impl Backend for CpuBackend {
                     self.affine(&gathered, &sub.linear)
                 }
                 SubgraphInput::Previous(prev) => {
-                    prev.vectors.expect("subgraph_layer", "previous vectors", &[batch, p_max, v_max, h])?;
+                    prev.vectors.check_shape("subgraph_layer", "previous vectors", &[batch, p_max, v_max, h])?;
                     let (x, pooled) = (prev.vectors.row(b), prev.pool.row(b));
                     // [x ; pool]·W = x·W_top + (pool·W_bottom + b): the pool part once per polyline.
                     let mut per_polyline = vec![0.0; p_max * h];
@@ -319,8 +319,8 @@ impl Backend for CpuBackend {
         let c = &params.config;
         let (p_max, h) = (c.features.max_polylines, c.hidden);
         let batch = polyline_mask.batch();
-        polylines.expect("self_attention", "polylines", &[batch, p_max, h])?;
-        polyline_mask.expect("self_attention", "polyline mask", &[batch, p_max])?;
+        polylines.check_shape("self_attention", "polylines", &[batch, p_max, h])?;
+        polyline_mask.check_shape("self_attention", "polyline mask", &[batch, p_max])?;
         let a = &params.params.encoder.attention;
         let mut context = CpuTensor::zeros(&[batch, p_max, h]);
         let scale = 1.0 / (h as f32).sqrt();
@@ -365,8 +365,8 @@ impl Backend for CpuBackend {
     fn agent_embedding(&self, params: &CpuParams, context: &CpuTensor, state: &CpuTensor) -> Result<CpuTensor, CpuError> {
         let h = params.config.hidden;
         let batch = state.batch();
-        state.expect("agent_embedding", "state", &[batch, STATE_FEATURES])?;
-        context.expect("agent_embedding", "context", &[batch, params.config.features.max_polylines, h])?;
+        state.check_shape("agent_embedding", "state", &[batch, STATE_FEATURES])?;
+        context.check_shape("agent_embedding", "context", &[batch, params.config.features.max_polylines, h])?;
         let mut agent = self.mlp(&params.params.encoder.state, &state.data);
         for b in 0..batch {
             for (a, c) in agent[b * h..(b + 1) * h].iter_mut().zip(&context.row(b)[..h]) {
@@ -379,9 +379,9 @@ impl Backend for CpuBackend {
     fn target_head(&self, params: &CpuParams, agent: &CpuTensor, inputs: &AgentTensors<CpuTensor>) -> Result<(CpuTensor, CpuTensor), CpuError> {
         let (h, t) = (params.config.hidden, params.config.features.targets.count);
         let batch = agent.batch();
-        agent.expect("target_head", "agent", &[batch, h])?;
-        inputs.target_features.expect("target_head", "target features", &[batch, t, TARGET_FEATURES])?;
-        inputs.target_mask.expect("target_head", "target mask", &[batch, t])?;
+        agent.check_shape("target_head", "agent", &[batch, h])?;
+        inputs.target_features.check_shape("target_head", "target features", &[batch, t, TARGET_FEATURES])?;
+        inputs.target_mask.check_shape("target_head", "target mask", &[batch, t])?;
         let mut log_probs = CpuTensor::zeros(&[batch, t]);
         let mut offsets = CpuTensor::zeros(&[batch, t, 2]);
         for b in 0..batch {
@@ -416,8 +416,8 @@ impl Backend for CpuBackend {
         ready((|| {
             let batch = log_probs.batch();
             let t = log_probs.stride();
-            offsets.expect("top_m", "offsets", &[batch, t, 2])?;
-            inputs.targets.expect("top_m", "targets", &[batch, t, 2])?;
+            offsets.check_shape("top_m", "offsets", &[batch, t, 2])?;
+            inputs.targets.check_shape("top_m", "targets", &[batch, t, 2])?;
             let mut endpoints = CpuTensor::zeros(&[batch, m, 2]);
             let mut top_log_probs = CpuTensor::zeros(&[batch, m]);
             let mut margins = CpuTensor::zeros(&[batch, 2]);
@@ -444,7 +444,7 @@ impl Backend for CpuBackend {
     fn motion_head(&self, params: &CpuParams, agent: &CpuTensor, top: &TopM<CpuTensor>) -> Result<CpuTensor, CpuError> {
         let batch = agent.batch();
         let m = top.log_probs.stride();
-        top.endpoints.expect("motion_head", "endpoints", &[batch, m, 2])?;
+        top.endpoints.check_shape("motion_head", "endpoints", &[batch, m, 2])?;
         let mut trajectories = CpuTensor::zeros(&[batch, m, FUTURE_STEPS, 2]);
         for b in 0..batch {
             let ends = top.endpoints.row(b);
@@ -473,7 +473,7 @@ impl Backend for CpuBackend {
     ) -> Result<CpuTensor, CpuError> {
         let batch = agent.batch();
         let m = top.log_probs.stride();
-        trajectories.expect("score_head", "trajectories", &[batch, m, FUTURE_STEPS, 2])?;
+        trajectories.check_shape("score_head", "trajectories", &[batch, m, FUTURE_STEPS, 2])?;
         let width = 2 * FUTURE_STEPS + TARGET_FEATURES + 1;
         let mut logits = CpuTensor::zeros(&[batch, m]);
         for b in 0..batch {
@@ -507,7 +507,7 @@ impl Backend for CpuBackend {
         ready((|| {
             let (batch, n) = (score_logits.batch(), config.n);
             let m = score_logits.stride();
-            trajectories.expect("select_candidates", "trajectories", &[batch, m, FUTURE_STEPS, 2])?;
+            trajectories.check_shape("select_candidates", "trajectories", &[batch, m, FUTURE_STEPS, 2])?;
             let mut set = CandidateSet {
                 trajectories: CpuTensor::zeros(&[batch, n, FUTURE_STEPS, 2]),
                 probs: CpuTensor::zeros(&[batch, n]),
@@ -549,7 +549,7 @@ impl Backend for CpuBackend {
             what: "joint block (a marginal-stage file)".into(),
         })?;
         let (batch, n, h, stride) = (candidates.probs.batch(), c.n, c.hidden, c.gru_stride);
-        candidates.trajectories.expect("candidate_gru", "candidates", &[batch, n, FUTURE_STEPS, 2])?;
+        candidates.trajectories.check_shape("candidate_gru", "candidates", &[batch, n, FUTURE_STEPS, 2])?;
         let rows = batch * n;
         let traj = &candidates.trajectories.data;
         let mut state = vec![0.0; rows * h];
@@ -589,11 +589,11 @@ impl Backend for CpuBackend {
                 op: "weighted_attention",
                 what: format!("joint layer {layer}"),
             })?;
-        agent.expect("weighted_attention", "agent", &[batch, h])?;
-        context.expect("weighted_attention", "context", &[batch, p_max, h])?;
+        agent.check_shape("weighted_attention", "agent", &[batch, h])?;
+        context.check_shape("weighted_attention", "context", &[batch, p_max, h])?;
         if let Some((embedded, probs)) = candidates {
-            embedded.expect("weighted_attention", "embedded candidates", &[batch, n, h])?;
-            probs.expect("weighted_attention", "candidate probabilities", &[batch, n])?;
+            embedded.check_shape("weighted_attention", "embedded candidates", &[batch, n, h])?;
+            probs.check_shape("weighted_attention", "candidate probabilities", &[batch, n])?;
         }
         let mut out = vec![0.0; batch * h];
         for b in 0..batch {

@@ -28,14 +28,7 @@ impl GpuBackend {
     /// `x · W + b` for every row of `x` into a new tensor of `shape`; `W` and `b` sit in
     /// `weights` where `l` says.
     pub fn linear(&self, weights: &GpuTensor, x: &GpuTensor, l: LinearAt, shape: &[usize], o: LinearOptions) -> Result<GpuTensor, GpuError> {
-        let rows = rows_of(x, l)?;
-        let out = self.empty(shape)?;
-        if out.len != rows * l.out_dim as usize {
-            return Err(GpuError::Shape {
-                op: "linear",
-                message: format!("{rows} rows of {} outputs into shape {shape:?}", l.out_dim),
-            });
-        }
+        let (rows, out) = self.output_of("linear", x, l, shape)?;
         self.linear_into(weights, x, l, &out, rows.max(1), rows.max(1), 0, o)?;
         Ok(out)
     }
@@ -92,6 +85,22 @@ impl GpuBackend {
             &[x, weights, add, out],
             [l.out_dim.div_ceil(64), y, z],
         )
+    }
+}
+
+impl GpuBackend {
+    /// The rows of `x` for layer `l`, and a new output tensor of `shape` that holds
+    /// exactly their outputs.
+    pub(crate) fn output_of(&self, op: &'static str, x: &GpuTensor, l: LinearAt, shape: &[usize]) -> Result<(usize, GpuTensor), GpuError> {
+        let rows = rows_of(x, l)?;
+        let out = self.empty(shape)?;
+        if out.len != rows * l.out_dim as usize {
+            return Err(GpuError::Shape {
+                op,
+                message: format!("{rows} rows of {} outputs into shape {shape:?}", l.out_dim),
+            });
+        }
+        Ok((rows, out))
     }
 }
 

@@ -5,7 +5,6 @@
 use crate::backend::GpuBackend;
 use crate::context::GpuError;
 use crate::ops::LinearOptions;
-use crate::ops::linear::rows_of;
 use crate::params::{LinearAt, MlpAt, NormAt};
 use crate::tensor::GpuTensor;
 
@@ -41,14 +40,7 @@ impl GpuBackend {
         shape: &[usize],
         o: NormOptions,
     ) -> Result<GpuTensor, GpuError> {
-        let rows = rows_of(x, l)?;
-        let out = self.empty(shape)?;
-        if out.len != rows * l.out_dim as usize {
-            return Err(GpuError::Shape {
-                op: "linear_norm",
-                message: format!("{rows} rows of {} outputs into shape {shape:?}", l.out_dim),
-            });
-        }
+        let (rows, out) = self.output_of("linear_norm", x, l, shape)?;
         let (add, add_rows, add_stride, add_offset) = match o.add {
             Some((t, rows, stride, offset)) => (t, rows.max(1), stride, offset),
             None => (&self.dummy, 1, 0, 0),

@@ -1,0 +1,45 @@
+// Many predictions in one page, memory watched (docs/reliability.md): the wasm
+// module's linear memory and the JS heap after a warm-up and at the end; growth beyond
+// 5% fails (exit 1). CALLS (default 1000) predictions per path; PATHS "cpu,webgpu".
+//
+//   cargo xtask soak      (with the native soak)
+
+import { launch, demoUrl, newPage } from '../tests/browser.mjs';
+
+const calls = Number(process.env.CALLS ?? 1000);
+const paths = (process.env.PATHS ?? 'cpu,webgpu').split(',');
+let failed = false;
+for (const backend of paths) {
+  const browser = await launch({ webgpu: backend === 'webgpu' });
+  const { page, problems } = await newPage(browser);
+  await page.goto(new URL('embed-test.html', demoUrl).href);
+  const r = await page.evaluate(async ({ backend, calls }) => {
+    const { Predictor, loadScenarioUrl, wasmMemoryBytes } = await import('./prospect.js');
+    const predictor = await Predictor.create({ weights: 'weights/joint.safetensors', backend });
+    const names = await (await fetch('scenarios/index.json')).json();
+    const scenes = await Promise.all(names.map((n) => loadScenarioUrl(`scenarios/${n}`)));
+    const heap = () => performance.memory?.usedJSHeapSize ?? 0;
+    const warmup = Math.min(100, calls);
+    let base = null;
+    let peakWasm = 0;
+    const started = performance.now();
+    for (let i = 0; i < calls; i++) {
+      const p = await predictor.predict(scenes[i % scenes.length]);
+      if (p.pairs.length !== 6) throw new Error(`call ${i}: ${p.pairs.length} pairs`);
+      if (i + 1 === warmup) base = { wasm: wasmMemoryBytes(), heap: heap() };
+      if (i >= warmup) peakWasm = Math.max(peakWasm, wasmMemoryBytes());
+    }
+    return { backend: predictor.backend, seconds: (performance.now() - started) / 1000, base, end: { wasm: wasmMemoryBytes(), heap: heap() }, peakWasm };
+  }, { backend, calls });
+  const growth = (a, b) => (100 * (b - a)) / Math.max(a, 1);
+  const wasm = growth(r.base.wasm, Math.max(r.peakWasm, r.end.wasm));
+  // The JS heap is garbage-collected in waves: its end value against the warm-up one.
+  const heap = growth(r.base.heap, r.end.heap);
+  console.log(`${calls} calls on ${r.backend} in ${r.seconds.toFixed(1)} s: wasm memory ${(r.base.wasm / 1e6).toFixed(1)} MB after warm-up, peak ${(r.peakWasm / 1e6).toFixed(1)} MB (${wasm.toFixed(1)}%); JS heap ${(r.base.heap / 1e6).toFixed(1)} → ${(r.end.heap / 1e6).toFixed(1)} MB (${heap.toFixed(1)}%)`);
+  if (wasm > 5 || heap > 5 || problems.length) {
+    console.error(`memory grew or the page erred: ${problems.join('; ')}`);
+    failed = true;
+  }
+  await browser.close();
+}
+process.exit(failed ? 1 : 0);
