@@ -32,14 +32,24 @@ fn float_bits(s: &Scenario) -> Vec<u64> {
     bits
 }
 
+/// Coordinates: any value within the format's limit (`scenario::limits`), with the odd
+/// bit patterns a lossless format must keep (−0, subnormals, the limit itself).
 fn finite_f64() -> impl Strategy<Value = f64> {
+    let max = prospect_core::scenario::limits::MAX_COORDINATE_M;
     prop_oneof![
-        any::<f64>().prop_filter("finite", |v| v.is_finite()),
+        -max..=max,
+        any::<f64>().prop_filter("finite, small", |v| v.is_finite() && v.abs() < 1.0),
         Just(-0.0),
         Just(f64::MIN_POSITIVE / 3.0),
-        Just(f64::MAX),
+        Just(max),
         Just(386_012.345_678_9),
     ]
+}
+
+/// Velocity components within the limit.
+fn speed_f32() -> impl Strategy<Value = f32> {
+    let max = prospect_core::scenario::limits::MAX_SPEED_MPS;
+    prop_oneof![-max..=max, Just(-0.0f32), Just(f32::MIN_POSITIVE / 7.0), Just(max)]
 }
 
 fn finite_f32() -> impl Strategy<Value = f32> {
@@ -69,8 +79,9 @@ proptest! {
     fn arbitrary_finite_values_survive_json_and_shard(
         seed in 0u64..1000,
         positions in proptest::collection::vec(finite_f64(), 16),
-        relative in proptest::collection::vec(finite_f32(), 16),
-        lane_points in proptest::collection::vec(finite_f64(), 8),
+        headings in proptest::collection::vec(finite_f32(), 8),
+        speeds in proptest::collection::vec(speed_f32(), 8),
+        lane_offsets in proptest::collection::vec(-1000.0f64..1000.0, 8),
     ) {
         let mut s = junction_scenario(seed, &SyntheticConfig::default());
         let (tracks, lanes) = (s.tracks.len(), s.map.lanes.len());
@@ -79,14 +90,18 @@ proptest! {
             let step = (i * 7) % 91;
             if i % 2 == 0 { t.x[step] = v } else { t.y[step] = v }
         }
-        for (i, v) in relative.into_iter().enumerate() {
-            let t = &mut s.tracks[i % tracks];
-            let step = (i * 11) % 91;
-            match i % 3 { 0 => t.heading[step] = v, 1 => t.vx[step] = v, _ => t.vy[step] = v }
+        for (i, v) in headings.into_iter().enumerate() {
+            s.tracks[i % tracks].heading[(i * 11) % 91] = v;
         }
-        for (i, v) in lane_points.into_iter().enumerate() {
+        for (i, v) in speeds.into_iter().enumerate() {
+            let t = &mut s.tracks[i % tracks];
+            let step = (i * 13) % 91;
+            if i % 2 == 0 { t.vx[step] = v } else { t.vy[step] = v }
+        }
+        // Lane points moved by arbitrary amounts (a lane stays shorter than the limit).
+        for (i, v) in lane_offsets.into_iter().enumerate() {
             let lane = &mut s.map.lanes[i % lanes];
-            lane.points[i % 2][i % 2] = v;
+            lane.points[i % 2][i % 2] += v;
         }
         let json = s.to_json_string();
         let (parsed, back, json_back) = through_shard(&json);

@@ -10,6 +10,7 @@
 //! - `train`: trains the shipped weights from the dataset and prints Table 1.
 
 mod dataset;
+mod fuzz;
 mod train;
 mod serve;
 mod setup;
@@ -42,6 +43,13 @@ enum Task {
     BenchWeb,
     /// Remake the demo's scenes (data/demo) as a replay export of the test network.
     DemoSet,
+    /// Run the cargo-fuzz targets (each for --runs executions, or --seconds).
+    Fuzz {
+        #[arg(long, default_value_t = 1_000_000)]
+        runs: u64,
+        #[arg(long)]
+        seconds: Option<u64>,
+    },
     /// 10,000 predictions natively on the CPU and the GPU backend and 1,000 in the
     /// browser on each path, memory watched (docs/reliability.md).
     Soak {
@@ -80,6 +88,11 @@ fn main() -> ExitCode {
         Task::Wasm => setup::for_wasm().and_then(|()| wasm::build(&root())),
         Task::BenchWeb => bench_web(),
         Task::DemoSet => build_prospect(&root()).and_then(|p| dataset::demo_set(&root(), &p)),
+        Task::Fuzz { runs, seconds } => {
+            let root = root();
+            let budget = seconds.map_or(fuzz::Budget::Runs(runs), fuzz::Budget::Seconds);
+            build_prospect(&root).and_then(|p| fuzz::fuzz(&root, &p, budget))
+        }
         Task::Soak { calls, browser_calls } => {
             let root = root();
             setup::for_tests()
@@ -298,6 +311,9 @@ fn test() -> Result<()> {
         })?;
         phases.run("wasm binding (wasm32 build + wasm-bindgen)", || {
             wasm::build(&root)
+        })?;
+        phases.run("fuzz, short: 60 s per target", || {
+            fuzz::fuzz(&root, &root.join("target/debug/prospect"), fuzz::Budget::Seconds(60))
         })?;
         phases.run("soak, short: 200 predictions on the CPU, the GPU and in the browser", || {
             soak(&root, &root.join("target/debug/prospect"), 200, 200, "cpu")

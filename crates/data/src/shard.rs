@@ -97,13 +97,25 @@ fn encode_record(scenario: &Scenario) -> Vec<u8> {
     encoder.finish().expect("finishing in memory")
 }
 
+/// The largest decompressed record a shard may hold (a scenario is ~30 kB).
+pub const MAX_RECORD_BYTES: u64 = 256 << 20;
+
 fn decode_record(path: &Path, record: u64, body: &[u8]) -> Result<Scenario, ShardError> {
     let corrupt = |message: String| ShardError::Corrupt {
         path: path.to_path_buf(),
         record,
         message,
     };
-    let raw = zstd::decode_all(body).map_err(|e| corrupt(format!("decompression failed: {e}")))?;
+    // Bounded: a damaged or hostile record cannot decompress into unbounded memory.
+    let mut raw = Vec::new();
+    let mut decoder = zstd::stream::read::Decoder::new(body).map_err(|e| corrupt(format!("decompression failed: {e}")))?;
+    (&mut decoder)
+        .take(MAX_RECORD_BYTES + 1)
+        .read_to_end(&mut raw)
+        .map_err(|e| corrupt(format!("decompression failed: {e}")))?;
+    if raw.len() as u64 > MAX_RECORD_BYTES {
+        return Err(corrupt(format!("a record decompresses to more than {MAX_RECORD_BYTES} bytes")));
+    }
     let scenario: Scenario =
         postcard::from_bytes(&raw).map_err(|e| corrupt(format!("decoding failed: {e}")))?;
     scenario.validate().map_err(|source| ShardError::Invalid {
@@ -178,7 +190,12 @@ pub fn write_shard(path: &Path, scenarios: &[Scenario]) -> Result<u64, ShardErro
 /// Reads a whole shard, decoding records in parallel.
 pub fn read_shard(path: &Path) -> Result<Vec<Scenario>, ShardError> {
     let bytes = std::fs::read(path).map_err(io_error(path))?;
-    let count = parse_header(path, &bytes)?;
+    decode_shard(&bytes, path)
+}
+
+/// A whole shard's bytes decoded (`path` names it in errors).
+pub fn decode_shard(bytes: &[u8], path: &Path) -> Result<Vec<Scenario>, ShardError> {
+    let count = parse_header(path, bytes)?;
     let mut bodies = Vec::with_capacity(count.min(1 << 20) as usize);
     let mut at = HEADER_LEN;
     for record in 0..count {

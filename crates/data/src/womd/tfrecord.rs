@@ -46,6 +46,9 @@ pub enum RecordError {
     TooLong { record: u64, length: u64 },
 }
 
+/// The longest record the reader takes (a WOMD scenario is a few MB).
+pub const MAX_RECORD_BYTES: u64 = 256 << 20;
+
 /// Reads records one at a time, in constant memory.
 pub struct RecordReader<R: Read> {
     input: R,
@@ -93,15 +96,21 @@ impl<R: Read> RecordReader<R> {
             return Err(RecordError::LengthChecksum { record });
         }
         let length = u64::from_le_bytes(len_bytes);
-        if length > 1 << 32 {
+        if length > MAX_RECORD_BYTES {
             return Err(RecordError::TooLong { record, length });
         }
-        let mut data = vec![0u8; length as usize];
-        if !self.fill(&mut data, record, "data")? && length > 0 {
-            return Err(RecordError::Truncated {
-                record,
-                what: "data",
-            });
+        // Read what is there rather than allocate what the header claims: a damaged
+        // file cannot make the reader reserve more memory than the file holds.
+        let mut data = Vec::new();
+        match (&mut self.input).take(length).read_to_end(&mut data) {
+            Ok(n) if n as u64 == length => {}
+            Ok(_) => {
+                return Err(RecordError::Truncated {
+                    record,
+                    what: "data",
+                });
+            }
+            Err(source) => return Err(RecordError::Io { record, source }),
         }
         let mut crc = [0u8; 4];
         if !self.fill(&mut crc, record, "data checksum")? {
@@ -145,6 +154,21 @@ pub fn write_record(out: &mut impl Write, data: &[u8]) -> io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_claimed_length_beyond_the_data_is_truncation_not_an_allocation() {
+        // A header that claims 200 MiB (with a valid length checksum), then nothing.
+        let length = (200u64 << 20).to_le_bytes();
+        let mut file = length.to_vec();
+        file.extend_from_slice(&masked_crc(&length).to_le_bytes());
+        let got = RecordReader::new(file.as_slice()).next().unwrap();
+        assert!(matches!(got, Err(RecordError::Truncated { what: "data", .. })), "{got:?}");
+        // Beyond the limit: refused from the header alone.
+        let length = (MAX_RECORD_BYTES + 1).to_le_bytes();
+        let mut file = length.to_vec();
+        file.extend_from_slice(&masked_crc(&length).to_le_bytes());
+        assert!(matches!(RecordReader::new(file.as_slice()).next(), Some(Err(RecordError::TooLong { .. }))));
+    }
 
     #[test]
     fn crc32c_check_value() {
