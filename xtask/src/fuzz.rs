@@ -29,7 +29,9 @@ fn ensure_cargo_fuzz() -> Result<()> {
     run(Command::new(env!("CARGO")).args(["install", "cargo-fuzz", "--version", "0.13.2"]))
 }
 
-/// Seed inputs from the shipped files, so the fuzzer starts from valid ones.
+/// Seed inputs, small and valid, so the fuzzer starts from inputs that go deep: the
+/// minimal example scenario and a synthetic scene, a one-scene shard, a tiny model,
+/// the official WOMD fixture.
 fn seed(root: &Path, prospect: &Path) -> Result<()> {
     let corpus = root.join("fuzz/corpus");
     let dir = |t: &str| {
@@ -37,18 +39,19 @@ fn seed(root: &Path, prospect: &Path) -> Result<()> {
         std::fs::create_dir_all(&d).map(|()| d).map_err(|e| e.to_string())
     };
     let copy = |from: &Path, to: &Path| std::fs::copy(from, to).map(|_| ()).map_err(|e| format!("{}: {e}", from.display()));
-    let mut demo: Vec<_> = std::fs::read_dir(root.join("data/demo"))
-        .map_err(|e| e.to_string())?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .collect();
-    demo.sort();
+    let write = |to: &Path, bytes: &[u8]| std::fs::write(to, bytes).map_err(|e| format!("{}: {e}", to.display()));
     let scenes = dir("scenario_predict")?;
-    for (i, f) in demo.iter().take(3).enumerate() {
-        copy(f, &scenes.join(format!("demo-{i}.json")))?;
-    }
+    copy(&root.join("docs/examples/minimal-scenario.json"), &scenes.join("minimal.json"))?;
+    let synthetic = prospect_core::synthetic::junction_scenario(1, &prospect_core::synthetic::SyntheticConfig { background: (0, 2) });
+    write(&scenes.join("synthetic.json"), synthetic.to_json_string().as_bytes())?;
     let shards = dir("shard_decode")?;
-    run(Command::new(prospect).arg("convert").arg(&demo[0]).arg(shards.join("one.shard")))?;
-    copy(&root.join("weights/marginal.safetensors"), &dir("weights_load")?.join("marginal.safetensors"))?;
+    run(Command::new(prospect).arg("convert").arg(scenes.join("synthetic.json")).arg(shards.join("one.shard")))?;
+    let mut tiny = prospect_core::model::config::ModelConfig { hidden: 4, m: 6, n: 3, ..Default::default() };
+    tiny.features.max_polylines = 6;
+    tiny.features.max_vectors = 4;
+    tiny.features.targets.count = 24;
+    let weights = prospect_core::model::Weights::random(&tiny, 1).to_safetensors();
+    write(&dir("weights_load")?.join("tiny.safetensors"), &weights)?;
     let records = dir("tfrecord_read")?;
     copy(
         &root.join("crates/data/tests/fixtures/womd/official-interactive.tfrecord"),
