@@ -10,7 +10,7 @@ const calls = Number(process.env.CALLS ?? 1000);
 const paths = (process.env.PATHS ?? 'cpu,webgpu').split(',');
 let failed = false;
 for (const backend of paths) {
-  const browser = await launch({ webgpu: backend === 'webgpu' });
+  const browser = await launch({ webgpu: backend === 'webgpu', gc: true });
   const { page, problems } = await newPage(browser);
   await page.goto(new URL('embed-test.html', demoUrl).href);
   const r = await page.evaluate(async ({ backend, calls }) => {
@@ -18,22 +18,32 @@ for (const backend of paths) {
     const predictor = await Predictor.create({ weights: 'weights/joint.safetensors', backend });
     const names = await (await fetch('scenarios/index.json')).json();
     const scenes = await Promise.all(names.map((n) => loadScenarioUrl(`scenarios/${n}`)));
-    const heap = () => performance.memory?.usedJSHeapSize ?? 0;
+    // The JS heap after a full collection: what is still held, not what awaits the GC.
+    const heap = () => {
+      globalThis.gc?.();
+      return performance.memory?.usedJSHeapSize ?? 0;
+    };
     const warmup = Math.min(100, calls);
     let base = null;
     let peakWasm = 0;
+    // JS heap samples after a collection, every 10 calls past the warm-up: the floor of
+    // the first five against the floor of the last five (a leak raises the floor; a
+    // collection's timing only moves single samples).
+    const samples = [];
     const started = performance.now();
     for (let i = 0; i < calls; i++) {
       const p = await predictor.predict(scenes[i % scenes.length]);
       if (p.pairs.length !== 6) throw new Error(`call ${i}: ${p.pairs.length} pairs`);
-      if (i + 1 === warmup) base = { wasm: wasmMemoryBytes(), heap: heap() };
+      if (i + 1 === warmup) base = { wasm: wasmMemoryBytes() };
       if (i >= warmup) peakWasm = Math.max(peakWasm, wasmMemoryBytes());
+      if (i + 1 >= warmup && (i + 1 - warmup) % 10 === 0) samples.push(heap());
     }
-    return { backend: predictor.backend, seconds: (performance.now() - started) / 1000, base, end: { wasm: wasmMemoryBytes(), heap: heap() }, peakWasm };
+    const floor = (xs) => Math.min(...xs);
+    base.heap = floor(samples.slice(0, 5));
+    return { backend: predictor.backend, seconds: (performance.now() - started) / 1000, base, end: { wasm: wasmMemoryBytes(), heap: floor(samples.slice(-5)) }, peakWasm };
   }, { backend, calls });
   const growth = (a, b) => (100 * (b - a)) / Math.max(a, 1);
   const wasm = growth(r.base.wasm, Math.max(r.peakWasm, r.end.wasm));
-  // The JS heap is garbage-collected in waves: its end value against the warm-up one.
   const heap = growth(r.base.heap, r.end.heap);
   console.log(`${calls} calls on ${r.backend} in ${r.seconds.toFixed(1)} s: wasm memory ${(r.base.wasm / 1e6).toFixed(1)} MB after warm-up, peak ${(r.peakWasm / 1e6).toFixed(1)} MB (${wasm.toFixed(1)}%); JS heap ${(r.base.heap / 1e6).toFixed(1)} → ${(r.end.heap / 1e6).toFixed(1)} MB (${heap.toFixed(1)}%)`);
   if (wasm > 5 || heap > 5 || problems.length) {

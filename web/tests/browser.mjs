@@ -35,8 +35,11 @@ export function gate(test, assert) {
   return reason ? `skipped (CI not set): ${reason}` : false;
 }
 
-/** Chromium; `webgpu: false` leaves out --enable-unsafe-webgpu, so no adapter exists. */
-export async function launch({ webgpu = true } = {}) {
+/**
+ * Chromium; `webgpu: false` leaves out --enable-unsafe-webgpu, so no adapter exists;
+ * `gc: true` exposes `gc()` to pages (memory measurements).
+ */
+export async function launch({ webgpu = true, gc = false } = {}) {
   const args = [
     '--no-sandbox',
     '--disable-quic',
@@ -47,6 +50,7 @@ export async function launch({ webgpu = true } = {}) {
   ];
   // WebGPU on a CPU-only machine: SwiftShader, which Chromium blocklists otherwise.
   if (webgpu) args.push('--enable-unsafe-webgpu');
+  if (gc) args.push('--js-flags=--expose-gc', '--enable-precise-memory-info');
   return chromium.launch({ executablePath: chromiumPath, headless: true, args });
 }
 

@@ -41,5 +41,38 @@ test('three views on the dashboard each predict', { skip }, async () => {
   }));
   assert.equal(failure, 'argument: <prospect-view> current="soon": expected a whole number');
   assert.equal(await page.getAttribute('#view-2', 'data-state'), 'error');
+  // Every attribute is checked, and a view recovers when its attributes are fixed.
+  const outcomes = await page.evaluate(async () => {
+    const one = (attrs) => new Promise((resolve) => {
+      const view = document.createElement('prospect-view');
+      view.addEventListener('error', (e) => { resolve(`${e.detail.kind}: ${e.detail.message}`); view.remove(); }, { once: true });
+      view.addEventListener('prediction', () => { resolve('predicted'); view.remove(); }, { once: true });
+      for (const [k, v] of Object.entries(attrs)) view.setAttribute(k, v);
+      document.body.append(view);
+    });
+    const src = document.getElementById('view-1').getAttribute('src');
+    return [
+      await one({}),
+      await one({ src, mode: 'sideways' }),
+      await one({ src, frame: 'up' }),
+      await one({ src: 'scenarios/none.json' }),
+      await one({ src, model: 'weights/none.safetensors' }),
+      await one({ src, current: '999' }),
+      await one({ src, model: 'weights/marginal.safetensors', mode: 'joint' }),
+    ];
+  });
+  assert.match(outcomes[0], /^argument: <prospect-view> needs a src attribute/);
+  assert.match(outcomes[1], /^argument: <prospect-view> mode="sideways"/);
+  assert.match(outcomes[2], /^argument: <prospect-view> frame="up"/);
+  assert.match(outcomes[3], /^network: .*HTTP 404/);
+  assert.match(outcomes[4], /^network: .*HTTP 404/);
+  assert.match(outcomes[5], /^scenario: step 999 is outside/);
+  assert.match(outcomes[6], /^mode: mode joint needs a joint model/);
+  const fixed = await page.evaluate(() => new Promise((resolve) => {
+    const view = document.getElementById('view-2');
+    view.addEventListener('prediction', () => resolve(view.dataset.state), { once: true });
+    view.setAttribute('current', '12');
+  }));
+  assert.equal(fixed, 'ready');
   await page.close();
 });

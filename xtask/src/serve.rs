@@ -32,16 +32,22 @@ impl Server {
         self.http.server_addr().to_string()
     }
 
+    /// Answers every request on a thread of its own, so one slow client (a browser
+    /// that stops reading mid-response) never holds up the others.
     pub fn serve_forever(self) {
-        for request in self.http.incoming_requests() {
-            let url = request
-                .url()
-                .split(['?', '#'])
-                .next()
-                .unwrap_or("/")
-                .to_string();
-            let response = self.respond(&url);
-            let _ = request.respond(response);
+        let this = std::sync::Arc::new(self);
+        for request in this.http.incoming_requests() {
+            let server = this.clone();
+            std::thread::spawn(move || {
+                let url = request
+                    .url()
+                    .split(['?', '#'])
+                    .next()
+                    .unwrap_or("/")
+                    .to_string();
+                let response = server.respond(&url);
+                let _ = request.respond(response);
+            });
         }
     }
 
