@@ -83,3 +83,117 @@ fn grid_simulation_mines_clean_interactive_pairs() {
         }
     }
 }
+
+fn simulate(net: &str, seconds: f64, seed: u64) -> prospect_data::sumo::SumoRun {
+    let work = tempfile::tempdir().unwrap();
+    let config = RunConfig {
+        simulation: SimulationConfig {
+            hours: seconds / 3600.0,
+            seed,
+            warmup_s: 90.0,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    run(
+        &NetSource::parse(net).unwrap(),
+        work.path(),
+        &config,
+        &|_| {},
+    )
+    .expect("the SUMO pipeline runs")
+}
+
+#[test]
+fn signalised_grid_has_signal_states_per_via_lane_and_more_tracks_to_predict() {
+    use prospect_core::geometry::point_segment;
+    let done = simulate("generated:grid-tls", 420.0, 3);
+    assert!(!done.scenarios.is_empty(), "no pair on the signalised grid");
+    let entries = done.record.link_entries;
+    eprintln!("link entries: {entries:?}");
+    assert!(
+        entries.total() > 100,
+        "vehicles enter signalised links: {entries:?}"
+    );
+    assert!(
+        entries.stop as f64 <= 0.005 * entries.total() as f64,
+        "SUMO's drivers do not run red lights, so nearly no entry is on `stop`: {entries:?}"
+    );
+    let mut with_signals = 0;
+    let mut states = std::collections::HashSet::new();
+    let mut more_agents = 0;
+    for s in &done.scenarios {
+        s.validate().unwrap();
+        if !s.map.traffic_lights.is_empty() {
+            with_signals += 1;
+            assert_eq!(s.map.traffic_lights.len(), 91);
+        }
+        for signal in s.map.traffic_lights.iter().flatten() {
+            states.insert(signal.state);
+            let lane = s.map.lanes.iter().find(|l| l.id == signal.lane_id).unwrap();
+            assert!(
+                lane.is_junction,
+                "{}: signal on a lane outside a junction",
+                s.scenario_id
+            );
+            let stop = signal.stop_point.expect("every state has its stop point");
+            let on_lane = lane
+                .points
+                .windows(2)
+                .any(|w| point_segment(stop, w[0], w[1]) < 0.5);
+            assert!(on_lane, "{}: stop point off its lane", s.scenario_id);
+        }
+        assert_eq!(&s.tracks_to_predict[..2], &s.interactive_pair[..]);
+        for &id in &s.tracks_to_predict {
+            assert!(
+                s.track(id).unwrap().valid.iter().all(|&v| v),
+                "tracks to predict cover the window"
+            );
+        }
+        more_agents += usize::from(s.tracks_to_predict.len() > 2);
+    }
+    assert!(with_signals > 0, "no scenario holds signal states");
+    use prospect_core::scenario::SignalState;
+    assert!(
+        states.contains(&SignalState::Go) && states.contains(&SignalState::Stop),
+        "states seen: {states:?}"
+    );
+    assert!(
+        more_agents > 0,
+        "no scenario lists more than the pair to predict"
+    );
+}
+
+#[test]
+fn stop_sign_grid_has_stop_signs_at_the_end_of_approach_lanes() {
+    use prospect_core::geometry::distance;
+    let done = simulate("generated:grid-stop", 300.0, 4);
+    let with_stops: Vec<_> = done
+        .scenarios
+        .iter()
+        .filter(|s| !s.map.stop_lines.is_empty())
+        .collect();
+    assert!(!with_stops.is_empty(), "no scenario with a stop sign");
+    for s in with_stops {
+        s.validate().unwrap();
+        assert!(
+            s.map.traffic_lights.is_empty(),
+            "no signals on the stop-sign grid"
+        );
+        for stop in &s.map.stop_lines {
+            let lane = s
+                .map
+                .lanes
+                .iter()
+                .find(|l| l.id == stop.lane_ids[0])
+                .unwrap();
+            assert!(!lane.is_junction, "stop signs control approach lanes");
+            let end = *lane.points.last().unwrap();
+            assert!(
+                distance(end, stop.points[0]) < 0.5,
+                "{}: stop sign not at the lane's end",
+                s.scenario_id
+            );
+        }
+    }
+}

@@ -9,24 +9,37 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Mutex;
 
-/// (network, seed, simulated hours, split).
+/// (network, seed, simulated hours, split). Real networks first: synthetic ones make
+/// at most 30 % of the training pairs (docs/data.md has the measured pairs per hour and
+/// SUMO seconds per simulated hour of each network this plan was sized from).
 pub const PLAN: &[(&str, u64, f64, &str)] = &[
     // Largest jobs first, so the two workers finish together.
+    ("shipped:berlin-a10", 1, 1.0, "train"),
+    ("shipped:berlin-a10", 2, 1.0, "train"),
     ("shipped:berlin", 1, 0.5, "test"),
-    ("generated:random", 1, 0.25, "train"),
-    ("shipped:berlin-a10", 1, 0.25, "train"),
-    ("shipped:braunschweig", 1, 0.5, "train"),
-    ("shipped:braunschweig", 2, 0.2, "val"),
-    ("shipped:ingolstadt", 1, 1.0, "train"),
-    ("generated:grid-priority", 1, 1.0, "train"),
-    ("generated:grid-priority", 2, 1.0, "train"),
-    ("generated:grid-priority", 3, 0.5, "val"),
-    ("generated:grid-rbl", 1, 1.0, "train"),
-    ("generated:grid-rbl", 2, 1.0, "train"),
-    ("generated:grid-tls", 1, 1.0, "train"),
-    ("generated:grid-tls", 2, 1.0, "train"),
-    ("generated:spider", 1, 1.0, "train"),
-    ("generated:spider", 2, 1.0, "train"),
+    ("generated:random", 1, 0.5, "train"),
+    ("shipped:berlin-a10", 101, 0.3, "val"),
+    ("shipped:braunschweig", 1, 1.2, "train"),
+    ("shipped:braunschweig", 2, 1.2, "train"),
+    ("shipped:braunschweig", 3, 1.2, "train"),
+    ("shipped:braunschweig", 4, 1.2, "train"),
+    ("shipped:braunschweig", 5, 1.2, "train"),
+    ("shipped:braunschweig", 6, 1.2, "train"),
+    ("shipped:braunschweig", 101, 0.5, "val"),
+    ("shipped:ingolstadt", 1, 3.0, "train"),
+    ("shipped:ingolstadt", 2, 3.0, "train"),
+    ("shipped:ingolstadt", 3, 3.0, "train"),
+    ("shipped:ingolstadt", 4, 3.0, "train"),
+    ("shipped:ingolstadt", 101, 2.0, "val"),
+    ("shipped:braunschweig-fokr", 1, 3.0, "train"),
+    ("shipped:braunschweig-fokr", 2, 3.0, "train"),
+    ("shipped:braunschweig-fokr", 3, 3.0, "train"),
+    ("generated:grid-tls", 1, 2.5, "train"),
+    ("generated:grid-tls", 2, 2.5, "train"),
+    ("generated:grid-tls", 101, 1.0, "val"),
+    ("generated:grid-stop", 1, 3.0, "train"),
+    ("generated:grid-rbl", 1, 2.0, "train"),
+    ("generated:spider", 1, 2.0, "train"),
 ];
 
 pub fn build(root: &Path, out: &Path, ship: bool) -> Result<()> {
@@ -116,7 +129,16 @@ pub fn demo_set(root: &Path, prospect: &Path) -> Result<()> {
         std::fs::remove_dir_all(&demo).map_err(|e| e.to_string())?;
     }
     run(Command::new(prospect)
-        .args(["dataset", "sample", "--split", "test", "--count", "20", "--balanced", "--from"])
+        .args([
+            "dataset",
+            "sample",
+            "--split",
+            "test",
+            "--count",
+            "20",
+            "--balanced",
+            "--from",
+        ])
         .arg(&export)
         .arg("--out")
         .arg(&demo))

@@ -5,8 +5,8 @@ use crate::table::{Table, bar};
 use clap::Subcommand;
 use indicatif::ProgressBar;
 use prospect_data::dataset::{Split, append_simulation};
-use prospect_data::sumo::simulate::{NetSource, SimulationConfig};
 use prospect_data::sumo::assemble::Extent;
+use prospect_data::sumo::simulate::{NetSource, SimulationConfig};
 use prospect_data::sumo::{Phase, RunConfig, run};
 use std::cell::RefCell;
 use std::path::PathBuf;
@@ -41,8 +41,9 @@ pub enum DatasetCommand {
     /// Simulate traffic on a road network with SUMO and mine interactive pairs.
     ///
     /// NET is a `.net.xml[.gz]` file, `shipped:NAME` (a real network inside the SUMO
-    /// package: berlin, braunschweig, ingolstadt, berlin-a10) or `generated:NAME`
-    /// (netgenerate: grid-priority, grid-rbl, grid-tls, spider, random, grid-3x3).
+    /// package: berlin, braunschweig, ingolstadt, berlin-a10, braunschweig-fokr) or
+    /// `generated:NAME` (netgenerate: grid-priority, grid-rbl, grid-tls, grid-stop, spider,
+    /// random, grid-3x3).
     /// SUMO 1.28.0 is installed into the cache directory on first use.
     Sumo {
         #[arg(long)]
@@ -149,7 +150,11 @@ pub fn run_command(command: DatasetCommand) -> Result<(), CliError> {
                     demand_per_km2: demand,
                     ..Default::default()
                 },
-                extent: if replay { Extent::Replay } else { Extent::Prediction },
+                extent: if replay {
+                    Extent::Replay
+                } else {
+                    Extent::Prediction
+                },
                 ..Default::default()
             };
             let work = work.unwrap_or_else(|| out.join(".work"));

@@ -244,3 +244,98 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
     }
     Ok(())
 }
+
+#[derive(Args)]
+pub struct CeilingArgs {
+    /// A dataset directory (its --split), or any scenario input with a future.
+    #[arg(long)]
+    data: PathBuf,
+    #[arg(long, default_value = "test", value_parser = ["train", "val", "test"])]
+    split: String,
+    /// Print the table as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `prospect ceiling`: joint minFDE / MR at 3, 5 and 8 s of the oracle methods of
+/// `prospect_core::metrics::ceiling` — what the data lets K = 6 pairs reach.
+pub fn ceiling(args: CeilingArgs) -> Result<(), CliError> {
+    use prospect_core::metrics::ceiling::{CeilingMethod, PROFILES_MPS2, predict};
+    let config = MetricsConfig::default();
+    let scenarios = scenarios(&args.data, &args.split)?;
+    if scenarios.is_empty() {
+        return Err(CliError::Usage(format!(
+            "{}: no scenarios to evaluate",
+            args.data.display()
+        )));
+    }
+    let progress = bar(
+        (CeilingMethod::ALL.len() * scenarios.len()) as u64,
+        "ceiling",
+    );
+    let mut rows = Vec::new();
+    for method in CeilingMethod::ALL {
+        let groups: Vec<Group> = scenarios
+            .iter()
+            .map(|s| {
+                progress.inc(1);
+                let record = predict(s, method)?;
+                Ok(group_of(method.label(), s, &record)?)
+            })
+            .collect::<Result<_, CliError>>()?;
+        rows.push((
+            method,
+            MethodScores::score(&groups, &config).report(&config),
+        ));
+    }
+    progress.finish_and_clear();
+    if args.json {
+        let report: serde_json::Map<String, serde_json::Value> = rows
+            .iter()
+            .map(|(m, r)| {
+                (
+                    m.label().to_string(),
+                    serde_json::to_value(&r.steps).expect("serialisable"),
+                )
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).expect("serialisable")
+        );
+        return Ok(());
+    }
+    println!(
+        "{} scenarios from {}; K = 6 joint pairs: A's profile i with B's profile 5 − i, accelerations {:?} m/s²",
+        scenarios.len(),
+        args.data.display(),
+        PROFILES_MPS2
+    );
+    let mut t = Table::new([
+        "method",
+        "minFDE 3 s",
+        "minFDE 5 s",
+        "minFDE 8 s",
+        "MR 3 s",
+        "MR 5 s",
+        "MR 8 s",
+    ]);
+    for (method, r) in &rows {
+        let get = |h: &str, f: fn(&prospect_core::metrics::eval::MetricValues) -> f64| {
+            r.steps
+                .get(h)
+                .map_or("-".to_string(), |v| format!("{:.3}", f(v)))
+        };
+        t.row([
+            method.label().to_string(),
+            get("3", |v| v.min_fde),
+            get("5", |v| v.min_fde),
+            get("8", |v| v.min_fde),
+            get("3", |v| v.miss_rate),
+            get("5", |v| v.miss_rate),
+            get("8", |v| v.miss_rate),
+        ]);
+    }
+    print!("{}", t.render());
+    Ok(())
+}

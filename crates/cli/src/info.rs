@@ -51,6 +51,8 @@ pub fn run(path: &Path) -> Result<(), CliError> {
             print!("{}", group_table(&groups).render());
             println!();
             print!("{}", quality_table(Some(&ds.manifest), &groups).render());
+            println!();
+            print!("{}", visibility_table(Some(&ds.manifest), &groups).render());
         }
         InputKind::JsonDir | InputKind::TfRecord => {
             let scenarios = read_scenarios(path)?;
@@ -233,13 +235,83 @@ fn group_table(groups: &[(&str, &[Scenario])]) -> Table {
     t
 }
 
-/// The quality table of scenarios outside a dataset (no simulated hours known).
+/// The quality tables of scenarios outside a dataset (no simulated hours known).
 fn print_quality(scenarios: Vec<Scenario>) {
+    let groups = [("-", scenarios.as_slice())];
     println!();
-    print!(
-        "{}",
-        quality_table(None, &[("-", scenarios.as_slice())]).render()
-    );
+    print!("{}", quality_table(None, &groups).render());
+    println!();
+    print!("{}", visibility_table(None, &groups).render());
+}
+
+/// Per network: what the scenes show of what decides the future (docs/data.md), the
+/// state of signalised links as SUMO's vehicles entered them, the marginal-stage agent
+/// samples, and SUMO's cost.
+fn visibility_table(
+    manifest: Option<&prospect_data::Manifest>,
+    groups: &[(&str, &[Scenario])],
+) -> Table {
+    use prospect_data::quality::{agent_samples, visibility_by_network};
+    let mut t = Table::new([
+        "network",
+        "split",
+        "signals",
+        "stop signs",
+        "standing now",
+        "of which start",
+        "stop later",
+        "8 s end mapped",
+        "entries go/caution/stop",
+        "agent samples",
+        "SUMO s per sim h",
+    ]);
+    let pct = |n: usize, d: usize| format!("{:.1}%", 100.0 * n as f64 / d.max(1) as f64);
+    for (name, scenarios) in groups {
+        for (network, v) in visibility_by_network(*scenarios) {
+            let sims: Vec<_> = manifest
+                .iter()
+                .flat_map(|m| m.simulations.iter())
+                .filter(|r| r.network == network && r.split.name() == *name)
+                .collect();
+            let mut entries = prospect_data::sumo::signals::LinkEntries::default();
+            for r in &sims {
+                entries.merge(&r.link_entries);
+            }
+            let total = entries.total() as usize;
+            let entries_text = if total == 0 {
+                "-".to_string()
+            } else {
+                format!(
+                    "{} / {} / {} of {total}",
+                    pct(entries.go as usize, total),
+                    pct(entries.caution as usize, total),
+                    pct(entries.stop as usize, total)
+                )
+            };
+            let hours: f64 = sims.iter().map(|r| r.simulated_s).sum::<f64>() / 3600.0;
+            let wall: f64 = sims.iter().map(|r| r.sumo_wall_s).sum();
+            let cost = if wall > 0.0 {
+                format!("{:.0}", wall / hours)
+            } else {
+                "-".into()
+            };
+            let of_network = scenarios.iter().filter(|s| s.source.network == network);
+            t.row([
+                network.clone(),
+                name.to_string(),
+                pct(v.with_signals, v.scenes),
+                pct(v.with_stop_signs, v.scenes),
+                pct(v.standing_now, v.agents),
+                pct(v.starting, v.standing_now),
+                pct(v.stopping, v.agents),
+                pct(v.endpoint_mapped, v.agents),
+                entries_text,
+                agent_samples(of_network).to_string(),
+                cost,
+            ]);
+        }
+    }
+    t
 }
 
 /// Per network: pairs per simulated hour, kinds, yielding, smoothness, teleports.
@@ -322,11 +394,17 @@ pub fn model(spec: &str) -> Result<(), CliError> {
         model_file(spec)?
     };
     let flops = config.flops();
-    println!("{}", serde_json::to_string_pretty(&config).expect("serializable"));
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&config).expect("serializable")
+    );
     let mut t = Table::new(["part", "MFLOP per pair"]);
     let m = |f: u64| format!("{:.1}", f as f64 / 1e6);
     t.row(["encoder (both agents)".to_string(), m(flops.encoder)]);
-    t.row(["marginal heads (every prediction)".to_string(), m(flops.marginal_heads)]);
+    t.row([
+        "marginal heads (every prediction)".to_string(),
+        m(flops.marginal_heads),
+    ]);
     t.row(["joint block".to_string(), m(flops.joint_block)]);
     t.row(["pair scoring".to_string(), m(flops.pair_scoring)]);
     t.row(["total".to_string(), m(flops.total())]);
@@ -338,7 +416,9 @@ pub fn model(spec: &str) -> Result<(), CliError> {
 }
 
 /// A weights file through core's loader: its config and parameter count.
-fn model_file(path: &str) -> Result<(prospect_core::model::config::ModelConfig, Option<usize>), CliError> {
+fn model_file(
+    path: &str,
+) -> Result<(prospect_core::model::config::ModelConfig, Option<usize>), CliError> {
     let model = crate::run::load_model(path.as_ref())?;
     Ok((model.config().clone(), Some(model.parameter_count())))
 }

@@ -92,13 +92,13 @@ enum Command {
     /// WOMD interactive metrics (minADE, minFDE, MR, Overlap, mAP at 3/5/8 s) of the
     /// constant-velocity baseline and of any predictions files.
     Eval(eval::EvalArgs),
+    /// The ceiling of the data: joint minFDE / MR of K = 6 pairs when an oracle knows the
+    /// route, the exact path or the signal switch times and only the speed is guessed.
+    Ceiling(eval::CeilingArgs),
     /// Compare two predictions files by the parity rules (docs/inference.md): pairs and
     /// candidates within 1e-3 m and 1e-4, near-ties counted; exits non-zero on a
     /// disagreement no near-tie explains.
-    Compare {
-        reference: PathBuf,
-        other: PathBuf,
-    },
+    Compare { reference: PathBuf, other: PathBuf },
     /// Best-mode displacement of the target candidates for several sampling parameter sets.
     Targets(targets::TargetsArgs),
     /// Train ProspectNet on a dataset: the marginal stage, then the joint stage from its
@@ -218,14 +218,19 @@ fn run(cli: Cli) -> Result<(), CliError> {
             } else {
                 let mut panels = Vec::new();
                 for spec in &predictions {
-                    let (name, file) = spec.split_once('=').unwrap_or((spec.as_str(), spec.as_str()));
+                    let (name, file) = spec
+                        .split_once('=')
+                        .unwrap_or((spec.as_str(), spec.as_str()));
                     let text = std::fs::read_to_string(file).map_err(|source| CliError::Io {
                         path: file.into(),
                         source,
                     })?;
                     let records = prospect_core::metrics::eval::parse_predictions(name, &text)?;
                     let record = records.get(&scenario.scenario_id).cloned().ok_or_else(|| {
-                        CliError::Usage(format!("{file}: no predictions for scenario {}", scenario.scenario_id))
+                        CliError::Usage(format!(
+                            "{file}: no predictions for scenario {}",
+                            scenario.scenario_id
+                        ))
                     })?;
                     panels.push((name.to_string(), record));
                 }
@@ -264,6 +269,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Bench(command) => bench::run(command),
         Command::Dataset(command) => dataset::run_command(command),
         Command::Eval(args) => eval::run(args),
+        Command::Ceiling(args) => eval::ceiling(args),
         Command::Compare { reference, other } => compare(&reference, &other),
         Command::Predict(args) => predict::run(args),
         Command::ImportWomd(args) => womd::run(args),

@@ -5,9 +5,11 @@
 //! Pure string building, so the CLI (which rasterises to PNG) and the browser (through
 //! the wasm binding) draw the very same picture.
 
-use crate::geometry::{Frame, box_corners};
+use crate::geometry::{Frame, box_corners, distance};
 use crate::metrics::eval::PredictionRecord;
-use crate::scenario::{CURRENT_STEP, ObjectType, Point, Scenario, ScenarioError, Track};
+use crate::scenario::{
+    CURRENT_STEP, ObjectType, Point, Scenario, ScenarioError, SignalState, Track,
+};
 use std::fmt::Write;
 
 pub const COLOR_AGENT_A: &str = "#2ca02c";
@@ -15,6 +17,101 @@ pub const COLOR_AGENT_B: &str = "#8e44ad";
 pub const COLOR_OTHER: &str = "#d4a017";
 pub const COLOR_LANE: &str = "#cfcfcf";
 pub const COLOR_ROAD_EDGE: &str = "#8a8a8a";
+pub const COLOR_STOP_SIGN: &str = "#b03a2e";
+
+/// The colour a signal state is drawn in, and whether it is flashing (drawn dashed).
+pub fn signal_style(state: SignalState) -> (&'static str, bool) {
+    match state {
+        SignalState::Go | SignalState::ArrowGo => ("#1e9e4a", false),
+        SignalState::Caution | SignalState::ArrowCaution => ("#f0a800", false),
+        SignalState::Stop | SignalState::ArrowStop => ("#d62718", false),
+        SignalState::FlashingStop => ("#d62718", true),
+        SignalState::FlashingCaution => ("#f0a800", true),
+        SignalState::Unknown => ("#7f7f7f", false),
+    }
+}
+
+/// The first `length` metres of a polyline.
+fn head_of(points: &[Point], length: f64) -> Vec<Point> {
+    let mut out = vec![points[0]];
+    let mut left = length;
+    for w in points.windows(2) {
+        let d = distance(w[0], w[1]);
+        if d >= left {
+            let t = left / d.max(1e-9);
+            out.push([
+                w[0][0] + t * (w[1][0] - w[0][0]),
+                w[0][1] + t * (w[1][1] - w[0][1]),
+            ]);
+            break;
+        }
+        out.push(w[1]);
+        left -= d;
+    }
+    out
+}
+
+/// Signal states at the current step: the first metres of each controlled lane in the
+/// state's colour (dashed when flashing), a dot on its stop point.
+fn draw_signals(svg: &mut String, view: &Viewport, scenario: &Scenario, lane_px: f64) {
+    let Some(signals) = scenario.map.traffic_lights.get(CURRENT_STEP) else {
+        return;
+    };
+    for signal in signals {
+        let Some(lane) = scenario.map.lanes.iter().find(|l| l.id == signal.lane_id) else {
+            continue;
+        };
+        if lane.points.is_empty() || !lane.points.iter().any(|&p| view.contains(p, 10.0)) {
+            continue;
+        }
+        let (color, flashing) = signal_style(signal.state);
+        let dash = if flashing {
+            r#" stroke-dasharray="3 2""#
+        } else {
+            ""
+        };
+        let _ = write!(
+            svg,
+            r#"<path class="signal" d="{}" stroke="{color}" stroke-width="{:.2}" stroke-opacity="0.85"{dash}/>"#,
+            view.path(head_of(&lane.points, 6.0)),
+            lane_px * 2.2
+        );
+        let stop = signal.stop_point.unwrap_or(lane.points[0]);
+        let (x, y) = view.px(stop);
+        let _ = write!(
+            svg,
+            r##"<circle cx="{x:.1}" cy="{y:.1}" r="{:.1}" fill="{color}" stroke="#333" stroke-width="0.6"/>"##,
+            (lane_px * 1.6).max(2.5)
+        );
+    }
+}
+
+/// Stop signs (stop lines of one point): small red octagons.
+fn draw_stop_signs(svg: &mut String, view: &Viewport, scenario: &Scenario) {
+    for stop in scenario
+        .map
+        .stop_lines
+        .iter()
+        .filter(|s| s.points.len() == 1)
+    {
+        if !view.contains(stop.points[0], 5.0) {
+            continue;
+        }
+        let (x, y) = view.px(stop.points[0]);
+        let r = 4.5;
+        let corners: Vec<String> = (0..8)
+            .map(|i| {
+                let a = std::f64::consts::PI / 8.0 * (2 * i + 1) as f64;
+                format!("{:.1},{:.1}", x + r * a.cos(), y + r * a.sin())
+            })
+            .collect();
+        let _ = write!(
+            svg,
+            r#"<polygon class="stop-sign" points="{}" fill="{COLOR_STOP_SIGN}" stroke="white" stroke-width="0.8"/>"#,
+            corners.join(" ")
+        );
+    }
+}
 pub const FONT_FAMILY: &str = "DejaVu Sans, Verdana, sans-serif";
 
 /// Which frame the picture is drawn in.
@@ -102,7 +199,11 @@ pub fn render_predictions_svg(
     );
     for (i, (title, record)) in panels.iter().enumerate() {
         let panel = render_panel(scenario, options, Some((title, record)))?;
-        let _ = write!(svg, r#"<g transform="translate({},0)">{panel}</g>"#, i as u32 * w);
+        let _ = write!(
+            svg,
+            r#"<g transform="translate({},0)">{panel}</g>"#,
+            i as u32 * w
+        );
     }
     svg.push_str("</svg>");
     Ok(svg)
@@ -149,17 +250,24 @@ fn render_panel(
             );
         }
     }
-    for stop in &scenario.map.stop_lines {
+    for stop in scenario
+        .map
+        .stop_lines
+        .iter()
+        .filter(|s| s.points.len() > 1)
+    {
         if stop.points.iter().any(|&p| view.contains(p, 10.0)) {
             let _ = write!(
                 svg,
-                r##"<path d="{}" stroke="#b03a2e" stroke-width="{:.2}"/>"##,
+                r##"<path d="{}" stroke="{COLOR_STOP_SIGN}" stroke-width="{:.2}"/>"##,
                 view.path(stop.points.iter().copied()),
                 lane_px * 1.2
             );
         }
     }
+    draw_signals(&mut svg, &view, scenario, lane_px);
     svg.push_str("</g>");
+    draw_stop_signs(&mut svg, &view, scenario);
 
     // Other objects first, so the pair is drawn on top.
     let pair = scenario.interactive_pair;
@@ -351,8 +459,17 @@ fn star(svg: &mut String, x: f64, y: f64, r: f64, color: &str) {
 }
 
 /// The K predicted pairs, from each agent's current position; the best pair boldest.
-fn draw_predictions(svg: &mut String, view: &Viewport, agents: [&Track; 2], record: &PredictionRecord) {
-    let best = record.pairs.iter().map(|p| p.score).fold(f64::MIN_POSITIVE, f64::max);
+fn draw_predictions(
+    svg: &mut String,
+    view: &Viewport,
+    agents: [&Track; 2],
+    record: &PredictionRecord,
+) {
+    let best = record
+        .pairs
+        .iter()
+        .map(|p| p.score)
+        .fold(f64::MIN_POSITIVE, f64::max);
     let mut order: Vec<usize> = (0..record.pairs.len()).collect();
     order.sort_by(|&i, &j| record.pairs[i].score.total_cmp(&record.pairs[j].score));
     for k in order {
@@ -360,7 +477,8 @@ fn draw_predictions(svg: &mut String, view: &Viewport, agents: [&Track; 2], reco
         let strength = (pair.score / best).clamp(0.0, 1.0);
         for (x, color) in [COLOR_AGENT_A, COLOR_AGENT_B].into_iter().enumerate() {
             let trajectory = &pair.trajectories[x];
-            let points = std::iter::once(agents[x].position(CURRENT_STEP)).chain(trajectory.iter().copied());
+            let points =
+                std::iter::once(agents[x].position(CURRENT_STEP)).chain(trajectory.iter().copied());
             let _ = write!(
                 svg,
                 r#"<path d="{}" fill="none" stroke="{color}" stroke-width="{:.2}" opacity="{:.2}" stroke-linecap="round"/>"#,
@@ -478,12 +596,71 @@ mod tests {
         let s = junction_scenario(3, &SyntheticConfig::default());
         let record = constant_velocity(&s).unwrap();
         let options = RenderOptions::default();
-        let svg = render_predictions_svg(&s, &options, &[("first", &record), ("second", &record)]).unwrap();
+        let svg = render_predictions_svg(&s, &options, &[("first", &record), ("second", &record)])
+            .unwrap();
         assert!(svg.contains(&format!("width=\"{}\"", 2 * options.width)));
         assert!(svg.contains("first (1 pairs)") && svg.contains("second (1 pairs)"));
         assert!(svg.contains("Predicted (A, B) pairs"));
         // One circle per agent per pair per panel.
         assert_eq!(svg.matches("<circle").count(), 4);
+    }
+
+    #[test]
+    fn signal_states_at_the_current_step_and_stop_signs_are_drawn() {
+        use crate::scenario::{LaneSignal, StopLine};
+        let mut s = junction_scenario(3, &SyntheticConfig::default());
+        // The lane nearest agent A, so that it is in view.
+        let a = s.pair_tracks().unwrap()[0].position(CURRENT_STEP);
+        let near = |l: &&crate::scenario::Lane| {
+            l.points
+                .iter()
+                .map(|&p| distance(p, a))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let lane = s
+            .map
+            .lanes
+            .iter()
+            .min_by(|x, y| near(x).total_cmp(&near(y)))
+            .unwrap()
+            .clone();
+        let steps = s.tracks[0].valid.len();
+        // Stop now, go later: the picture shows the current step's state.
+        s.map.traffic_lights = (0..steps)
+            .map(|k| {
+                let state = if k <= CURRENT_STEP {
+                    SignalState::Stop
+                } else {
+                    SignalState::Go
+                };
+                vec![LaneSignal {
+                    lane_id: lane.id,
+                    state,
+                    stop_point: Some(lane.points[0]),
+                }]
+            })
+            .collect();
+        let sign = *lane
+            .points
+            .iter()
+            .min_by(|p, q| distance(**p, a).total_cmp(&distance(**q, a)))
+            .unwrap();
+        s.map.stop_lines.push(StopLine {
+            id: 9999,
+            lane_ids: vec![lane.id],
+            points: vec![sign],
+        });
+        s.validate().unwrap();
+        let options = RenderOptions {
+            frame: ViewFrame::World,
+            ..RenderOptions::default()
+        };
+        let svg = render_svg(&s, &options).unwrap();
+        let (stop, _) = signal_style(SignalState::Stop);
+        let (go, _) = signal_style(SignalState::Go);
+        assert_eq!(svg.matches(r#"class="signal""#).count(), 1);
+        assert!(svg.contains(&format!(r#"stroke="{stop}""#)) && !svg.contains(go));
+        assert_eq!(svg.matches(r#"class="stop-sign""#).count(), 1);
     }
 
     #[test]

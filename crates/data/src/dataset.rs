@@ -141,6 +141,12 @@ pub struct SimulationRecord {
     /// Tracks split at missing steps.
     pub gap_splits: u64,
     pub pairs: u64,
+    /// Wall-clock seconds SUMO ran (0 in manifests that predate it).
+    #[serde(default)]
+    pub sumo_wall_s: f64,
+    /// The state of each signalised link as vehicles entered it.
+    #[serde(default)]
+    pub link_entries: crate::sumo::signals::LinkEntries,
 }
 
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -526,6 +532,8 @@ mod tests {
             teleport_splits: 1,
             gap_splits: 0,
             pairs,
+            sumo_wall_s: 0.0,
+            link_entries: Default::default(),
         };
         // Synthetic scenes stand in for mined ones; the stem comes from the record.
         append_simulation(

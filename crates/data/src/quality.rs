@@ -1,10 +1,109 @@
 //! Quality figures of interactive datasets, computed from the scenarios themselves:
-//! the interaction kinds, how often one agent yields, and how smooth the motion is.
+//! the interaction kinds, how often one agent yields, how smooth the motion is, and
+//! whether the scene shows what decides the agents' future (signals, stop signs, a map
+//! that reaches where they go).
 
 use crate::sumo::mining::yields_before_conflict;
 use crate::sumo::tracks::{DT, Sample};
-use prospect_core::scenario::{InteractionKind, Scenario, Track};
-use std::collections::BTreeMap;
+use prospect_core::geometry::point_segment;
+use prospect_core::scenario::{CURRENT_STEP, InteractionKind, Scenario, Track};
+use std::collections::{BTreeMap, HashMap};
+
+/// Below this speed an agent stands, m/s (the mining's yield speed).
+pub const STANDING_MPS: f64 = 0.5;
+/// An agent "starts" once it is faster than this, m/s.
+pub const STARTED_MPS: f64 = 1.0;
+/// An endpoint is inside the mapped area within this distance of a lane centerline, m.
+pub const MAPPED_M: f64 = 2.0;
+/// Windows of one vehicle count as separate agent samples this far apart, steps (3 s).
+pub const SAMPLE_SPACING_STEPS: f64 = 30.0;
+
+/// What the scenes show of what decides the future: counts over the pairs' agents
+/// (two per scene) and over scenes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Visibility {
+    pub scenes: usize,
+    /// Scenes with a signal state at the current step / with a stop sign.
+    pub with_signals: usize,
+    pub with_stop_signs: usize,
+    /// Agents with a full window.
+    pub agents: usize,
+    pub standing_now: usize,
+    /// Of the standing ones, those that start within the future.
+    pub starting: usize,
+    /// Agents below the standing speed at some future step.
+    pub stopping: usize,
+    /// Agents whose last position lies within [`MAPPED_M`] of a lane of the map.
+    pub endpoint_mapped: usize,
+}
+
+impl Visibility {
+    pub fn add(&mut self, scenario: &Scenario) {
+        self.scenes += 1;
+        self.with_signals += usize::from(
+            scenario
+                .map
+                .traffic_lights
+                .get(CURRENT_STEP)
+                .is_some_and(|s| !s.is_empty()),
+        );
+        self.with_stop_signs += usize::from(!scenario.map.stop_lines.is_empty());
+        let Ok(pair) = scenario.pair_tracks() else {
+            return;
+        };
+        for t in pair {
+            if !(scenario.has_future && t.valid.iter().all(|&v| v)) {
+                continue;
+            }
+            let speed = |k: usize| f64::from(t.vx[k]).hypot(f64::from(t.vy[k]));
+            let future = CURRENT_STEP + 1..t.valid.len();
+            self.agents += 1;
+            if speed(CURRENT_STEP) < STANDING_MPS {
+                self.standing_now += 1;
+                self.starting += usize::from(future.clone().any(|k| speed(k) > STARTED_MPS));
+            }
+            self.stopping += usize::from(future.clone().any(|k| speed(k) < STANDING_MPS));
+            let end = t.position(t.valid.len() - 1);
+            let mapped = scenario.map.lanes.iter().any(|lane| {
+                lane.points
+                    .windows(2)
+                    .any(|w| point_segment(end, w[0], w[1]) <= MAPPED_M)
+            });
+            self.endpoint_mapped += usize::from(mapped);
+        }
+    }
+}
+
+/// Marginal-stage agent samples: the tracks to predict, each vehicle counted once per
+/// simulation and per run of windows closer than [`SAMPLE_SPACING_STEPS`] (a vehicle
+/// seen in scenes 1 s apart is one sample, in scenes 3 s apart two).
+pub fn agent_samples<'a>(scenarios: impl IntoIterator<Item = &'a Scenario>) -> usize {
+    let mut starts: HashMap<(&str, Option<u64>, i64), Vec<f64>> = HashMap::new();
+    for s in scenarios {
+        for &id in &s.tracks_to_predict {
+            starts
+                .entry((s.source.network.as_str(), s.source.seed, id))
+                .or_default()
+                .push(s.source.window_s[0] / DT);
+        }
+    }
+    starts
+        .into_values()
+        .map(|mut t| {
+            t.sort_by(f64::total_cmp);
+            let mut last = f64::NEG_INFINITY;
+            t.into_iter()
+                .filter(|&w| {
+                    let new = w - last >= SAMPLE_SPACING_STEPS - 1e-6;
+                    if new {
+                        last = w;
+                    }
+                    new
+                })
+                .count()
+        })
+        .sum()
+}
 
 /// Figures of a set of scenarios (one network, say).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -105,6 +204,17 @@ pub fn by_network<'a>(
     out
 }
 
+/// [`Visibility`] per source network.
+pub fn visibility_by_network<'a>(
+    scenarios: impl IntoIterator<Item = &'a Scenario>,
+) -> BTreeMap<String, Visibility> {
+    let mut out: BTreeMap<String, Visibility> = BTreeMap::new();
+    for s in scenarios {
+        out.entry(s.source.network.clone()).or_default().add(s);
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -133,6 +243,40 @@ mod tests {
             "{}",
             q.jerk_p95()
         );
+    }
+
+    #[test]
+    fn visibility_and_agent_samples() {
+        let mut scene = junction_scenario(3, &SyntheticConfig::default());
+        let mut v = Visibility::default();
+        v.add(&scene);
+        assert_eq!((v.scenes, v.agents, v.with_signals), (1, 2, 0));
+        assert_eq!(
+            v.endpoint_mapped, 2,
+            "synthetic agents drive on their lanes"
+        );
+        // A standing agent that starts, then one that stops.
+        let a = &mut scene.tracks[0];
+        for k in 0..a.vx.len() {
+            let v = if k <= CURRENT_STEP { 0.0 } else { 3.0 };
+            a.vx[k] = v;
+            a.vy[k] = 0.0;
+        }
+        let mut v = Visibility::default();
+        v.add(&scene);
+        assert_eq!((v.standing_now, v.starting), (1, 1));
+        // Samples: the same vehicle in windows 1 s, 2 s and 4 s later is two samples.
+        let at = |start: f64| {
+            let mut s = scene.clone();
+            s.tracks_to_predict = vec![s.interactive_pair[0]];
+            s.source.window_s[0] = start;
+            s
+        };
+        let scenes = [at(10.0), at(11.0), at(12.0), at(14.0)];
+        assert_eq!(agent_samples(&scenes), 2);
+        let mut other_seed = at(10.0);
+        other_seed.source.seed = Some(99);
+        assert_eq!(agent_samples(scenes.iter().chain([&other_seed])), 3);
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! available as [`Bucketing::Release2022`].
 
 mod buckets;
+pub mod ceiling;
 pub mod eval;
 pub mod group;
 

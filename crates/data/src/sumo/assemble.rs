@@ -3,12 +3,14 @@
 
 use super::mining::MinedPair;
 use super::net::Net;
+use super::signals::{SignalPlan, womd_state};
 use super::tracks::{DT, SimTrack};
 use prospect_core::geometry::{distance, resample};
 use prospect_core::scenario::{
-    CURRENT_STEP, FORMAT_VERSION, Lane, Map, NUM_STEPS, Point, Scenario, Source, SourceKind, Track,
+    CURRENT_STEP, FORMAT_VERSION, Lane, LaneSignal, Map, NUM_STEPS, Point, Scenario, Source,
+    SourceKind, StopLine, Track,
 };
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap, HashSet};
 
 /// How much of the map and the traffic a scenario keeps. The map radius depends only on
 /// the present (the agents' current speeds), never on where they end up: a crop around
@@ -40,11 +42,12 @@ impl Default for CropConfig {
     }
 }
 
-/// The network's lanes, resampled once for cropping.
+/// The network's lanes, resampled once for cropping, and the simulation's signals.
 pub struct CropMap<'a> {
     net: &'a Net,
     dense: Vec<Vec<Point>>,
     config: CropConfig,
+    signals: Option<&'a SignalPlan>,
 }
 
 impl<'a> CropMap<'a> {
@@ -54,7 +57,83 @@ impl<'a> CropMap<'a> {
             .iter()
             .map(|l| resample(&l.shape, config.lane_spacing_m))
             .collect();
-        CropMap { net, dense, config }
+        CropMap {
+            net,
+            dense,
+            config,
+            signals: None,
+        }
+    }
+
+    /// Signal states for the scenarios' `map.traffic_lights`.
+    pub fn with_signals(mut self, plan: &'a SignalPlan) -> CropMap<'a> {
+        self.signals = Some(plan);
+        self
+    }
+
+    /// The stop signs and, for a window starting at simulation step `start`, the state
+    /// of every signalised link whose via lane `map` keeps, at each of its 91 steps.
+    pub fn add_controls(&self, map: &mut Map, start: u32) {
+        // The kept lanes' first and last points: a control is kept when the point it
+        // stands at is (a via lane's start, an approach lane's end).
+        let ends: HashMap<i64, (Point, Point)> = map
+            .lanes
+            .iter()
+            .filter_map(|l| Some((l.id, (*l.points.first()?, *l.points.last()?))))
+            .collect();
+        let kept_at = |lane: usize, point: Option<&Point>, last: bool| -> Option<Point> {
+            let &p = point?;
+            let (first, end) = ends.get(&(lane as i64))?;
+            (distance(if last { *end } else { *first }, p) < 1e-6).then_some(p)
+        };
+        let links = &self.net.links;
+        // One stop sign per approach lane, where the lane ends.
+        let stop_lanes: BTreeSet<usize> = links
+            .iter()
+            .filter(|l| l.is_stop())
+            .map(|l| l.from)
+            .collect();
+        map.stop_lines = stop_lanes
+            .into_iter()
+            .filter_map(|lane| {
+                let end = kept_at(lane, self.net.lanes[lane].shape.last(), true)?;
+                Some(StopLine {
+                    id: lane as i64,
+                    lane_ids: vec![lane as i64],
+                    points: vec![end],
+                })
+            })
+            .collect();
+        let Some(plan) = self.signals else { return };
+        let mut seen = HashSet::new();
+        let controlled: Vec<(usize, Point, &str, usize)> = links
+            .iter()
+            .filter_map(|l| {
+                let (tl, index) = l.signal.as_ref()?;
+                let stop = kept_at(l.via, self.net.lanes[l.via].shape.first(), false)?;
+                seen.insert(l.via)
+                    .then_some((l.via, stop, tl.as_str(), *index))
+            })
+            .collect();
+        if controlled.is_empty() {
+            return;
+        }
+        map.traffic_lights = (0..NUM_STEPS as u32)
+            .map(|k| {
+                let time = f64::from(start + k) * DT;
+                controlled
+                    .iter()
+                    .filter_map(|&(via, stop, tl, index)| {
+                        let state = womd_state(plan.link_state(tl, index, time)?)?;
+                        Some(LaneSignal {
+                            lane_id: via as i64,
+                            state,
+                            stop_point: Some(stop),
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
     }
 
     /// The map radius for agents currently moving at up to `speed` m/s.
@@ -158,12 +237,15 @@ fn track_columns(t: &SimTrack, start: u32) -> Track {
 }
 
 /// Builds the scenario of `pair`. `tracks` must be indexed by id (as `split_tracks` makes them).
+/// Besides the pair, every kept vehicle present for the whole window whose top speed in
+/// it reaches `moving_speed` is a track to predict.
 pub fn assemble(
     crop: &CropMap,
     tracks: &[SimTrack],
     pair: &MinedPair,
     provenance: &Provenance,
     extent: Extent,
+    moving_speed: f64,
 ) -> Scenario {
     let start = pair.window_start;
     let end = start + NUM_STEPS as u32 - 1;
@@ -180,6 +262,7 @@ pub fn assemble(
         .max(b.at(now).expect("agent").speed);
     let radius = crop.config.track_radius_m;
     let mut scenario_tracks = vec![track_columns(a, start), track_columns(b, start)];
+    let mut tracks_to_predict = vec![a.id, b.id];
     for t in tracks {
         if t.id == a.id || t.id == b.id || t.last_step() < start || t.first_step > end {
             continue;
@@ -187,9 +270,9 @@ pub fn assemble(
         let near = match extent {
             // Seen near the pair during the history: whether an object comes close later
             // is the future, and must not decide what the scenario shows.
-            Extent::Prediction => (start..=now)
-                .filter_map(|step| t.at(step))
-                .any(|s| distance(s.center, a_now) <= radius || distance(s.center, b_now) <= radius),
+            Extent::Prediction => (start..=now).filter_map(|step| t.at(step)).any(|s| {
+                distance(s.center, a_now) <= radius || distance(s.center, b_now) <= radius
+            }),
             // Near either agent where that agent is, at any step of the window.
             Extent::Replay => (start..=end).any(|step| {
                 t.at(step).is_some_and(|s| {
@@ -201,10 +284,15 @@ pub fn assemble(
             }),
         };
         if near {
+            if t.covers(start, NUM_STEPS as u32)
+                && t.window(start).iter().any(|s| s.speed >= moving_speed)
+            {
+                tracks_to_predict.push(t.id);
+            }
             scenario_tracks.push(track_columns(t, start));
         }
     }
-    let map = match extent {
+    let mut map = match extent {
         Extent::Prediction => crop.crop(&[a_now, b_now], crop.radius(speed)),
         // The pair's positions every second of the window, each with the map radius.
         Extent::Replay => {
@@ -218,6 +306,7 @@ pub fn assemble(
             crop.crop(&centers, crop.radius(speed))
         }
     };
+    crop.add_controls(&mut map, start);
     let window_s = [f64::from(start) * DT, f64::from(end) * DT];
     Scenario {
         format_version: FORMAT_VERSION,
@@ -236,7 +325,7 @@ pub fn assemble(
         tracks: scenario_tracks,
         map,
         interactive_pair: [a.id, b.id],
-        tracks_to_predict: vec![a.id, b.id],
+        tracks_to_predict,
         interaction: Some(pair.kind),
     }
 }

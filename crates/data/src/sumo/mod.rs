@@ -8,6 +8,7 @@ pub mod assemble;
 pub mod install;
 pub mod mining;
 pub mod net;
+pub mod signals;
 pub mod simulate;
 pub mod tracks;
 
@@ -29,6 +30,8 @@ pub enum SumoError {
     Net(#[from] NetError),
     #[error(transparent)]
     Fcd(#[from] FcdError),
+    #[error(transparent)]
+    Signals(#[from] signals::SignalError),
     #[error("scenario {scenario_id} built from the simulation is invalid: {source}")]
     Invalid {
         scenario_id: String,
@@ -94,6 +97,14 @@ pub fn run(
     let to_world = |x: f64, y: f64| net.to_world(x, y);
     let vehicles = read_fcd_csv(&sim.fcd, &vehicle_class, &lane_index, &to_world)?;
     let (tracks, split) = split_tracks(vehicles);
+    progress(Phase::Step("reading signal states"));
+    // SUMO writes no switch file for a net without lights.
+    let plan = if net.links.iter().any(|l| l.signal.is_some()) {
+        signals::SignalPlan::read(&sim.signals)?
+    } else {
+        signals::SignalPlan::default()
+    };
+    let link_entries = link_entries(&net, &plan, &tracks);
     progress(Phase::Step("mining interactive pairs"));
     let mining = MiningConfig {
         first_step: (config.simulation.warmup_s / DT).round() as u32,
@@ -101,7 +112,7 @@ pub fn run(
     };
     let pairs = mine(&tracks, &mining);
     progress(Phase::Step("cutting scenarios"));
-    let crop = CropMap::new(&net, config.crop.clone());
+    let crop = CropMap::new(&net, config.crop.clone()).with_signals(&plan);
     let provenance = Provenance {
         network: name.clone(),
         seed,
@@ -113,7 +124,16 @@ pub fn run(
     };
     let scenarios: Vec<Scenario> = pairs
         .iter()
-        .map(|p| assemble(&crop, &tracks, p, &provenance, config.extent))
+        .map(|p| {
+            assemble(
+                &crop,
+                &tracks,
+                p,
+                &provenance,
+                config.extent,
+                mining.min_top_speed,
+            )
+        })
         .collect();
     for s in &scenarios {
         s.validate().map_err(|source| SumoError::Invalid {
@@ -136,10 +156,36 @@ pub fn run(
         teleport_splits: split.jumps as u64,
         gap_splits: split.gaps as u64,
         pairs: scenarios.len() as u64,
+        sumo_wall_s: sim.sumo_wall_s,
+        link_entries,
     };
     Ok(SumoRun {
         scenarios,
         record,
         work_dir,
     })
+}
+
+/// The state of each signalised link at the step a vehicle moves onto its via lane from
+/// the incoming lane: how often SUMO's drivers enter on green, yellow and red.
+fn link_entries(
+    net: &Net,
+    plan: &signals::SignalPlan,
+    tracks: &[tracks::SimTrack],
+) -> signals::LinkEntries {
+    let links = signals::SignalLinks::new(net, plan);
+    let mut entries = signals::LinkEntries::default();
+    for track in tracks {
+        for pair in track.samples.windows(2) {
+            if let (Some(from), Some(to)) = (pair[0].lane, pair[1].lane) {
+                if from != to {
+                    let time = f64::from(pair[1].step) * DT;
+                    if let Some(state) = links.state(from as usize, to as usize, time) {
+                        entries.add(state);
+                    }
+                }
+            }
+        }
+    }
+    entries
 }

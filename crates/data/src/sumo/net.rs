@@ -55,6 +55,26 @@ pub struct NetLane {
     pub right: Option<usize>,
 }
 
+/// One link of a junction: a connection from an incoming lane through its
+/// junction-internal (`via`) lane, with what controls it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetLink {
+    /// Indices into [`Net::lanes`].
+    pub from: usize,
+    pub via: usize,
+    /// The traffic light and the index of this link in its state string.
+    pub signal: Option<(String, usize)>,
+    /// SUMO's link state in the net (`M`, `m`, `=`, `s` stop, `w` all-way stop, …).
+    pub state: char,
+}
+
+impl NetLink {
+    /// Links where SUMO makes every vehicle stop before entering (a stop sign).
+    pub fn is_stop(&self) -> bool {
+        self.signal.is_none() && matches!(self.state, 's' | 'w')
+    }
+}
+
 /// A parsed network.
 #[derive(Debug, Clone)]
 pub struct Net {
@@ -63,6 +83,8 @@ pub struct Net {
     pub offset: Point,
     pub lanes: Vec<NetLane>,
     pub by_id: HashMap<String, usize>,
+    /// Junction links that have a `via` lane (the ones states and stop signs refer to).
+    pub links: Vec<NetLink>,
 }
 
 impl Net {
@@ -174,6 +196,9 @@ struct Connection {
     to_edge: String,
     to_lane: String,
     via: Option<String>,
+    tl: Option<String>,
+    link_index: Option<usize>,
+    state: char,
 }
 
 fn parse(reader: Box<dyn BufRead>, path: &Path, name: String) -> Result<Net, NetError> {
@@ -264,6 +289,11 @@ fn parse(reader: Box<dyn BufRead>, path: &Path, name: String) -> Result<Net, Net
                         to_edge: get(b"to"),
                         to_lane: get(b"toLane"),
                         via: attr(e, b"via"),
+                        tl: attr(e, b"tl"),
+                        link_index: attr(e, b"linkIndex").and_then(|v| v.parse().ok()),
+                        state: attr(e, b"state")
+                            .and_then(|v| v.chars().next())
+                            .unwrap_or('M'),
                     });
                 }
                 _ => {}
@@ -290,6 +320,7 @@ fn parse(reader: Box<dyn BufRead>, path: &Path, name: String) -> Result<Net, Net
             lanes[to].predecessors.push(from);
         }
     };
+    let mut links = Vec::new();
     for c in &connections {
         let from = by_id
             .get(&format!("{}_{}", c.from_edge, c.from_lane))
@@ -297,7 +328,19 @@ fn parse(reader: Box<dyn BufRead>, path: &Path, name: String) -> Result<Net, Net
         let to = by_id.get(&format!("{}_{}", c.to_edge, c.to_lane)).copied();
         let via = c.via.as_ref().and_then(|v| by_id.get(v)).copied();
         match (from, via, to) {
-            (Some(f), Some(v), _) => link(f, v, &mut lanes),
+            (Some(f), Some(v), _) => {
+                link(f, v, &mut lanes);
+                // Only connections out of normal lanes are junction links: the ones out
+                // of internal lanes continue a link already recorded.
+                if !lanes[f].internal {
+                    links.push(NetLink {
+                        from: f,
+                        via: v,
+                        signal: c.tl.clone().zip(c.link_index),
+                        state: c.state,
+                    });
+                }
+            }
             (Some(f), None, Some(t)) => link(f, t, &mut lanes),
             _ => {}
         }
@@ -319,6 +362,7 @@ fn parse(reader: Box<dyn BufRead>, path: &Path, name: String) -> Result<Net, Net
         offset,
         lanes,
         by_id,
+        links,
     })
 }
 
@@ -341,7 +385,8 @@ mod tests {
         <lane id="b_0" index="0" speed="30.00" length="45.00" shape="55.00,-1.60 100.00,-1.60,3.0"/>
     </edge>
     <edge id="w" function="walkingarea"><lane id="w_0" index="0" speed="1" length="1" shape="0,0 1,1"/></edge>
-    <connection from="a" to="b" fromLane="0" toLane="0" via=":J_0_0" dir="s" state="M"/>
+    <connection from="a" to="b" fromLane="0" toLane="0" via=":J_0_0" tl="J" linkIndex="3" dir="s" state="o"/>
+    <connection from="a" to="b" fromLane="1" toLane="0" via=":J_0_0" dir="s" state="s"/>
     <connection from=":J_0" to="b" fromLane="0" toLane="0" dir="s" state="M"/>
 </net>"#;
 
@@ -396,6 +441,26 @@ mod tests {
             Some("a_0")
         );
         assert_eq!(n.lane("b_0").unwrap().lane_type, LaneType::Freeway);
+        let via = n.by_id[":J_0_0"];
+        assert_eq!(
+            n.links,
+            [
+                NetLink {
+                    from: n.by_id["a_0"],
+                    via,
+                    signal: Some(("J".into(), 3)),
+                    state: 'o'
+                },
+                NetLink {
+                    from: n.by_id["a_1"],
+                    via,
+                    signal: None,
+                    state: 's'
+                },
+            ],
+            "links out of normal lanes, with their light and state; the internal continuation is no link"
+        );
+        assert!(!n.links[0].is_stop() && n.links[1].is_stop());
         assert_eq!(
             n.lane("b_0").unwrap().shape[1],
             [200.0, 198.4],

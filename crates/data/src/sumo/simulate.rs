@@ -26,6 +26,10 @@ pub const SHIPPED_NETS: &[(&str, &str)] = &[
     ("braunschweig", "tools/game/bs3d/bs.net.xml"),
     ("ingolstadt", "tools/game/fkk_in/ingolstadt.net.xml.gz"),
     ("berlin-a10", "tools/game/A10KW/osm.net.xml"),
+    (
+        "braunschweig-fokr",
+        "tools/game/fokr_bs_demo/fokr_bs.net.xml.gz",
+    ),
 ];
 
 /// Synthetic layouts: (name, netgenerate arguments).
@@ -68,6 +72,19 @@ pub const GENERATED_NETS: &[(&str, &[&str])] = &[
             "-j",
             "traffic_light",
             "--tls.guess",
+        ],
+    ),
+    (
+        "grid-stop",
+        &[
+            "--grid",
+            "--grid.number",
+            "4",
+            "--grid.length",
+            "150",
+            "-j",
+            "priority_stop",
+            "--random-priority",
         ],
     ),
     (
@@ -283,8 +300,12 @@ impl SimulationConfig {
 #[derive(Debug, Clone)]
 pub struct Simulation {
     pub fcd: PathBuf,
+    /// Every switch of every traffic light (`SaveTLSSwitchStates`).
+    pub signals: PathBuf,
     pub rate: f64,
     pub end_s: f64,
+    /// Wall-clock seconds SUMO ran.
+    pub sumo_wall_s: f64,
 }
 
 /// Demand + simulation of `net_path` into `workdir/fcd.csv`. `progress` gets the
@@ -335,12 +356,18 @@ pub fn simulate(
             .arg(&vtypes),
     )?;
     let fcd = workdir.join("fcd.csv");
+    let signals = workdir.join("tls-switches.xml");
+    let signals_add = workdir.join("tls.add.xml");
+    std::fs::write(&signals_add, super::signals::switch_states_xml(&signals)).map_err(io)?;
+    let started = std::time::Instant::now();
     let mut cmd = sumo.command("sumo");
     cmd.arg("-n")
         .arg(net_path)
         .arg("-r")
         // The route file carries the vTypes (duarouter copies them in).
         .arg(&routes)
+        .arg("-a")
+        .arg(&signals_add)
         .args(["--begin", "0", "--end"])
         .arg(format!("{end_s}"))
         .args([
@@ -414,5 +441,11 @@ pub fn simulate(
                 .join("\n"),
         });
     }
-    Ok(Simulation { fcd, rate, end_s })
+    Ok(Simulation {
+        fcd,
+        signals,
+        rate,
+        end_s,
+        sumo_wall_s: started.elapsed().as_secs_f64(),
+    })
 }
