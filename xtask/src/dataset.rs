@@ -13,34 +13,44 @@ use std::sync::Mutex;
 /// at most 30 % of the training pairs (docs/data.md has the measured pairs per hour and
 /// SUMO seconds per simulated hour of each network this plan was sized from).
 pub const PLAN: &[(&str, u64, f64, &str)] = &[
-    // Largest jobs first, so the two workers finish together.
-    ("shipped:berlin-a10", 1, 1.0, "train"),
-    ("shipped:berlin-a10", 2, 1.0, "train"),
+    // Largest jobs first, so the two workers finish together. Congested networks
+    // (berlin-a10, random) run in short simulations: their cost per simulated hour grows
+    // as traffic builds up.
     ("shipped:berlin", 1, 0.5, "test"),
-    ("generated:random", 1, 0.5, "train"),
-    ("shipped:berlin-a10", 101, 0.3, "val"),
-    ("shipped:braunschweig", 1, 1.2, "train"),
-    ("shipped:braunschweig", 2, 1.2, "train"),
-    ("shipped:braunschweig", 3, 1.2, "train"),
-    ("shipped:braunschweig", 4, 1.2, "train"),
-    ("shipped:braunschweig", 5, 1.2, "train"),
-    ("shipped:braunschweig", 6, 1.2, "train"),
-    ("shipped:braunschweig", 101, 0.5, "val"),
-    ("shipped:ingolstadt", 1, 3.0, "train"),
-    ("shipped:ingolstadt", 2, 3.0, "train"),
-    ("shipped:ingolstadt", 3, 3.0, "train"),
-    ("shipped:ingolstadt", 4, 3.0, "train"),
-    ("shipped:ingolstadt", 101, 2.0, "val"),
-    ("shipped:braunschweig-fokr", 1, 3.0, "train"),
-    ("shipped:braunschweig-fokr", 2, 3.0, "train"),
-    ("shipped:braunschweig-fokr", 3, 3.0, "train"),
-    ("generated:grid-tls", 1, 2.5, "train"),
-    ("generated:grid-tls", 2, 2.5, "train"),
-    ("generated:grid-tls", 101, 1.0, "val"),
-    ("generated:grid-stop", 1, 3.0, "train"),
-    ("generated:grid-rbl", 1, 2.0, "train"),
-    ("generated:spider", 1, 2.0, "train"),
+    ("shipped:braunschweig", 1, 0.8, "train"),
+    ("shipped:braunschweig", 2, 0.8, "train"),
+    ("shipped:braunschweig", 3, 0.8, "train"),
+    ("shipped:braunschweig", 4, 0.8, "train"),
+    ("shipped:berlin-a10", 1, 0.3, "train"),
+    ("shipped:berlin-a10", 2, 0.3, "train"),
+    ("shipped:ingolstadt", 1, 2.0, "train"),
+    ("shipped:ingolstadt", 2, 2.0, "train"),
+    ("shipped:braunschweig-fokr", 1, 2.0, "train"),
+    ("shipped:braunschweig-fokr", 2, 2.0, "train"),
+    ("generated:random", 1, 0.15, "train"),
+    ("generated:grid-tls", 1, 2.0, "train"),
+    ("generated:grid-stop", 1, 2.0, "train"),
+    ("shipped:braunschweig", 101, 0.3, "val"),
+    ("shipped:ingolstadt", 101, 1.0, "val"),
+    ("generated:grid-tls", 101, 0.5, "val"),
 ];
+
+/// Whether an earlier, interrupted build already made this plan entry's part: its
+/// manifest records exactly this simulation (so a build resumes where it stopped).
+fn part_is_done(part: &Path, net: &str, seed: u64, hours: f64, split: &str) -> bool {
+    let Ok(text) = std::fs::read_to_string(part.join("manifest.json")) else {
+        return false;
+    };
+    let Ok(manifest) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return false;
+    };
+    let name = net.split_once(':').map_or(net, |(_, n)| n);
+    matches!(manifest["simulations"].as_array().map(Vec::as_slice), Some([sim])
+        if sim["network"] == name
+            && sim["seed"] == seed
+            && sim["split"] == split
+            && sim["simulated_s"].as_f64().is_some_and(|s| (s - hours * 3600.0).abs() < 1e-6))
+}
 
 pub fn build(root: &Path, out: &Path, ship: bool) -> Result<()> {
     let prospect = crate::build_prospect(root)?;
@@ -54,12 +64,16 @@ pub fn build(root: &Path, out: &Path, ship: bool) -> Result<()> {
                     let Some(&(net, seed, hours, split)) = jobs.lock().unwrap().next() else {
                         break;
                     };
-                    eprintln!("[dataset] {net} seed {seed}: {hours} h → {split}");
                     // Each job writes its own dataset directory; they are merged below, so
                     // parallel jobs never write one manifest at once.
                     let part = out
                         .join(".parts")
                         .join(format!("{}-s{seed}", net.replace(':', "-")));
+                    if part_is_done(&part, net, seed, hours, split) {
+                        eprintln!("[dataset] {net} seed {seed}: {hours} h → {split}: done before, kept");
+                        continue;
+                    }
+                    eprintln!("[dataset] {net} seed {seed}: {hours} h → {split}");
                     let outcome = run(Command::new(&prospect)
                         .args(["dataset", "sumo", "--net", net, "--seed", &seed.to_string()])
                         .args(["--hours", &hours.to_string(), "--split", split])

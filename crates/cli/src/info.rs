@@ -268,11 +268,7 @@ fn visibility_table(
     let pct = |n: usize, d: usize| format!("{:.1}%", 100.0 * n as f64 / d.max(1) as f64);
     for (name, scenarios) in groups {
         for (network, v) in visibility_by_network(*scenarios) {
-            let sims: Vec<_> = manifest
-                .iter()
-                .flat_map(|m| m.simulations.iter())
-                .filter(|r| r.network == network && r.split.name() == *name)
-                .collect();
+            let sims = simulations(manifest, &network, name);
             let mut entries = prospect_data::sumo::signals::LinkEntries::default();
             for r in &sims {
                 entries.merge(&r.link_entries);
@@ -314,6 +310,19 @@ fn visibility_table(
     t
 }
 
+/// The manifest's simulations of one network and split.
+fn simulations<'a>(
+    manifest: Option<&'a prospect_data::Manifest>,
+    network: &str,
+    split: &str,
+) -> Vec<&'a prospect_data::dataset::SimulationRecord> {
+    manifest
+        .iter()
+        .flat_map(|m| m.simulations.iter())
+        .filter(|r| r.network == network && r.split.name() == split)
+        .collect()
+}
+
 /// Per network: pairs per simulated hour, kinds, yielding, smoothness, teleports.
 fn quality_table(
     manifest: Option<&prospect_data::Manifest>,
@@ -335,11 +344,7 @@ fn quality_table(
     ]);
     for (name, scenarios) in groups {
         for (network, q) in prospect_data::quality::by_network(*scenarios) {
-            let sims: Vec<_> = manifest
-                .iter()
-                .flat_map(|m| m.simulations.iter())
-                .filter(|r| r.network == network && r.split.name() == *name)
-                .collect();
+            let sims = simulations(manifest, &network, name);
             let hours: f64 = sims.iter().map(|r| r.simulated_s).sum::<f64>() / 3600.0;
             let teleports: u64 = sims.iter().map(|r| r.teleport_splits).sum();
             let pct = |v: f64| format!("{:.0}%", 100.0 * v);

@@ -8,7 +8,7 @@
 //! other keeps its speed or speeds up, either way round, and both near constant speed in
 //! the middle pairs — the shapes an interaction takes.
 
-use super::eval::{EvalError, PredictionRecord, ScoredPair, constant_velocity};
+use super::eval::{EvalError, PredictionRecord, ScoredPair, constant_velocity, pair_tracks};
 use crate::geometry::{distance, wrap_angle};
 use crate::scenario::{
     CURRENT_STEP, FUTURE_STEPS, Lane, Point, STEP_HZ, Scenario, SignalState, Track,
@@ -254,12 +254,7 @@ pub fn predict(scenario: &Scenario, method: CeilingMethod) -> Result<PredictionR
     if method == CeilingMethod::ConstantVelocity {
         return Ok(cv);
     }
-    let tracks = scenario
-        .pair_tracks()
-        .map_err(|source| EvalError::Scenario {
-            scenario_id: scenario.scenario_id.clone(),
-            source,
-        })?;
+    let tracks = pair_tracks(scenario)?;
     // Per agent: a path, and the signal stops on it (for (e)); an agent on no lane keeps
     // the constant-velocity line for the route methods.
     let per_agent: Vec<(Option<Path>, Option<Vec<Option<f64>>>)> = tracks

@@ -125,14 +125,17 @@ pub fn parse_predictions(
     Ok(out)
 }
 
+/// The pair's tracks, or the scenario's error naming it.
+pub fn pair_tracks(scenario: &Scenario) -> Result<[&crate::scenario::Track; 2], EvalError> {
+    scenario.pair_tracks().map_err(|source| EvalError::Scenario {
+        scenario_id: scenario.scenario_id.clone(),
+        source,
+    })
+}
+
 /// The constant-velocity baseline: both agents continue at their current velocity.
 pub fn constant_velocity(scenario: &Scenario) -> Result<PredictionRecord, EvalError> {
-    let tracks = scenario
-        .pair_tracks()
-        .map_err(|source| EvalError::Scenario {
-            scenario_id: scenario.scenario_id.clone(),
-            source,
-        })?;
+    let tracks = pair_tracks(scenario)?;
     let extrapolate = |t: &crate::scenario::Track| -> Vec<[f64; 2]> {
         let (p, v) = (
             t.position(CURRENT_STEP),
@@ -187,12 +190,7 @@ pub fn group_of(
             scenario_id: id.clone(),
         });
     }
-    let tracks = scenario
-        .pair_tracks()
-        .map_err(|source| EvalError::Scenario {
-            scenario_id: id.clone(),
-            source,
-        })?;
+    let tracks = pair_tracks(scenario)?;
     let mut predictions = Vec::with_capacity(record.pairs.len());
     for (pair, p) in record.pairs.iter().enumerate() {
         for (agent, t) in p.trajectories.iter().enumerate() {
