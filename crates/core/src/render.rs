@@ -98,18 +98,7 @@ fn draw_stop_signs(svg: &mut String, view: &Viewport, scenario: &Scenario) {
             continue;
         }
         let (x, y) = view.px(stop.points[0]);
-        let r = 4.5;
-        let corners: Vec<String> = (0..8)
-            .map(|i| {
-                let a = std::f64::consts::PI / 8.0 * (2 * i + 1) as f64;
-                format!("{:.1},{:.1}", x + r * a.cos(), y + r * a.sin())
-            })
-            .collect();
-        let _ = write!(
-            svg,
-            r#"<polygon class="stop-sign" points="{}" fill="{COLOR_STOP_SIGN}" stroke="white" stroke-width="0.8"/>"#,
-            corners.join(" ")
-        );
+        octagon(svg, "stop-sign", x, y, 7.0);
     }
 }
 pub const FONT_FAMILY: &str = "DejaVu Sans, Verdana, sans-serif";
@@ -306,7 +295,7 @@ fn render_panel(
         true,
     );
 
-    draw_legend(&mut svg, scenario.has_future, predictions.is_some());
+    draw_legend(&mut svg, scenario.has_future, predictions.is_some(), Controls::of(scenario));
     if let Some((title, record)) = predictions {
         let _ = write!(
             svg,
@@ -498,7 +487,7 @@ fn draw_predictions(
     }
 }
 
-fn draw_legend(svg: &mut String, has_future: bool, predictions: bool) {
+fn draw_legend(svg: &mut String, has_future: bool, predictions: bool, controls: Controls) {
     let mut rows: Vec<(&str, &str, bool)> = vec![("Agent A history", COLOR_AGENT_A, false)];
     if has_future {
         rows.push(("Agent A ground truth", COLOR_AGENT_A, true));
@@ -512,7 +501,7 @@ fn draw_legend(svg: &mut String, has_future: bool, predictions: bool) {
     }
     rows.push(("Other objects", COLOR_OTHER, false));
     let row_h = 22.0;
-    let extra = if has_future { 2 } else { 1 };
+    let extra = usize::from(has_future) + 1 + usize::from(controls.signals) + usize::from(controls.stop_signs);
     let height = row_h * (rows.len() + extra) as f64 + 10.0;
     let _ = write!(
         svg,
@@ -547,6 +536,67 @@ fn draw_legend(svg: &mut String, has_future: bool, predictions: bool) {
         r##"<line x1="22" y1="{:.1}" x2="58" y2="{:.1}" stroke="{COLOR_LANE}" stroke-width="2.5"/><text x="68" y="{y:.1}" font-size="14" fill="#222">Lane centerlines</text>"##,
         y - 5.0,
         y - 5.0
+    );
+    y += row_h;
+    if controls.signals {
+        for (i, state) in [SignalState::Go, SignalState::Caution, SignalState::Stop].into_iter().enumerate() {
+            let x = 22.0 + 12.0 * i as f64;
+            let _ = write!(
+                svg,
+                r##"<line x1="{x:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{}" stroke-width="5"/>"##,
+                y - 5.0,
+                x + 10.0,
+                y - 5.0,
+                signal_style(state).0
+            );
+        }
+        let _ = write!(
+            svg,
+            r##"<text x="68" y="{y:.1}" font-size="14" fill="#222">Signal go / caution / stop</text>"##
+        );
+        y += row_h;
+    }
+    if controls.stop_signs {
+        octagon(svg, "legend", 40.0, y - 5.0, 7.0);
+        let _ = write!(
+            svg,
+            r##"<text x="68" y="{y:.1}" font-size="14" fill="#222">Stop sign</text>"##
+        );
+    }
+}
+
+/// Which traffic controls a picture shows (their legend rows).
+#[derive(Debug, Clone, Copy, Default)]
+struct Controls {
+    signals: bool,
+    stop_signs: bool,
+}
+
+impl Controls {
+    fn of(scenario: &Scenario) -> Controls {
+        Controls {
+            signals: scenario
+                .map
+                .traffic_lights
+                .get(CURRENT_STEP)
+                .is_some_and(|s| !s.is_empty()),
+            stop_signs: scenario.map.stop_lines.iter().any(|s| s.points.len() == 1),
+        }
+    }
+}
+
+/// A stop sign: a red octagon centred on (x, y) pixels.
+fn octagon(svg: &mut String, class: &str, x: f64, y: f64, r: f64) {
+    let corners: Vec<String> = (0..8)
+        .map(|i| {
+            let a = std::f64::consts::PI / 8.0 * (2 * i + 1) as f64;
+            format!("{:.1},{:.1}", x + r * a.cos(), y + r * a.sin())
+        })
+        .collect();
+    let _ = write!(
+        svg,
+        r#"<polygon class="{class}" points="{}" fill="{COLOR_STOP_SIGN}" stroke="white" stroke-width="0.8"/>"#,
+        corners.join(" ")
     );
 }
 
@@ -659,7 +709,10 @@ mod tests {
         let (stop, _) = signal_style(SignalState::Stop);
         let (go, _) = signal_style(SignalState::Go);
         assert_eq!(svg.matches(r#"class="signal""#).count(), 1);
-        assert!(svg.contains(&format!(r#"stroke="{stop}""#)) && !svg.contains(go));
+        let at = svg.find(r#"class="signal""#).unwrap();
+        let element = &svg[at..at + svg[at..].find("/>").unwrap()];
+        assert!(element.contains(&format!(r#"stroke="{stop}""#)) && !element.contains(go), "{element}");
+        assert!(svg.contains("Signal go / caution / stop") && svg.contains("Stop sign"), "legend rows");
         assert_eq!(svg.matches(r#"class="stop-sign""#).count(), 1);
     }
 
