@@ -261,6 +261,10 @@ fn eval_errors_are_readable() {
             t[field].as_array_mut().unwrap().truncate(11);
         }
     }
+    // Signal states are per step too: a history-only scene holds those of its 11 steps.
+    if let Some(lights) = json["map"]["traffic_lights"].as_array_mut() {
+        lights.truncate(11);
+    }
     let history = dir.path().join("history.json");
     std::fs::write(&history, json.to_string()).unwrap();
     ok(&prospect(&[
