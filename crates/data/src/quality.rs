@@ -197,20 +197,23 @@ impl Quality {
 pub fn by_network<'a>(
     scenarios: impl IntoIterator<Item = &'a Scenario>,
 ) -> BTreeMap<String, Quality> {
-    let mut out: BTreeMap<String, Quality> = BTreeMap::new();
-    for s in scenarios {
-        out.entry(s.source.network.clone()).or_default().add(s);
-    }
-    out
+    per_network(scenarios, Quality::add)
 }
 
 /// [`Visibility`] per source network.
 pub fn visibility_by_network<'a>(
     scenarios: impl IntoIterator<Item = &'a Scenario>,
 ) -> BTreeMap<String, Visibility> {
-    let mut out: BTreeMap<String, Visibility> = BTreeMap::new();
+    per_network(scenarios, Visibility::add)
+}
+
+fn per_network<'a, T: Default>(
+    scenarios: impl IntoIterator<Item = &'a Scenario>,
+    add: fn(&mut T, &Scenario),
+) -> BTreeMap<String, T> {
+    let mut out: BTreeMap<String, T> = BTreeMap::new();
     for s in scenarios {
-        out.entry(s.source.network.clone()).or_default().add(s);
+        add(out.entry(s.source.network.clone()).or_default(), s);
     }
     out
 }
