@@ -21,17 +21,36 @@ pub const PLAN: &[(&str, u64, f64, &str)] = &[
     ("shipped:braunschweig", 2, 0.8, "train"),
     ("shipped:braunschweig", 3, 0.8, "train"),
     ("shipped:braunschweig", 4, 0.8, "train"),
+    ("shipped:braunschweig", 5, 0.8, "train"),
     ("shipped:berlin-a10", 1, 0.3, "train"),
     ("shipped:berlin-a10", 2, 0.3, "train"),
     ("shipped:ingolstadt", 1, 2.0, "train"),
     ("shipped:ingolstadt", 2, 2.0, "train"),
+    ("shipped:ingolstadt", 3, 2.0, "train"),
+    ("shipped:ingolstadt", 4, 2.0, "train"),
+    ("shipped:ingolstadt", 5, 2.0, "train"),
+    ("shipped:ingolstadt", 6, 2.0, "train"),
+    ("shipped:ingolstadt", 7, 2.0, "train"),
+    ("shipped:ingolstadt", 8, 2.0, "train"),
+    ("shipped:ingolstadt", 9, 2.0, "train"),
+    ("shipped:ingolstadt", 10, 2.0, "train"),
+    ("shipped:ingolstadt", 11, 2.0, "train"),
     ("shipped:braunschweig-fokr", 1, 2.0, "train"),
     ("shipped:braunschweig-fokr", 2, 2.0, "train"),
+    ("shipped:braunschweig-fokr", 3, 2.0, "train"),
+    ("shipped:braunschweig-fokr", 4, 2.0, "train"),
+    ("shipped:braunschweig-fokr", 5, 2.0, "train"),
+    ("shipped:braunschweig-fokr", 6, 2.0, "train"),
+    ("shipped:braunschweig-fokr", 7, 2.0, "train"),
+    ("shipped:braunschweig-fokr", 8, 2.0, "train"),
     ("generated:random", 1, 0.15, "train"),
     ("generated:grid-tls", 1, 2.0, "train"),
+    ("generated:grid-tls", 2, 2.0, "train"),
     ("generated:grid-stop", 1, 2.0, "train"),
+    ("generated:grid-stop", 2, 2.0, "train"),
     ("shipped:braunschweig", 101, 0.3, "val"),
     ("shipped:ingolstadt", 101, 1.0, "val"),
+    ("shipped:braunschweig-fokr", 101, 1.0, "val"),
     ("generated:grid-tls", 101, 0.5, "val"),
 ];
 
@@ -74,6 +93,7 @@ pub fn build(root: &Path, out: &Path, ship: bool) -> Result<()> {
                         continue;
                     }
                     eprintln!("[dataset] {net} seed {seed}: {hours} h → {split}");
+                    let started = std::time::Instant::now();
                     let outcome = run(Command::new(&prospect)
                         .args(["dataset", "sumo", "--net", net, "--seed", &seed.to_string()])
                         .args(["--hours", &hours.to_string(), "--split", split])
@@ -81,8 +101,12 @@ pub fn build(root: &Path, out: &Path, ship: bool) -> Result<()> {
                         .arg(&part)
                         .arg("--work")
                         .arg(out.join(".work")));
-                    if let Err(e) = outcome {
-                        failures.lock().unwrap().push(e);
+                    match outcome {
+                        Ok(()) => eprintln!(
+                            "[dataset] {net} seed {seed}: finished in {:.0} s",
+                            started.elapsed().as_secs_f64()
+                        ),
+                        Err(e) => failures.lock().unwrap().push(e),
                     }
                 }
             });

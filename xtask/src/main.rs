@@ -58,7 +58,7 @@ enum Task {
         #[arg(long, default_value_t = 1_000)]
         browser_calls: usize,
     },
-    /// Simulate and mine the full SUMO dataset (about half an hour on 2 cores).
+    /// Simulate and mine the full SUMO dataset (about an hour on 2 cores).
     Dataset {
         #[arg(long, default_value = "datasets/sumo")]
         out: PathBuf,

@@ -361,8 +361,12 @@ pub fn append_simulation(
     Ok(manifest)
 }
 
-/// Merges simulated datasets (each made by [`append_simulation`]) into `out`, moving
-/// their shards. Parts must not share a (network, seed).
+/// Merges simulated datasets (each made by [`append_simulation`]) into `out`, linking
+/// their shards (copying where links cannot be made), so the parts stay whole and a
+/// build can merge again after adding parts. A shard already in `out` with the size its
+/// part's manifest records while the part lacks it was moved there by an earlier merge
+/// and is kept. Shards in `out` that no part lists are removed. Parts must not share a
+/// (network, seed).
 pub fn merge_simulations(
     out: &Path,
     parts: &[PathBuf],
@@ -399,8 +403,19 @@ pub fn merge_simulations(
                 };
                 std::fs::create_dir_all(to.parent().expect("shards sit in a split directory"))
                     .map_err(io)?;
-                if std::fs::rename(&from, &to).is_err() {
-                    std::fs::copy(&from, &to).map_err(io)?;
+                let size = |p: &Path| std::fs::metadata(p).ok().map(|m| m.len());
+                if from.is_file() {
+                    if to.exists() {
+                        std::fs::remove_file(&to).map_err(io)?;
+                    }
+                    if std::fs::hard_link(&from, &to).is_err() {
+                        std::fs::copy(&from, &to).map_err(io)?;
+                    }
+                } else if size(&to) != Some(shard.bytes) {
+                    return Err(DatasetError::Io {
+                        path: from,
+                        source: std::io::Error::from(std::io::ErrorKind::NotFound),
+                    });
                 }
                 target.scenarios += shard.scenarios;
                 target.shards.push(shard);
@@ -414,6 +429,22 @@ pub fn merge_simulations(
         .sort_by(|a, b| (&a.network, a.seed).cmp(&(&b.network, b.seed)));
     manifest.sources = sources_of_simulations(&manifest);
     manifest.write(out)?;
+    let listed: std::collections::HashSet<PathBuf> = manifest
+        .splits
+        .values()
+        .flat_map(|i| &i.shards)
+        .map(|s| out.join(&s.file))
+        .collect();
+    for split in manifest.splits.keys() {
+        let Ok(entries) = std::fs::read_dir(out.join(split.name())) else {
+            continue;
+        };
+        for path in entries.filter_map(|e| e.ok().map(|e| e.path())) {
+            if path.extension().is_some_and(|e| e == SHARD_EXTENSION) && !listed.contains(&path) {
+                let _ = std::fs::remove_file(&path);
+            }
+        }
+    }
     Ok(manifest)
 }
 
@@ -581,6 +612,56 @@ mod tests {
         );
         let files = std::fs::read_dir(dir.path().join("train")).unwrap().count();
         assert_eq!(files, 2, "old shards are removed");
+    }
+
+    #[test]
+    fn merging_again_after_adding_a_part_keeps_every_shard() {
+        let root = tempfile::tempdir().unwrap();
+        let (parts, out) = (root.path().join("parts"), root.path().join("out"));
+        let config = SyntheticConfig::default();
+        let part = |network: &str, seed: u64, scenes: std::ops::Range<u64>| {
+            let scenarios: Vec<_> = scenes.map(|s| junction_scenario(s, &config)).collect();
+            let record = SimulationRecord {
+                network: network.into(),
+                split: Split::Train,
+                seed,
+                simulated_s: 3600.0,
+                insertion_rate: 1.0,
+                vehicles: 10,
+                tracks: 10,
+                teleport_splits: 0,
+                gap_splits: 0,
+                pairs: scenarios.len() as u64,
+                sumo_wall_s: 0.0,
+                link_entries: Default::default(),
+            };
+            let dir = parts.join(format!("{network}-s{seed}"));
+            append_simulation(&dir, Split::Train, &scenarios, record, 2, "t").unwrap();
+            dir
+        };
+        let a = part("grid", 1, 0..3);
+        let m = merge_simulations(&out, std::slice::from_ref(&a), "t").unwrap();
+        assert_eq!(m.splits[&Split::Train].scenarios, 3);
+        // A stale shard of an earlier plan goes.
+        std::fs::write(out.join("train/old-s9-00000.shard"), b"stale").unwrap();
+        let b = part("city", 2, 3..8);
+        let m = merge_simulations(&out, &[a.clone(), b.clone()], "t").unwrap();
+        assert_eq!(m.splits[&Split::Train].scenarios, 8);
+        assert!(!out.join("train/old-s9-00000.shard").exists());
+        for dir in [&a, &b, &out] {
+            Dataset::open(dir).unwrap().load(Split::Train).unwrap();
+        }
+        // Shards an earlier merge moved out of a part are found in the output.
+        for shard in &Dataset::open(&a).unwrap().manifest.splits[&Split::Train].shards {
+            std::fs::remove_file(a.join(&shard.file)).unwrap();
+        }
+        let m = merge_simulations(&out, &[a.clone(), b], "t").unwrap();
+        assert_eq!(m.splits[&Split::Train].scenarios, 8);
+        assert_eq!(Dataset::open(&out).unwrap().load(Split::Train).unwrap().len(), 8);
+        // A part missing a shard the output does not hold either is an error.
+        let of_a = m.splits[&Split::Train].shards.iter().find(|s| s.file.contains("grid-s1"));
+        std::fs::remove_file(out.join(&of_a.unwrap().file)).unwrap();
+        assert!(merge_simulations(&out, &[a], "t").is_err());
     }
 
     #[test]
