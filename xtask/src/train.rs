@@ -30,7 +30,7 @@ pub fn train(root: &Path, data: &Path, out: &Path, seed: u64) -> Result<()> {
         .arg(data)
         .args(["--split", "test"])
         .args(["--model", &weights("marginal"), "--model", &weights("joint")])
-        .args(["--model", &weights("joint-no-candidates")])
+        .args(["--model", &weights("joint-no-candidates"), "--model", "kinematic"])
         .args(["--ci", "joint-marginal", "--ci", "joint-joint-no-candidates"])
-        .args(["--ci", "joint-constant_velocity"]))
+        .args(["--ci", "joint-kinematic", "--ci", "joint-constant_velocity"]))
 }

@@ -26,7 +26,8 @@ pub struct EvalArgs {
     #[arg(long = "predictions")]
     predictions: Vec<String>,
     /// A ProspectNet weights file to run and score, optionally named: NAME=FILE
-    /// (its stage's mode unless --mode says otherwise). Repeatable.
+    /// (its stage's mode unless --mode says otherwise), or a built-in predictor
+    /// (`kinematic`). Repeatable.
     #[arg(long = "model")]
     models: Vec<String>,
     #[command(flatten)]
@@ -123,9 +124,14 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
     ));
     for spec in &args.models {
         let (name, file) = named(spec, "model");
+        let name = if crate::run::BUILT_IN.contains(&file) && name == "model" {
+            file.replace('-', "_")
+        } else {
+            name
+        };
         check_unique(&methods, &name)?;
         let records: BTreeMap<String, PredictionRecord> =
-            crate::run::predict_file(file.as_ref(), args.run, &scenarios)?
+            crate::run::predict_model(file, args.run, &scenarios)?
                 .into_iter()
                 .map(|r| (r.scenario_id.clone(), r))
                 .collect();

@@ -3,7 +3,6 @@
 
 use crate::CliError;
 use clap::{Args, ValueEnum};
-use prospect_core::metrics::eval::{PredictionRecord, constant_velocity};
 use prospect_data::files::read_scenarios;
 use prospect_data::womd::{SubmissionInfo, submission};
 use prost::Message;
@@ -14,10 +13,12 @@ use std::path::PathBuf;
 pub struct PredictArgs {
     /// Scenario JSON, shard, dataset, JSON directory or WOMD TFRecord.
     input: PathBuf,
-    /// `constant-velocity` (built in) or a ProspectNet weights file (`.safetensors`).
+    /// `constant-velocity` or `kinematic` (built in, docs/metrics.md), or a ProspectNet
+    /// weights file (`.safetensors`).
     #[arg(long)]
     model: String,
-    /// Also write each agent's N marginal candidates (with a weights file).
+    /// Also write each agent's marginal candidates (a weights file's N, the kinematic
+    /// baseline's six modes).
     #[arg(long)]
     candidates: bool,
     #[command(flatten)]
@@ -63,14 +64,12 @@ enum Format {
 
 pub fn run(args: PredictArgs) -> Result<(), CliError> {
     let scenarios = read_scenarios(&args.input)?;
-    let records: Vec<PredictionRecord> = if args.model == "constant-velocity" {
-        scenarios
-            .iter()
-            .map(constant_velocity)
-            .collect::<Result<_, _>>()?
-    } else {
-        model_predictions(&args, &scenarios)?
-    };
+    let mut records = crate::run::predict_model(&args.model, args.run, &scenarios)?;
+    if !args.candidates {
+        for r in &mut records {
+            r.candidates = None;
+        }
+    }
     let io = |source| CliError::Io {
         path: args.out.clone(),
         source,
@@ -111,14 +110,4 @@ pub fn run(args: PredictArgs) -> Result<(), CliError> {
         args.out.display()
     );
     Ok(())
-}
-
-fn model_predictions(args: &PredictArgs, scenarios: &[prospect_core::Scenario]) -> Result<Vec<PredictionRecord>, CliError> {
-    let mut records = crate::run::predict_file(args.model.as_ref(), args.run, scenarios)?;
-    if !args.candidates {
-        for r in &mut records {
-            r.candidates = None;
-        }
-    }
-    Ok(records)
 }

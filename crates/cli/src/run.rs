@@ -90,6 +90,21 @@ pub fn load_model(path: &Path) -> Result<Model, CliError> {
     })
 }
 
+/// The predictors built into the CLI, by the name `--model` takes.
+pub const BUILT_IN: [&str; 2] = ["constant-velocity", "kinematic"];
+
+/// Predictions of `--model`: a built-in predictor (`BUILT_IN`) or a weights file on
+/// the chosen backend.
+pub fn predict_model(spec: &str, run: RunArgs, scenarios: &[Scenario]) -> Result<Vec<PredictionRecord>, CliError> {
+    use prospect_core::metrics::{eval::constant_velocity, kinematic};
+    let built_in: fn(&Scenario) -> Result<PredictionRecord, _> = match spec {
+        "constant-velocity" => constant_velocity,
+        "kinematic" => kinematic::predict,
+        _ => return predict_file(spec.as_ref(), run, scenarios),
+    };
+    Ok(scenarios.iter().map(built_in).collect::<Result<_, _>>()?)
+}
+
 /// Predictions of a weights file on the chosen backend.
 pub fn predict_file(path: &Path, run: RunArgs, scenarios: &[Scenario]) -> Result<Vec<PredictionRecord>, CliError> {
     match run.backend {

@@ -232,6 +232,46 @@ fn predict_then_eval_with_intervals_as_json() {
 }
 
 #[test]
+fn the_kinematic_baseline_predicts_and_scores_beside_constant_velocity() {
+    let dir = tempfile::tempdir().unwrap();
+    let preds = dir.path().join("kinematic.jsonl");
+    ok(&prospect(&[
+        &"predict",
+        &test_shard(),
+        &"--model",
+        &"kinematic",
+        &"--candidates",
+        &"--out",
+        &preds,
+    ]));
+    let lines = std::fs::read_to_string(&preds).unwrap();
+    assert_eq!(lines.lines().count(), 200);
+    let first: serde_json::Value = serde_json::from_str(lines.lines().next().unwrap()).unwrap();
+    assert_eq!(first["pairs"].as_array().unwrap().len(), 6);
+    assert_eq!(first["candidates"][0]["probs"].as_array().unwrap().len(), 6);
+    let spec = format!("from-file={}", preds.display());
+    let out = ok(&prospect(&[
+        &"eval",
+        &"--data",
+        &test_shard(),
+        &"--model",
+        &"kinematic",
+        &"--predictions",
+        &spec,
+        &"--json",
+    ]));
+    let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(report["kinematic"]["8"], report["from-file"]["8"]);
+    let fde = |m: &str| report[m]["8"]["minFDE"].as_f64().unwrap();
+    assert!(
+        fde("kinematic") < fde("constant_velocity"),
+        "six lane-following modes beat one straight line: {} vs {}",
+        fde("kinematic"),
+        fde("constant_velocity")
+    );
+}
+
+#[test]
 fn eval_errors_are_readable() {
     let dir = tempfile::tempdir().unwrap();
     let preds = dir.path().join("few.jsonl");

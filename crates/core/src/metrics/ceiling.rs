@@ -63,14 +63,14 @@ impl CeilingMethod {
 }
 
 /// A polyline walked by arc length, extended straight past its end.
-struct Path {
+pub(super) struct Path {
     points: Vec<Point>,
     /// Arc length at each point.
     at: Vec<f64>,
 }
 
 impl Path {
-    fn new(raw: Vec<Point>) -> Path {
+    pub(super) fn new(raw: Vec<Point>) -> Path {
         let mut points: Vec<Point> = Vec::with_capacity(raw.len());
         for p in raw {
             if points.last().is_none_or(|&q| distance(p, q) > 1e-3) {
@@ -84,8 +84,13 @@ impl Path {
         Path { points, at }
     }
 
+    /// Arc length of the whole polyline.
+    pub(super) fn length(&self) -> f64 {
+        self.at.last().copied().unwrap_or(0.0)
+    }
+
     /// The point `s` metres along (past the end: straight on along the last segment).
-    fn position(&self, s: f64) -> Point {
+    pub(super) fn position(&self, s: f64) -> Point {
         let n = self.points.len();
         if n == 1 {
             return self.points[0];
@@ -97,7 +102,7 @@ impl Path {
     }
 
     /// Arc length of the point of the path nearest `p`.
-    fn project(&self, p: Point) -> (f64, f64) {
+    pub(super) fn project(&self, p: Point) -> (f64, f64) {
         let mut best = (f64::INFINITY, 0.0);
         for (i, w) in self.points.windows(2).enumerate() {
             let (dx, dy) = (w[1][0] - w[0][0], w[1][1] - w[0][1]);
@@ -114,7 +119,7 @@ impl Path {
 
 /// The lane nearest `p` whose direction there agrees with `heading`, and the index of
 /// the segment.
-fn matching_lane(lanes: &[Lane], p: Point, heading: f64) -> Option<(usize, usize)> {
+pub(super) fn matching_lane(lanes: &[Lane], p: Point, heading: f64) -> Option<(usize, usize)> {
     let mut best: Option<(f64, usize, usize)> = None;
     for (li, lane) in lanes.iter().enumerate() {
         for (si, w) in lane.points.windows(2).enumerate() {
@@ -206,7 +211,7 @@ fn stop_limits(scenario: &Scenario, path: &Path, route: &[i64]) -> Vec<Option<f6
 /// Positions at the 80 future steps walking `path` from its start at `v0` with
 /// acceleration `accel`, speed within [0, cap]; `stops[k]`: an arc length not to pass at
 /// step k (a red signal ahead).
-fn walk(path: &Path, v0: f64, accel: f64, stops: Option<&[Option<f64>]>) -> Vec<Point> {
+pub(super) fn walk(path: &Path, v0: f64, accel: f64, stops: Option<&[Option<f64>]>) -> Vec<Point> {
     let dt = 1.0 / STEP_HZ;
     let cap = SPEED_CAP_MPS.max(v0);
     let (mut s, mut v) = (0.0, v0);
@@ -244,7 +249,7 @@ fn walk(path: &Path, v0: f64, accel: f64, stops: Option<&[Option<f64>]>) -> Vec<
         .collect()
 }
 
-fn current_speed(t: &Track) -> f64 {
+pub(super) fn current_speed(t: &Track) -> f64 {
     f64::from(t.vx[CURRENT_STEP]).hypot(f64::from(t.vy[CURRENT_STEP]))
 }
 

@@ -10,6 +10,7 @@
 
 mod buckets;
 pub mod ceiling;
+pub mod kinematic;
 pub mod eval;
 pub mod group;
 
