@@ -6,7 +6,7 @@
 //                  mode="joint" current="10"></prospect-view>
 //
 // Attributes: src (scenario JSON URL, required), model (weights URL; default the
-// shipped joint model), mode ("joint" | "marginal"; default the weights' stage),
+// shipped joint model), mode ("joint" | "marginal" | "marginal-pool"; default the weights' stage),
 // current (the replay step; default 10), frame ("agent-a" | "world"), width, height,
 // backend ("auto" | "webgpu" | "cpu", for the view's predictor). Events: `prediction`
 // (detail: the Prediction) and `error` (detail: the Error, with its `kind`); both
@@ -70,7 +70,7 @@ export class ProspectView extends HTMLElement {
       const height = integer(this.getAttribute('height'), 'height', 400);
       const [scenario, predictor] = await Promise.all([loadScenarioUrl(src), sharedPredictor(model, this.getAttribute('backend') ?? 'auto')]);
       const mode = this.getAttribute('mode') ?? predictor.stage;
-      if (!['joint', 'marginal'].includes(mode)) throw prospectError('argument', `<prospect-view> mode="${mode}": use "joint" or "marginal"`);
+      if (!['joint', 'marginal', 'marginal-pool'].includes(mode)) throw prospectError('argument', `<prospect-view> mode="${mode}": use "joint", "marginal" or "marginal-pool"`);
       const scene = current === 10 ? scenario : scenario.atStep(current);
       const prediction = await predictor.predict(scenario, { mode, current });
       if (token !== this.token) return; // newer attributes won

@@ -148,7 +148,7 @@ export class Predictor {
 
   /**
    * K joint pairs (typed arrays of world coordinates, scores) and each agent's N
-   * candidates; `mode` "joint" or "marginal", `current` a replay step
+   * candidates; `mode` "joint", "marginal" or "marginal-pool", `current` a replay step
    * (Scenario.atStep). The result also carries `latencyMs`.
    */
   async predict(scenario, { mode = 'joint', current } = {}) {

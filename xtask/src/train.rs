@@ -31,6 +31,9 @@ pub fn train(root: &Path, data: &Path, out: &Path, seed: u64) -> Result<()> {
         .args(["--split", "test"])
         .args(["--model", &weights("marginal"), "--model", &weights("joint")])
         .args(["--model", &weights("joint-no-candidates"), "--model", "kinematic"])
-        .args(["--ci", "joint-marginal", "--ci", "joint-joint-no-candidates"])
-        .args(["--ci", "joint-kinematic", "--ci", "joint-constant_velocity"]))
+        .arg("--model")
+        .arg(format!("marginal-pool={}:marginal-pool", out.join("marginal.safetensors").display()))
+        .args(["--ci", "joint-marginal", "--ci", "joint-marginal-pool"])
+        .args(["--ci", "joint-joint-no-candidates", "--ci", "joint-kinematic"])
+        .args(["--ci", "joint-constant_velocity"]))
 }

@@ -41,12 +41,15 @@ pub enum ModeArg {
     Joint,
     /// The Cartesian product of both agents' marginal top K.
     Marginal,
+    /// The marginal product over all N × N candidate pairs, the joint mode's pool.
+    MarginalPool,
 }
 
 /// How a weights file runs: `predict` and `eval` flatten these in.
 #[derive(Args, Clone, Copy, Debug)]
 pub struct RunArgs {
-    /// With a weights file: `joint` or `marginal` (default: the file's stage).
+    /// With a weights file: `joint`, `marginal` or `marginal-pool` (default: the file's
+    /// stage; `FILE:MODE` in a `--model` sets one file's mode).
     #[arg(long, value_enum)]
     pub mode: Option<ModeArg>,
     /// With a weights file: the backend it runs on.
@@ -63,6 +66,7 @@ impl RunArgs {
         match self.mode {
             Some(ModeArg::Joint) => Mode::Joint,
             Some(ModeArg::Marginal) => Mode::Marginal,
+            Some(ModeArg::MarginalPool) => Mode::MarginalPool,
             None => Mode::of_stage(config.stage),
         }
     }
@@ -94,15 +98,33 @@ pub fn load_model(path: &Path) -> Result<Model, CliError> {
 pub const BUILT_IN: [&str; 2] = ["constant-velocity", "kinematic"];
 
 /// Predictions of `--model`: a built-in predictor (`BUILT_IN`) or a weights file on
-/// the chosen backend.
+/// the chosen backend, in the mode a `FILE:MODE` suffix names (else `run`'s).
 pub fn predict_model(spec: &str, run: RunArgs, scenarios: &[Scenario]) -> Result<Vec<PredictionRecord>, CliError> {
     use prospect_core::metrics::{eval::constant_velocity, kinematic};
     let built_in: fn(&Scenario) -> Result<PredictionRecord, _> = match spec {
         "constant-velocity" => constant_velocity,
         "kinematic" => kinematic::predict,
-        _ => return predict_file(spec.as_ref(), run, scenarios),
+        _ => {
+            let (file, mode) = split_mode(spec);
+            let run = RunArgs {
+                mode: mode.or(run.mode),
+                ..run
+            };
+            return predict_file(file.as_ref(), run, scenarios);
+        }
     };
     Ok(scenarios.iter().map(built_in).collect::<Result<_, _>>()?)
+}
+
+/// `FILE:MODE` → (FILE, MODE) when MODE is a mode's name; anything else is a file.
+fn split_mode(spec: &str) -> (&str, Option<ModeArg>) {
+    match spec.rsplit_once(':') {
+        Some((file, mode)) => match ModeArg::from_str(mode, false) {
+            Ok(mode) => (file, Some(mode)),
+            Err(_) => (spec, None),
+        },
+        None => (spec, None),
+    }
 }
 
 /// Predictions of a weights file on the chosen backend.

@@ -10,7 +10,7 @@ use burn::module::Module;
 use burn::tensor::Device;
 use prospect_core::metrics::eval::PredictionRecord;
 pub use prospect_core::model::Mode;
-use prospect_core::model::candidates::{PairCandidates, joint_selection, marginal_selection};
+use prospect_core::model::candidates::{PairCandidates, joint_selection, marginal_pool_selection, marginal_selection};
 use prospect_core::model::config::{ModelConfig, Stage};
 use prospect_core::model::input::PairInput;
 use prospect_core::model::selection::Margins;
@@ -81,7 +81,7 @@ impl Predictor {
             AgentBatch::new(&agents, config, device)
         });
         let (candidates, margins, logits) = match mode {
-            Mode::Marginal => {
+            Mode::Marginal | Mode::MarginalPool => {
                 let [(a, ma), (b, mb)] = [0, 1].map(|x| {
                     let encoded = self.model.encoder.forward(&batches[x]);
                     forward::candidates(&forward::heads(&self.model, encoded.agent, &batches[x], config), config)
@@ -106,9 +106,10 @@ impl Predictor {
                     frames: [pair.agents[0].frame, pair.agents[1].frame],
                     candidates: [&candidates[0][i], &candidates[1][i]],
                 };
-                let (mut record, selection) = match &logits {
-                    Some(l) => joint_selection(&view, &l[i * nn..(i + 1) * nn], config),
-                    None => marginal_selection(&view, config),
+                let (mut record, selection) = match (&logits, mode) {
+                    (Some(l), _) => joint_selection(&view, &l[i * nn..(i + 1) * nn], config),
+                    (None, Mode::MarginalPool) => marginal_pool_selection(&view, config),
+                    (None, _) => marginal_selection(&view, config),
                 };
                 record.decisions = Some(margins[i].min(selection));
                 record

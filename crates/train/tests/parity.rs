@@ -74,7 +74,7 @@ fn cpu_backend_equals_burn_on_the_shipped_sets() {
     for (file, modes) in [
         ("joint", &[Mode::Joint, Mode::Marginal][..]),
         ("joint-no-candidates", &[Mode::Joint, Mode::Marginal][..]),
-        ("marginal", &[Mode::Marginal][..]),
+        ("marginal", &[Mode::Marginal, Mode::MarginalPool][..]),
         ("marginal-stage1", &[Mode::Marginal][..]),
     ] {
         let path = root().join(format!("weights/{file}.safetensors"));

@@ -322,18 +322,16 @@ impl Predictor {
         self.inner.cpu.config().stage.name().into()
     }
 
-    /// Predicts `scenario` (`mode`: `"joint"` or `"marginal"`), replayed at step
+    /// Predicts `scenario` (`mode`: `"joint"`, `"marginal"` or `"marginal-pool"`), replayed at step
     /// `current` when given (`Scenario.atStep`).
     #[wasm_bindgen(unchecked_return_type = "Promise<Prediction>")]
     pub fn predict(&self, scenario: &WasmScenario, mode: String, current: Option<usize>) -> Promise {
         let inner = self.inner.clone();
         let scenario = scenario.inner.clone();
         future_to_promise(async move {
-            let mode = match mode.as_str() {
-                "joint" => Mode::Joint,
-                "marginal" => Mode::Marginal,
-                other => return Err(error("argument", format!("unknown mode {other:?}: use \"joint\" or \"marginal\""))),
-            };
+            let mode = Mode::parse(&mode).ok_or_else(|| {
+                error("argument", format!("unknown mode {mode:?}: use \"joint\", \"marginal\" or \"marginal-pool\""))
+            })?;
             let current = current.unwrap_or(CURRENT_STEP);
             let scenario = if current == CURRENT_STEP {
                 scenario

@@ -100,10 +100,21 @@ pub fn joint_selection(pair: &PairCandidates, logits: &[f32], config: &ModelConf
 /// K pairs from the product of each agent's top K, scored by the product of their
 /// probabilities (Table 1's "Marginal").
 pub fn marginal_selection(pair: &PairCandidates, config: &ModelConfig) -> (PredictionRecord, Margins) {
+    product_selection(pair, config, config.selection.k)
+}
+
+/// K pairs from all N × N products of the agents' candidates, scored by the product of
+/// their probabilities, by the joint mode's selection rule (`Mode::MarginalPool`).
+pub fn marginal_pool_selection(pair: &PairCandidates, config: &ModelConfig) -> (PredictionRecord, Margins) {
+    product_selection(pair, config, pair.candidates[0].probs.len().max(pair.candidates[1].probs.len()))
+}
+
+/// K pairs from the products of each agent's `per_agent` most likely candidates.
+fn product_selection(pair: &PairCandidates, config: &ModelConfig, per_agent: usize) -> (PredictionRecord, Margins) {
     let [a, b] = pair.candidates;
     let log = |c: &Candidates| -> Vec<f32> { c.probs.iter().map(|p| p.ln()).collect() };
     let (la, lb) = (log(a), log(b));
-    let (ta, tb) = (top_k(&la, config.selection.k), top_k(&lb, config.selection.k));
+    let (ta, tb) = (top_k(&la, per_agent), top_k(&lb, per_agent));
     let pairs: Vec<(usize, usize)> = ta.kept.iter().flat_map(|&i| tb.kept.iter().map(move |&j| (i, j))).collect();
     let rank: Vec<f32> = pairs.iter().map(|&(i, j)| la[i] + lb[j]).collect();
     let scores: Vec<f32> = pairs.iter().map(|&(i, j)| a.probs[i] * b.probs[j]).collect();
@@ -157,4 +168,60 @@ fn select_and_record(
 /// A trajectory of an agent's frame in world coordinates (`f64`).
 pub fn world(frame: &Frame, t: &[[f32; 2]]) -> Vec<[f64; 2]> {
     t.iter().map(|p| frame.to_world([f64::from(p[0]), f64::from(p[1])])).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::FUTURE_STEPS;
+
+    /// N = 8 straight candidates; the six most likely all end at the same point.
+    fn agent(direction: [f32; 2]) -> Candidates {
+        let end = |i: usize| if i < 6 { 10.0 } else { 10.0 + 20.0 * (i - 5) as f32 };
+        Candidates {
+            trajectories: (0..8)
+                .map(|i| {
+                    (1..=FUTURE_STEPS)
+                        .map(|k| {
+                            let t = end(i) * k as f32 / FUTURE_STEPS as f32;
+                            [t * direction[0], t * direction[1]]
+                        })
+                        .collect()
+                })
+                .collect(),
+            probs: (0..8).map(|i| 0.2 - 0.02 * i as f32).collect(),
+        }
+    }
+
+    fn distinct_ends(record: &PredictionRecord) -> usize {
+        let mut ends: Vec<[f64; 2]> = Vec::new();
+        for p in &record.pairs {
+            let [a, b] = &p.trajectories;
+            let end = [a[FUTURE_STEPS - 1][0] + b[FUTURE_STEPS - 1][0], a[FUTURE_STEPS - 1][1] + b[FUTURE_STEPS - 1][1]];
+            if ends.iter().all(|e| (e[0] - end[0]).abs() + (e[1] - end[1]).abs() > 1.0) {
+                ends.push(end);
+            }
+        }
+        ends.len()
+    }
+
+    #[test]
+    fn the_pool_reaches_candidates_beyond_each_agents_top_k() {
+        let (a, b) = (agent([1.0, 0.0]), agent([0.0, 1.0]));
+        let pair = PairCandidates {
+            scenario_id: "s",
+            track_ids: [1, 2],
+            frames: [Frame::world(), Frame::world()],
+            candidates: [&a, &b],
+        };
+        let config = ModelConfig::default();
+        let (product, _) = marginal_selection(&pair, &config);
+        let (pool, _) = marginal_pool_selection(&pair, &config);
+        assert_eq!(product.pairs.len(), config.selection.k);
+        assert_eq!(pool.pairs.len(), config.selection.k);
+        assert_eq!(product.pairs[0], pool.pairs[0], "the most likely pair is the same");
+        // The top 6 × 6 are one joint future; the pool finds distinct ones.
+        assert_eq!(distinct_ends(&product), 1);
+        assert!(distinct_ends(&pool) >= 4, "{}", distinct_ends(&pool));
+    }
 }

@@ -7,7 +7,9 @@
 use crate::features::VECTOR_FEATURES;
 use crate::metrics::eval::PredictionRecord;
 use crate::model::backend::{AgentTensors, Backend, CandidateSet, SubgraphInput};
-use crate::model::candidates::{Candidates, FrameMove, PairCandidates, joint_selection, marginal_selection};
+use crate::model::candidates::{
+    Candidates, FrameMove, PairCandidates, joint_selection, marginal_pool_selection, marginal_selection,
+};
 use crate::model::config::{ModelConfig, Stage};
 use crate::model::input::{AgentInput, PairInput, STATE_FEATURES, TARGET_FEATURES};
 use crate::model::selection::Margins;
@@ -22,14 +24,26 @@ pub enum Mode {
     Marginal,
     /// The joint stage and the pair scoring (needs a joint model).
     Joint,
+    /// The marginal product over the pool the joint mode picks from: all N × N pairs
+    /// of the marginal candidates, scored by the product of their probabilities and
+    /// selected by the same rule as the joint scores — what the pool's size alone does.
+    MarginalPool,
 }
 
 impl Mode {
+    pub const ALL: [Mode; 3] = [Mode::Marginal, Mode::Joint, Mode::MarginalPool];
+
     pub fn name(self) -> &'static str {
         match self {
             Mode::Marginal => "marginal",
             Mode::Joint => "joint",
+            Mode::MarginalPool => "marginal-pool",
         }
+    }
+
+    /// The mode called `name` (`Mode::name`).
+    pub fn parse(name: &str) -> Option<Mode> {
+        Mode::ALL.into_iter().find(|m| m.name() == name)
     }
 
     /// The mode a model's own stage implies.
@@ -250,6 +264,7 @@ impl<B: Backend> Forward<'_, B> {
                 };
                 let (mut record, selection) = match (mode, logits) {
                     (Mode::Joint, Some(l)) => joint_selection(&view, &l[i * n * n..(i + 1) * n * n], self.config),
+                    (Mode::MarginalPool, _) => marginal_pool_selection(&view, self.config),
                     _ => marginal_selection(&view, self.config),
                 };
                 margins = margins.min(selection);
