@@ -193,3 +193,16 @@ fn burn_predictions(_: &Path, run: RunArgs, _: &[Scenario]) -> Result<Vec<Predic
         run.backend.name()
     )))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mode_suffix_is_split_off_only_when_it_names_a_mode() {
+        assert_eq!(split_mode("w/joint.safetensors:marginal-pool"), ("w/joint.safetensors", Some(ModeArg::MarginalPool)));
+        assert_eq!(split_mode("w/joint.safetensors:joint"), ("w/joint.safetensors", Some(ModeArg::Joint)));
+        assert_eq!(split_mode("w/joint.safetensors"), ("w/joint.safetensors", None));
+        assert_eq!(split_mode("C:weights.safetensors"), ("C:weights.safetensors", None));
+    }
+}
