@@ -54,7 +54,7 @@ enum BucketingArg {
     Release2022,
 }
 
-fn scenarios(path: &Path, split: &str) -> Result<Vec<Scenario>, CliError> {
+pub fn scenarios(path: &Path, split: &str) -> Result<Vec<Scenario>, CliError> {
     if InputKind::detect(path)? == InputKind::Dataset {
         let split = Split::parse(split).expect("clap checked the value");
         return Ok(Dataset::open(path)?.load(split)?);

@@ -105,6 +105,11 @@ enum Command {
     /// weights, the marginal baseline and the ablation (docs/training.md).
     #[cfg(feature = "model")]
     Train(model::TrainArgs),
+    /// Whether the scorers learned: cross-entropy against the soft training targets
+    /// minus their entropy, beside a uniform guess, and the best pair's rank among the
+    /// N² (docs/training.md).
+    #[cfg(feature = "model")]
+    Diagnose(model::DiagnoseArgs),
     /// Import Waymo Open Motion Dataset TFRecord files into a dataset of shards.
     ImportWomd(womd::ImportArgs),
     /// Build datasets (SUMO simulation and pair mining).
@@ -276,6 +281,8 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Targets(args) => targets::run(args),
         #[cfg(feature = "model")]
         Command::Train(args) => model::train(args),
+        #[cfg(feature = "model")]
+        Command::Diagnose(args) => model::diagnose(args),
     }
 }
 

@@ -301,3 +301,96 @@ pub fn predict_file(
     spinner.finish_and_clear();
     Ok(records)
 }
+
+#[derive(Args)]
+pub struct DiagnoseArgs {
+    /// Weights files (repeatable), optionally named: NAME=FILE.
+    #[arg(long = "model", required = true)]
+    models: Vec<String>,
+    /// A dataset directory (its --split), or any scenario input with a future.
+    #[arg(long)]
+    data: PathBuf,
+    #[arg(long, default_value = "val", value_parser = ["train", "val", "test"])]
+    split: String,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `prospect diagnose`: whether the trajectory and the pair scorer learned
+/// (`prospect_train::diagnose`), per weights file.
+pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
+    use crate::table::Table;
+    let scenarios = crate::eval::scenarios(&args.data, &args.split)?;
+    let device = Device::flex();
+    let mut report = serde_json::Map::new();
+    let mut t = Table::new([
+        "model",
+        "scorer",
+        "samples",
+        "choices",
+        "H(target)",
+        "CE − H",
+        "uniform CE − H",
+        "learned",
+        "best pair rank: median",
+        "p90",
+        "within 6",
+    ]);
+    for spec in &args.models {
+        let (name, file) = match spec.split_once('=') {
+            Some((n, f)) if !n.is_empty() => (n.to_string(), f),
+            _ => (spec.clone(), spec.as_str()),
+        };
+        let predictor = prospect_train::predict::Predictor::load(Path::new(file), &device)?;
+        let samples = scenarios
+            .par_iter()
+            .map(|s| PairInput::new(s, &predictor.config))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(prospect_train::ModelError::from)?;
+        let d = prospect_train::diagnose::diagnose(&predictor, &samples);
+        let mut row = |scorer: &str, fit: &prospect_train::diagnose::ScorerFit, rank: Option<&prospect_train::diagnose::BestPairRank>| {
+            let cell = |f: &dyn Fn(&prospect_train::diagnose::BestPairRank) -> String| rank.map_or("-".into(), f);
+            t.row([
+                name.clone(),
+                scorer.to_string(),
+                fit.samples.to_string(),
+                fit.choices.to_string(),
+                format!("{:.3}", fit.target_entropy),
+                format!("{:.3}", fit.excess),
+                format!("{:.3}", fit.uniform_excess),
+                format!("{:.1}%", 100.0 * fit.learned()),
+                cell(&|r| format!("{:.0} of {}", r.median, r.n2)),
+                cell(&|r| format!("{:.0}", r.p90)),
+                cell(&|r| format!("{:.1}%", 100.0 * r.within_k)),
+            ]);
+        };
+        row("trajectory (M)", &d.trajectory_scorer, None);
+        if let (Some(fit), Some(rank)) = (&d.pair_scorer, &d.best_pair_rank_joint) {
+            row("pair (N²)", fit, Some(rank));
+        }
+        if let Some(rank) = &d.best_pair_rank_product {
+            t.row([
+                name.clone(),
+                "product p_A·p_B (N²)".into(),
+                rank.pairs.to_string(),
+                rank.n2.to_string(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+                format!("{:.0} of {}", rank.median, rank.n2),
+                format!("{:.0}", rank.p90),
+                format!("{:.1}%", 100.0 * rank.within_k),
+            ]);
+        }
+        report.insert(name, serde_json::to_value(&d).expect("serialisable"));
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
+    } else {
+        println!("{} scenarios from {} ({} split)", scenarios.len(), args.data.display(), args.split);
+        print!("{}", t.render());
+    }
+    Ok(())
+}

@@ -485,3 +485,29 @@ fn shipped_weights_predict_evaluate_render_and_refuse_the_wrong_mode() {
     let svg = std::fs::read_to_string(&picture).unwrap();
     assert!(svg.contains("Marginal (6 pairs)") && svg.contains("Joint (6 pairs)"));
 }
+
+#[test]
+fn diagnose_reports_each_scorers_fit_and_the_best_pairs_rank() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let out = ok(&prospect(&[
+        &"diagnose",
+        &"--data",
+        &demo_dir(),
+        &"--model",
+        &format!("joint={}", root.join("weights/joint.safetensors").display()),
+        &"--model",
+        &format!("marginal={}", root.join("weights/marginal.safetensors").display()),
+        &"--json",
+    ]));
+    let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let joint = &report["joint"];
+    let fit = &joint["pair_scorer"];
+    assert_eq!(fit["choices"], 256);
+    assert_eq!(fit["samples"], 20);
+    let (excess, uniform) = (fit["excess"].as_f64().unwrap(), fit["uniform_excess"].as_f64().unwrap());
+    assert!(excess >= -1e-4 && uniform > 0.0, "{fit}");
+    let median = joint["best_pair_rank_joint"]["median"].as_f64().unwrap();
+    assert!((1.0..=256.0).contains(&median), "{median}");
+    assert_eq!(report["joint"]["trajectory_scorer"]["samples"], 40);
+    assert!(report["marginal"]["pair_scorer"].is_null(), "a marginal file has no pair scorer");
+}

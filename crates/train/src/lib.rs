@@ -5,6 +5,7 @@
 //! burn stays in this crate (and the CLI feature that uses it): the wasm build and
 //! `prospect-core` never compile it.
 
+pub mod diagnose;
 pub mod error;
 pub mod export;
 pub mod forward;

@@ -1,0 +1,237 @@
+//! Whether the scorers learned: each scorer's cross-entropy against its soft training
+//! target, minus the target's own entropy (the part of the loss no scorer can remove),
+//! beside the same excess for a uniform guess; and where the best of the N² pairs ranks
+//! under the pair scores.
+//!
+//! The targets are soft (softmax of −distance / α), so a raw cross-entropy compared with
+//! ln N says nothing: a target spread over many near-equal candidates has a large
+//! entropy whatever the scorer does. The excess CE − H(target) is the KL divergence of
+//! the scorer from the target: 0 for a perfect scorer, ln N − H for the uniform one.
+
+use burn::tensor::activation::log_softmax;
+use prospect_core::model::config::Stage;
+use prospect_core::model::input::PairInput;
+use prospect_core::model::pairs::{l_inf, pair_loss, pair_target};
+use prospect_core::model::selection::rank_order;
+use serde::Serialize;
+
+use crate::forward::{self, to_vec};
+use crate::predict::{INFERENCE_BATCH, Predictor};
+use crate::sample::AgentBatch;
+
+/// One scorer's fit to its soft targets, averaged over the samples.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ScorerFit {
+    pub samples: usize,
+    /// Choices per sample (M trajectories, N² pairs).
+    pub choices: usize,
+    /// Mean CE(target, scorer) − H(target), nats.
+    pub excess: f64,
+    /// Mean CE(target, uniform) − H(target) = ln choices − H(target), nats.
+    pub uniform_excess: f64,
+    /// Mean H(target), nats.
+    pub target_entropy: f64,
+}
+
+impl ScorerFit {
+    /// 1 − excess / uniform excess: 0 for the uniform guess, 1 for the target itself.
+    pub fn learned(&self) -> f64 {
+        if self.uniform_excess > 0.0 {
+            1.0 - self.excess / self.uniform_excess
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Ranks (1 = first) of the best pair among the N² — the pair nearest the truth by the
+/// pair target's distance — under a ranking of all N² pairs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BestPairRank {
+    pub pairs: usize,
+    pub n2: usize,
+    pub median: f64,
+    pub p90: f64,
+    /// The share ranked within the first K = 6.
+    pub within_k: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Diagnosis {
+    /// The trajectory scorer of the marginal heads (on the encoder's agent encoding;
+    /// over the M trajectories), both agents of every pair.
+    pub trajectory_scorer: ScorerFit,
+    /// The pair scorer over the N² pairs of the final candidates (joint models).
+    pub pair_scorer: Option<ScorerFit>,
+    /// The best pair's rank under the pair scores (joint models).
+    pub best_pair_rank_joint: Option<BestPairRank>,
+    /// Its rank under the marginal product p_A · p_B of the same N × N candidates.
+    pub best_pair_rank_product: Option<BestPairRank>,
+}
+
+fn entropy(p: &[f32]) -> f64 {
+    -p.iter()
+        .filter(|&&x| x > 0.0)
+        .map(|&x| f64::from(x) * f64::from(x).ln())
+        .sum::<f64>()
+}
+
+#[derive(Default)]
+struct FitSum {
+    samples: usize,
+    choices: usize,
+    excess: f64,
+    uniform: f64,
+    entropy: f64,
+}
+
+impl FitSum {
+    fn add(&mut self, logits: &[f32], target: &[f32]) {
+        let h = entropy(target);
+        self.samples += 1;
+        self.choices = logits.len();
+        self.excess += f64::from(pair_loss(logits, target)) - h;
+        self.uniform += (logits.len() as f64).ln() - h;
+        self.entropy += h;
+    }
+
+    fn fit(&self) -> ScorerFit {
+        let n = self.samples.max(1) as f64;
+        ScorerFit {
+            samples: self.samples,
+            choices: self.choices,
+            excess: self.excess / n,
+            uniform_excess: self.uniform / n,
+            target_entropy: self.entropy / n,
+        }
+    }
+}
+
+/// 1-based rank of `best` under `scores` (ties by index, as every selection breaks them).
+fn rank_of(scores: &[f32], best: usize) -> usize {
+    rank_order(scores).iter().position(|&k| k == best).expect("best is an index") + 1
+}
+
+fn ranks(mut r: Vec<usize>, n2: usize) -> BestPairRank {
+    r.sort_unstable();
+    let quantile = |q: f64| -> f64 {
+        if r.is_empty() {
+            return f64::NAN;
+        }
+        r[((r.len() - 1) as f64 * q).round() as usize] as f64
+    };
+    BestPairRank {
+        pairs: r.len(),
+        n2,
+        median: quantile(0.5),
+        p90: quantile(0.9),
+        within_k: r.iter().filter(|&&x| x <= 6).count() as f64 / r.len().max(1) as f64,
+    }
+}
+
+/// The diagnosis of `predictor` on pairs with a future.
+pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
+    let (model, config, device) = (&predictor.model, &predictor.config, &predictor.device);
+    let scale = config.coordinate_scale;
+    let mut trajectory = FitSum::default();
+    let mut pair = FitSum::default();
+    let (mut joint_ranks, mut product_ranks) = (Vec::new(), Vec::new());
+    let usable: Vec<&PairInput> = samples.iter().filter(|p| p.has_truth()).collect();
+    for chunk in usable.chunks(INFERENCE_BATCH) {
+        let batches = [0, 1].map(|x| {
+            let agents: Vec<_> = chunk.iter().map(|p| &p.agents[x]).collect();
+            AgentBatch::new(&agents, config, device)
+        });
+        for (x, batch) in batches.iter().enumerate() {
+            let encoded = model.encoder.forward(batch);
+            let heads = forward::heads(model, encoded.agent, batch, config);
+            let [b, m, t, _] = heads.trajectories.dims();
+            let points = to_vec(heads.trajectories.clone());
+            let logits = to_vec(log_softmax(heads.score_logits.clone(), 1));
+            for (i, sample) in chunk.iter().enumerate().take(b) {
+                let truth = sample.agents[x].truth.as_ref().expect("filtered");
+                let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+                let distances: Vec<f32> = (0..m)
+                    .map(|k| {
+                        let start = (i * m + k) * t * 2;
+                        let traj: Vec<[f32; 2]> = points[start..start + t * 2]
+                            .chunks_exact(2)
+                            .map(|p| [p[0] * scale, p[1] * scale])
+                            .collect();
+                        l_inf(&traj, &future, &truth.valid)
+                    })
+                    .collect();
+                // The training target: softmax(−D / α) over the M trajectories.
+                let target = prospect_core::cpu::ops::softmax(
+                    &distances.iter().map(|d| -d / config.score_alpha).collect::<Vec<_>>(),
+                );
+                trajectory.add(&logits[i * m..(i + 1) * m], &target);
+            }
+        }
+        if config.stage != Stage::Joint {
+            continue;
+        }
+        let output = forward::joint(model, chunk, &batches, config, false, device);
+        let n = config.n;
+        let pair_logits = to_vec(output.pair_logits.clone());
+        for (i, sample) in chunk.iter().enumerate() {
+            let per_agent = [0, 1].map(|x| {
+                let truth = sample.agents[x].truth.as_ref().expect("filtered");
+                let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+                output.candidates[x][i]
+                    .trajectories
+                    .iter()
+                    .map(|tr| l_inf(tr, &future, &truth.valid))
+                    .collect::<Vec<f32>>()
+            });
+            let target = pair_target(&per_agent[0], &per_agent[1], config.pair_alpha);
+            let logits = &pair_logits[i * n * n..(i + 1) * n * n];
+            pair.add(logits, &target);
+            let best = rank_order(&target)[0];
+            joint_ranks.push(rank_of(logits, best));
+            let [pa, pb] = [0, 1].map(|x| &output.candidates[x][i].probs);
+            let product: Vec<f32> = pa.iter().flat_map(|&a| pb.iter().map(move |&b| a.ln() + b.ln())).collect();
+            product_ranks.push(rank_of(&product, best));
+        }
+    }
+    let joint = config.stage == Stage::Joint;
+    let n2 = config.n * config.n;
+    Diagnosis {
+        trajectory_scorer: trajectory.fit(),
+        pair_scorer: joint.then(|| pair.fit()),
+        best_pair_rank_joint: joint.then(|| ranks(joint_ranks, n2)),
+        best_pair_rank_product: joint.then(|| ranks(product_ranks, n2)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_excess_is_zero_for_the_target_and_ln_n_minus_h_for_uniform() {
+        let target = [0.7f32, 0.2, 0.1];
+        let perfect: Vec<f32> = target.iter().map(|p| p.ln()).collect();
+        let mut fit = FitSum::default();
+        fit.add(&perfect, &target);
+        let f = fit.fit();
+        assert!(f.excess.abs() < 1e-5, "{f:?}");
+        assert!((f.learned() - 1.0).abs() < 1e-4);
+        let mut uniform = FitSum::default();
+        uniform.add(&[0.0; 3], &target);
+        let u = uniform.fit();
+        assert!((u.excess - u.uniform_excess).abs() < 1e-5, "{u:?}");
+        assert!(u.learned().abs() < 1e-4);
+        assert!((u.uniform_excess - (3f64.ln() - entropy(&target))).abs() < 1e-6);
+    }
+
+    #[test]
+    fn ranks_count_from_one_and_break_ties_by_index() {
+        assert_eq!(rank_of(&[0.1, 0.9, 0.5], 1), 1);
+        assert_eq!(rank_of(&[0.1, 0.9, 0.5], 0), 3);
+        assert_eq!(rank_of(&[0.5, 0.5], 1), 2);
+        let r = ranks(vec![1, 2, 3, 10, 100], 256);
+        assert_eq!(r.median, 3.0);
+        assert_eq!(r.within_k, 0.6);
+    }
+}
