@@ -9,7 +9,7 @@ use prospect_core::metrics::eval::{
     MethodScores, PredictionRecord, constant_velocity, group_of, paired_bootstrap,
     parse_predictions,
 };
-use prospect_core::metrics::{Bucketing, Group, MetricsConfig};
+use prospect_core::metrics::{Bucketing, Group, MetricsConfig, smoothness};
 use prospect_data::dataset::{Dataset, Split};
 use prospect_data::files::{InputKind, read_scenarios};
 use std::collections::BTreeMap;
@@ -114,6 +114,12 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         )));
     }
     let mut methods: Vec<(String, Vec<Group>)> = Vec::new();
+    // |jerk| p95 of every method's K pairs (docs/metrics.md, smoothness).
+    let mut jerk: BTreeMap<String, f64> = BTreeMap::new();
+    let mut add_jerk = |name: &str, records: &BTreeMap<String, PredictionRecord>| {
+        let trajectories = records.values().flat_map(|r| r.pairs.iter().flat_map(|p| p.trajectories.iter()));
+        jerk.insert(name.to_string(), smoothness::trajectories_p95(trajectories));
+    };
     let baseline: BTreeMap<String, PredictionRecord> = scenarios
         .iter()
         .map(|s| constant_velocity(s).map(|r| (r.scenario_id.clone(), r)))
@@ -122,6 +128,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         "constant_velocity".into(),
         groups("constant_velocity", &scenarios, &baseline)?,
     ));
+    add_jerk("constant_velocity", &baseline);
     for spec in &args.models {
         let (name, file) = named(spec, "model");
         let name = if crate::run::BUILT_IN.contains(&file) && name == "model" {
@@ -136,6 +143,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
                 .map(|r| (r.scenario_id.clone(), r))
                 .collect();
         methods.push((name.clone(), groups(&name, &scenarios, &records)?));
+        add_jerk(&name, &records);
     }
     for spec in &args.predictions {
         let (name, file) = named(spec, "predictions");
@@ -146,6 +154,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         })?;
         let records = parse_predictions(&name, &text)?;
         methods.push((name.clone(), groups(&name, &scenarios, &records)?));
+        add_jerk(&name, &records);
     }
     let progress = bar(methods.len() as u64, "scoring");
     let scored: Vec<(String, MethodScores)> = methods
@@ -157,13 +166,14 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         .collect();
     progress.finish_and_clear();
 
+    let truth_jerk = smoothness::truth_p95(&scenarios);
     let mut report = serde_json::Map::new();
     for (name, scores) in &scored {
-        report.insert(
-            name.clone(),
-            serde_json::to_value(scores.report(&config)).expect("serialisable"),
-        );
+        let mut value = serde_json::to_value(scores.report(&config)).expect("serialisable");
+        value["jerk_p95"] = jerk[name].into();
+        report.insert(name.clone(), value);
     }
+    report.insert("truth_jerk_p95".into(), truth_jerk.into());
     let mut intervals = serde_json::Map::new();
     for spec in &args.ci {
         let find = |n: &str| scored.iter().find(|(name, _)| name == n).map(|(_, s)| s);
@@ -216,6 +226,11 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         }
     }
     print!("{}", t.render());
+    let smooth: Vec<String> = jerk.iter().map(|(name, j)| format!("{name} {j:.2}")).collect();
+    println!(
+        "\n|jerk| p95, m/s³ (0.5 s differences, all K pairs): ground truth {truth_jerk:.2}; {}",
+        smooth.join("; ")
+    );
     for (spec, ci) in &intervals {
         println!(
             "\n95% paired-bootstrap intervals of {spec} ({} resamples):",

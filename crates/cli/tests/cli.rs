@@ -218,6 +218,9 @@ fn predict_then_eval_with_intervals_as_json() {
         report["constant_velocity"]["8"], report["cv-copy"]["8"],
         "the same predictions score the same"
     );
+    // Straight lines at constant speed have no jerk; SUMO's drivers do.
+    assert!(report["constant_velocity"]["jerk_p95"].as_f64().unwrap() < 1e-6);
+    assert!(report["truth_jerk_p95"].as_f64().unwrap() > 0.5, "{}", report["truth_jerk_p95"]);
     // Identical methods: the paired interval is exactly zero.
     assert_eq!(
         report["ci"]["cv-copy-constant_velocity"]["8"]["minFDE"],

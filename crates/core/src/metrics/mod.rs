@@ -11,6 +11,7 @@
 mod buckets;
 pub mod ceiling;
 pub mod kinematic;
+pub mod smoothness;
 pub mod eval;
 pub mod group;
 
