@@ -341,6 +341,36 @@ pub fn targets(
     Ok(out)
 }
 
+/// Whether the agent's last valid future position lies within `within_m` of a lane
+/// vector its polylines keep (`None` without a future): what the map cap leaves of the
+/// road ahead.
+pub fn endpoint_on_kept_lanes(
+    scenario: &Scenario,
+    agent: i64,
+    polylines: &Polylines,
+    within_m: f64,
+) -> Option<bool> {
+    let track = scenario.track(agent)?;
+    if !scenario.has_future {
+        return None;
+    }
+    let last = track.last_valid_step().filter(|&k| k > CURRENT_STEP)?;
+    let end = Frame::of_track(track, CURRENT_STEP).to_local(track.position(last));
+    let v_max = polylines.max_vectors;
+    let covered = (0..polylines.max_polylines * v_max)
+        .filter(|&i| polylines.vector_mask[i])
+        .map(|i| &polylines.features[i * VECTOR_FEATURES..(i + 1) * VECTOR_FEATURES])
+        .filter(|f| f[vector::IS_OBJECT] == 0.0)
+        .any(|f| {
+            let (a, b) = (
+                [f64::from(f[vector::START_X]), f64::from(f[vector::START_Y])],
+                [f64::from(f[vector::END_X]), f64::from(f[vector::END_Y])],
+            );
+            crate::geometry::point_segment(end, a, b) <= within_m
+        });
+    Some(covered)
+}
+
 /// Best-mode displacement: distance from the agent's last valid future position to the
 /// nearest target, metres (`None` without a future or without targets).
 pub fn best_mode_displacement(
@@ -393,6 +423,35 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn an_endpoint_is_covered_only_by_lane_polylines_that_are_kept() {
+        let generous = FeatureConfig {
+            max_polylines: 4096,
+            lane_radius_m: 1e4,
+            ..FeatureConfig::default()
+        };
+        let only_self = FeatureConfig {
+            max_polylines: 1,
+            ..FeatureConfig::default()
+        };
+        let mut covered = 0;
+        for seed in 0..10 {
+            let s = junction_scenario(seed, &SyntheticConfig::default());
+            let agent = s.interactive_pair[0];
+            let on = |config: &FeatureConfig| {
+                endpoint_on_kept_lanes(&s, agent, &polylines(&s, agent, config).unwrap(), 2.0).unwrap()
+            };
+            assert!(!on(&only_self), "the agent's own history is no lane");
+            covered += usize::from(on(&generous));
+        }
+        assert!(covered >= 8, "synthetic agents end on their lanes: {covered} of 10");
+        let mut no_future = junction_scenario(0, &SyntheticConfig::default());
+        no_future.has_future = false;
+        let agent = no_future.interactive_pair[0];
+        let p = polylines(&no_future, agent, &generous).unwrap();
+        assert_eq!(endpoint_on_kept_lanes(&no_future, agent, &p, 2.0), None);
     }
 
     #[test]
