@@ -6,7 +6,8 @@ use crate::CliError;
 use crate::table::{Table, bar};
 use clap::Args;
 use prospect_core::features::{
-    TargetConfig, best_mode_displacement, endpoint_on_kept_lanes, polylines, targets,
+    FeatureConfig, PolylineSelection, TargetConfig, best_mode_displacement, endpoint_on_kept_lanes,
+    polylines, targets,
 };
 use prospect_data::dataset::{Dataset, Split};
 use prospect_data::files::{InputKind, read_scenarios};
@@ -112,21 +113,28 @@ pub fn run(args: TargetsArgs) -> Result<(), CliError> {
     );
     print!("{}", table.render());
     // What the map cap of the model's polylines leaves of the road ahead.
-    let features = prospect_core::model::config::ModelConfig::default().features;
-    let (mut covered, mut agents) = (0usize, 0usize);
-    for s in &scenarios {
-        for &agent in &s.interactive_pair {
-            let kept = polylines(s, agent, &features)?;
-            if let Some(on) = endpoint_on_kept_lanes(s, agent, &kept, 2.0) {
-                agents += 1;
-                covered += usize::from(on);
+    for selection in [PolylineSelection::Nearest, PolylineSelection::RouteFirst] {
+        let features = FeatureConfig {
+            polyline_selection: selection,
+            ..prospect_core::model::config::ModelConfig::default().features
+        };
+        let (mut covered, mut agents, mut objects) = (0usize, 0usize, 0usize);
+        for s in &scenarios {
+            for &agent in &s.interactive_pair {
+                let kept = polylines(s, agent, &features)?;
+                objects += kept.object_count();
+                if let Some(on) = endpoint_on_kept_lanes(s, agent, &kept, 2.0) {
+                    agents += 1;
+                    covered += usize::from(on);
+                }
             }
         }
+        println!(
+            "8 s endpoint within 2 m of a kept lane polyline ({} polylines, {selection:?}): {:.1}% of {agents} agents; {:.1} object polylines kept per agent",
+            features.max_polylines,
+            100.0 * covered as f64 / agents.max(1) as f64,
+            objects as f64 / (2 * scenarios.len().max(1)) as f64
+        );
     }
-    println!(
-        "8 s endpoint within 2 m of a kept lane polyline ({} polylines, nearest first): {:.1}% of {agents} agents",
-        features.max_polylines,
-        100.0 * covered as f64 / agents.max(1) as f64
-    );
     Ok(())
 }

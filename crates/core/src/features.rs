@@ -79,6 +79,22 @@ pub struct FeatureConfig {
     /// Objects valid now and this close to the agent become polylines.
     pub object_radius_m: f64,
     pub targets: TargetConfig,
+    /// Which polylines the cap keeps (files without the field: `nearest`).
+    #[serde(default)]
+    pub polyline_selection: PolylineSelection,
+}
+
+/// Which polylines `max_polylines` keeps, after the agent's own history.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PolylineSelection {
+    /// Objects and lane pieces, nearest first.
+    #[default]
+    Nearest,
+    /// First every object and the pieces of the lanes the agent can reach within the
+    /// horizon (`lanes::reachable`, also beyond `lane_radius_m`), nearest first; then
+    /// the other lane pieces, nearest first.
+    RouteFirst,
 }
 
 impl Default for FeatureConfig {
@@ -90,6 +106,7 @@ impl Default for FeatureConfig {
             lane_radius_m: 80.0,
             object_radius_m: 60.0,
             targets: TargetConfig::default(),
+            polyline_selection: PolylineSelection::Nearest,
         }
     }
 }
@@ -116,6 +133,13 @@ impl Polylines {
         (0..self.max_polylines).filter(|&p| self.is_used(p)).count()
     }
 
+    /// Kept polylines that are objects' histories (the rest are lane pieces).
+    pub fn object_count(&self) -> usize {
+        (0..self.max_polylines)
+            .filter(|&p| self.is_used(p) && self.features[p * self.max_vectors * VECTOR_FEATURES + vector::IS_OBJECT] == 1.0)
+            .count()
+    }
+
     /// Features of vector `v` of polyline `p`.
     pub fn vector(&self, p: usize, v: usize) -> &[f32] {
         let at = (p * self.max_vectors + v) * VECTOR_FEATURES;
@@ -139,6 +163,9 @@ struct Candidate {
     vectors: Vec<[f32; VECTOR_FEATURES]>,
     distance: f64,
     is_self: bool,
+    /// Kept before the others (`PolylineSelection::RouteFirst`).
+    first: bool,
+    second: bool,
 }
 
 fn local(frame: &Frame, p: Point) -> [f32; 2] {
@@ -179,6 +206,16 @@ pub fn polylines(
         .copied()
         .find(|&id| id != agent);
     let origin = frame.origin;
+    let route_first = config.polyline_selection == PolylineSelection::RouteFirst;
+    // Lane index → distance driven to its start, for the lanes ahead within the horizon.
+    let (ahead, reach) = match scenario.track(agent).filter(|_| route_first) {
+        Some(track) => {
+            let speed = f64::from(track.vx[CURRENT_STEP]).hypot(f64::from(track.vy[CURRENT_STEP]));
+            let reach = crate::lanes::horizon_reach_m(speed);
+            (crate::lanes::reachable(&scenario.map.lanes, origin, frame.heading, reach), reach)
+        }
+        None => (Default::default(), 0.0),
+    };
     let mut candidates: Vec<Candidate> = Vec::new();
     for track in &scenario.tracks {
         if !track.is_valid_at(CURRENT_STEP)
@@ -219,23 +256,33 @@ pub fn polylines(
                 vectors: vectors.split_off(skip),
                 distance: distance(track.position(CURRENT_STEP), origin),
                 is_self: track.id == agent,
+                first: route_first && Some(track.id) == partner,
+                second: route_first,
             });
         }
     }
-    for lane in &scenario.map.lanes {
-        if !lane
-            .points
-            .iter()
-            .any(|&p| distance(p, origin) <= config.lane_radius_m)
+    for (li, lane) in scenario.map.lanes.iter().enumerate() {
+        let driven = ahead.get(&li).copied();
+        if driven.is_none()
+            && !lane
+                .points
+                .iter()
+                .any(|&p| distance(p, origin) <= config.lane_radius_m)
         {
             continue;
         }
         let dense = resample(&lane.points, config.lane_spacing_m);
+        let mut along = 0.0;
         for piece in dense
             .windows(2)
             .collect::<Vec<_>>()
             .chunks(config.max_vectors.max(1))
         {
+            let start = along;
+            along += piece.iter().map(|w| distance(w[0], w[1])).sum::<f64>();
+            // On the way ahead: the piece ends in front of the agent and starts within
+            // the horizon.
+            let on_route = driven.is_some_and(|d| d + along >= 0.0 && d + start <= reach);
             let vectors: Vec<[f32; VECTOR_FEATURES]> = piece
                 .iter()
                 .map(|w| {
@@ -251,19 +298,24 @@ pub fn polylines(
                 .iter()
                 .map(|w| distance(w[0], origin).min(distance(w[1], origin)))
                 .fold(f64::INFINITY, f64::min);
-            if near <= config.lane_radius_m {
+            if near <= config.lane_radius_m || on_route {
                 candidates.push(Candidate {
                     vectors,
                     distance: near,
                     is_self: false,
+                    first: on_route,
+                    second: false,
                 });
             }
         }
     }
-    // The agent first, then nearest first (ties in input order).
+    // The agent first, then the route-first class, then nearest first (ties in input
+    // order).
     candidates.sort_by(|a, b| {
         b.is_self
             .cmp(&a.is_self)
+            .then(b.first.cmp(&a.first))
+            .then(b.second.cmp(&a.second))
             .then(a.distance.total_cmp(&b.distance))
     });
     candidates.truncate(config.max_polylines);
@@ -452,6 +504,40 @@ mod tests {
         let agent = no_future.interactive_pair[0];
         let p = polylines(&no_future, agent, &generous).unwrap();
         assert_eq!(endpoint_on_kept_lanes(&no_future, agent, &p, 2.0), None);
+    }
+
+    #[test]
+    fn route_first_keeps_the_road_ahead_under_a_tight_cap() {
+        let config = |selection| FeatureConfig {
+            max_polylines: 12,
+            polyline_selection: selection,
+            ..FeatureConfig::default()
+        };
+        let (mut nearest, mut route) = (0, 0);
+        for seed in 0..20 {
+            let s = junction_scenario(seed, &SyntheticConfig::default());
+            for &agent in &s.interactive_pair {
+                let on = |selection| {
+                    let p = polylines(&s, agent, &config(selection)).unwrap();
+                    assert!(p.vector(0, 0)[vector::IS_AGENT] == 1.0, "the agent heads its polylines");
+                    usize::from(endpoint_on_kept_lanes(&s, agent, &p, 2.0).unwrap())
+                };
+                nearest += on(PolylineSelection::Nearest);
+                route += on(PolylineSelection::RouteFirst);
+            }
+        }
+        assert!(route > nearest, "route first {route} vs nearest {nearest} of 40");
+        // Without a cap that binds, both keep the same set (in another order).
+        let s = junction_scenario(1, &SyntheticConfig::default());
+        let agent = s.interactive_pair[0];
+        let wide = |selection| FeatureConfig {
+            max_polylines: 4096,
+            polyline_selection: selection,
+            ..FeatureConfig::default()
+        };
+        let n = polylines(&s, agent, &wide(PolylineSelection::Nearest)).unwrap();
+        let r = polylines(&s, agent, &wide(PolylineSelection::RouteFirst)).unwrap();
+        assert!(r.used() >= n.used());
     }
 
     #[test]

@@ -12,6 +12,7 @@
 pub mod cpu;
 pub mod features;
 pub mod geometry;
+pub mod lanes;
 pub mod metrics;
 pub mod model;
 pub mod render;

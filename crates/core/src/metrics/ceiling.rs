@@ -9,9 +9,10 @@
 //! the middle pairs — the shapes an interaction takes.
 
 use super::eval::{EvalError, PredictionRecord, ScoredPair, constant_velocity, pair_tracks};
-use crate::geometry::{distance, wrap_angle};
+use crate::geometry::distance;
+use crate::lanes::{MATCH_M, matching_lane};
 use crate::scenario::{
-    CURRENT_STEP, FUTURE_STEPS, Lane, Point, STEP_HZ, Scenario, SignalState, Track,
+    CURRENT_STEP, FUTURE_STEPS, Point, STEP_HZ, Scenario, SignalState, Track,
 };
 
 /// The six accelerations, m/s², hardest braking first.
@@ -22,9 +23,6 @@ pub const SPEED_CAP_MPS: f64 = 16.7;
 pub const SIGNAL_DECEL_MPS2: f64 = 3.0;
 /// Acceleration after waiting at a signal (when the profile's is lower), m/s².
 pub const SIGNAL_START_MPS2: f64 = 1.5;
-/// A future position belongs to a lane within this distance and heading difference.
-const MATCH_M: f64 = 3.0;
-const MATCH_RAD: f64 = 0.8;
 
 /// The methods of the ceiling table.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -115,25 +113,6 @@ impl Path {
         }
         best
     }
-}
-
-/// The lane nearest `p` whose direction there agrees with `heading`, and the index of
-/// the segment.
-pub(super) fn matching_lane(lanes: &[Lane], p: Point, heading: f64) -> Option<(usize, usize)> {
-    let mut best: Option<(f64, usize, usize)> = None;
-    for (li, lane) in lanes.iter().enumerate() {
-        for (si, w) in lane.points.windows(2).enumerate() {
-            let d = crate::geometry::point_segment(p, w[0], w[1]);
-            if d > MATCH_M || best.is_some_and(|b| b.0 <= d) {
-                continue;
-            }
-            let direction = (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]);
-            if wrap_angle(direction - heading).abs() <= MATCH_RAD {
-                best = Some((d, li, si));
-            }
-        }
-    }
-    best.map(|b| (b.1, b.2))
 }
 
 /// The route an agent really takes: the lanes its future positions lie on, in order,

@@ -10,10 +10,11 @@
 //! non-learned row of Table 1, beside constant velocity.
 
 use super::ceiling::{
-    Path, SIGNAL_DECEL_MPS2, SIGNAL_START_MPS2, current_speed, matching_lane, walk,
+    Path, SIGNAL_DECEL_MPS2, SIGNAL_START_MPS2, current_speed, walk,
 };
 use super::eval::{AgentCandidates, EvalError, PredictionRecord, ScoredPair, pair_tracks};
 use crate::geometry::{distance, wrap_angle};
+use crate::lanes::{horizon_reach_m, matching_lane};
 use crate::scenario::{CURRENT_STEP, FUTURE_STEPS, Point, STEP_HZ, Scenario, SignalState, Track};
 use std::collections::HashMap;
 
@@ -90,12 +91,6 @@ struct Mode {
 
 fn direction(heading: f64) -> Point {
     [heading.cos(), heading.sin()]
-}
-
-/// Metres the fastest profile can cover in the horizon, and a margin.
-fn reach(v0: f64) -> f64 {
-    let t = FUTURE_STEPS as f64 / STEP_HZ;
-    v0 * t + 0.5 * 1.5 * t * t + 10.0
 }
 
 /// The distinct routes along the lanes from where the agent is, straightest first (a
@@ -261,7 +256,7 @@ fn modes(scenario: &Scenario, track: &Track) -> (Vec<Route>, Vec<Mode>) {
     let position = track.position(CURRENT_STEP);
     let heading = f64::from(track.heading[CURRENT_STEP]);
     let v0 = current_speed(track);
-    let routes = routes(scenario, position, heading, reach(v0));
+    let routes = routes(scenario, position, heading, horizon_reach_m(v0));
     let weights = ROUTE_WEIGHTS[routes.len() - 1];
     let counts = ROUTE_MODES[routes.len() - 1];
     let steps = |seconds: f64| ((seconds * STEP_HZ).round() as usize).min(FUTURE_STEPS);
