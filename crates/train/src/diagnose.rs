@@ -11,7 +11,7 @@
 use burn::tensor::activation::log_softmax;
 use prospect_core::model::config::Stage;
 use prospect_core::model::input::PairInput;
-use prospect_core::model::pairs::{l_inf, pair_loss, pair_target};
+use prospect_core::model::pairs::{l_inf, pair_loss};
 use prospect_core::model::selection::rank_order;
 use serde::Serialize;
 
@@ -175,16 +175,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
         let n = config.n;
         let pair_logits = to_vec(output.pair_logits.clone());
         for (i, sample) in chunk.iter().enumerate() {
-            let per_agent = [0, 1].map(|x| {
-                let truth = sample.agents[x].truth.as_ref().expect("filtered");
-                let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
-                output.candidates[x][i]
-                    .trajectories
-                    .iter()
-                    .map(|tr| l_inf(tr, &future, &truth.valid))
-                    .collect::<Vec<f32>>()
-            });
-            let target = pair_target(&per_agent[0], &per_agent[1], config.pair_alpha);
+            let target = forward::pair_target_of(&output, i, sample, config);
             let logits = &pair_logits[i * n * n..(i + 1) * n * n];
             pair.add(logits, &target);
             let best = rank_order(&target)[0];

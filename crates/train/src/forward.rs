@@ -383,6 +383,20 @@ pub fn candidate_tensors(
     )
 }
 
+/// The pair target D of pair `i` of a batch over its N² final candidate pairs.
+pub fn pair_target_of(output: &JointOutput, i: usize, pair: &PairInput, config: &ModelConfig) -> Vec<f32> {
+    let per_agent = [0, 1].map(|x| {
+        let truth = pair.agents[x].truth.as_ref().expect("pairs with a future");
+        let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+        output.candidates[x][i]
+            .trajectories
+            .iter()
+            .map(|t| l_inf(t, &future, &truth.valid))
+            .collect::<Vec<f32>>()
+    });
+    pair_target(&per_agent[0], &per_agent[1], config.pair_alpha)
+}
+
 /// The pair-scoring loss: cross-entropy of softmax(logits) against D = softmax(−l∞/2α).
 pub fn pair_loss(
     output: &JointOutput,
@@ -392,16 +406,7 @@ pub fn pair_loss(
 ) -> Tensor<1> {
     let mut target = Vec::new();
     for (i, pair) in pairs.iter().enumerate() {
-        let per_agent = [0, 1].map(|x| {
-            let truth = pair.agents[x].truth.as_ref().expect("training pairs have a future");
-            let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
-            output.candidates[x][i]
-                .trajectories
-                .iter()
-                .map(|t| l_inf(t, &future, &truth.valid))
-                .collect::<Vec<f32>>()
-        });
-        target.extend(pair_target(&per_agent[0], &per_agent[1], config.pair_alpha));
+        target.extend(pair_target_of(output, i, pair, config));
     }
     let b = pairs.len();
     let target: Tensor<2> = Tensor::from_data(TensorData::new(target, vec![b, config.n * config.n]), device);
