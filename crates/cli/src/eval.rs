@@ -43,6 +43,9 @@ pub struct EvalArgs {
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
+    /// Also score each source network on its own (`by_network` in --json).
+    #[arg(long)]
+    by_network: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -174,6 +177,38 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         report.insert(name.clone(), value);
     }
     report.insert("truth_jerk_p95".into(), truth_jerk.into());
+    let mut networks: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+    for (i, s) in scenarios.iter().enumerate() {
+        networks.entry(s.source.network.as_str()).or_default().push(i);
+    }
+    let per_network: Vec<(&str, usize, Vec<(String, prospect_core::metrics::eval::MethodReport)>)> = if args.by_network {
+        networks
+            .iter()
+            .map(|(network, indices)| {
+                let rows = methods
+                    .iter()
+                    .map(|(name, g)| {
+                        let subset: Vec<Group> = indices.iter().map(|&i| g[i].clone()).collect();
+                        (name.clone(), MethodScores::score(&subset, &config).report(&config))
+                    })
+                    .collect();
+                (*network, indices.len(), rows)
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    if args.by_network {
+        let mut by = serde_json::Map::new();
+        for (network, _, rows) in &per_network {
+            let mut m = serde_json::Map::new();
+            for (name, r) in rows {
+                m.insert(name.clone(), serde_json::to_value(r).expect("serialisable"));
+            }
+            by.insert(network.to_string(), serde_json::Value::Object(m));
+        }
+        report.insert("by_network".into(), serde_json::Value::Object(by));
+    }
     let mut intervals = serde_json::Map::new();
     for spec in &args.ci {
         let find = |n: &str| scored.iter().find(|(name, _)| name == n).map(|(_, s)| s);
@@ -226,6 +261,25 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         }
     }
     print!("{}", t.render());
+    if !per_network.is_empty() {
+        println!("\nBy network (8 s, and mAP over 3/5/8 s):");
+        let mut t = Table::new(["network", "pairs", "method", "minFDE 8 s", "MR 8 s", "mAP 8 s", "mAP mean"]);
+        for (network, count, rows) in &per_network {
+            for (name, r) in rows {
+                let at8 = r.steps.get("8").copied().unwrap_or(r.mean);
+                t.row([
+                    network.to_string(),
+                    count.to_string(),
+                    name.clone(),
+                    format!("{:.3}", at8.min_fde),
+                    format!("{:.3}", at8.miss_rate),
+                    format!("{:.3}", at8.map),
+                    format!("{:.3}", r.mean.map),
+                ]);
+            }
+        }
+        print!("{}", t.render());
+    }
     let smooth: Vec<String> = jerk.iter().map(|(name, j)| format!("{name} {j:.2}")).collect();
     println!(
         "\n|jerk| p95, m/s³ (0.5 s differences, all K pairs): ground truth {truth_jerk:.2}; {}",

@@ -261,10 +261,16 @@ fn the_kinematic_baseline_predicts_and_scores_beside_constant_velocity() {
         &"kinematic",
         &"--predictions",
         &spec,
+        &"--by-network",
         &"--json",
     ]));
     let report: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(report["kinematic"]["8"], report["from-file"]["8"]);
+    // One network in the shard: its own scores are the whole set's.
+    let networks = report["by_network"].as_object().unwrap();
+    assert_eq!(networks.len(), 1, "{:?}", networks.keys());
+    let (_, only) = networks.iter().next().unwrap();
+    assert_eq!(only["kinematic"]["8"], report["kinematic"]["8"]);
     let fde = |m: &str| report[m]["8"]["minFDE"].as_f64().unwrap();
     assert!(
         fde("kinematic") < fde("constant_velocity"),
