@@ -91,9 +91,9 @@ pub enum PolylineSelection {
     /// Objects and lane pieces, nearest first.
     #[default]
     Nearest,
-    /// First every object and the pieces of the lanes the agent can reach within the
-    /// horizon (`lanes::reachable`, also beyond `lane_radius_m`), nearest first; then
-    /// the other lane pieces, nearest first.
+    /// First the partner agent, then the pieces of the lanes the agent can reach within
+    /// the horizon (`lanes::reachable`, also beyond `lane_radius_m`), then the other
+    /// objects, then the other lane pieces; each class nearest first.
     RouteFirst,
 }
 
@@ -162,10 +162,10 @@ pub fn agent_frame(scenario: &Scenario, agent: i64) -> Result<Frame, ScenarioErr
 struct Candidate {
     vectors: Vec<[f32; VECTOR_FEATURES]>,
     distance: f64,
-    is_self: bool,
-    /// Kept before the others (`PolylineSelection::RouteFirst`).
-    first: bool,
-    second: bool,
+    /// Lower ranks are kept first: 0 the agent's own history, then (route-first
+    /// selection only) 1 the partner, 2 the reachable lane pieces, 3 the other objects;
+    /// 4 everything else.
+    rank: u8,
 }
 
 fn local(frame: &Frame, p: Point) -> [f32; 2] {
@@ -210,8 +210,7 @@ pub fn polylines(
     // Lane index → distance driven to its start, for the lanes ahead within the horizon.
     let (ahead, reach) = match scenario.track(agent).filter(|_| route_first) {
         Some(track) => {
-            let speed = f64::from(track.vx[CURRENT_STEP]).hypot(f64::from(track.vy[CURRENT_STEP]));
-            let reach = crate::lanes::horizon_reach_m(speed);
+            let reach = crate::lanes::horizon_reach_m(track.speed(CURRENT_STEP));
             (crate::lanes::reachable(&scenario.map.lanes, origin, frame.heading, reach), reach)
         }
         None => (Default::default(), 0.0),
@@ -255,9 +254,12 @@ pub fn polylines(
             candidates.push(Candidate {
                 vectors: vectors.split_off(skip),
                 distance: distance(track.position(CURRENT_STEP), origin),
-                is_self: track.id == agent,
-                first: route_first && Some(track.id) == partner,
-                second: route_first,
+                rank: match () {
+                    _ if track.id == agent => 0,
+                    _ if route_first && Some(track.id) == partner => 1,
+                    _ if route_first => 3,
+                    _ => 4,
+                },
             });
         }
     }
@@ -302,22 +304,13 @@ pub fn polylines(
                 candidates.push(Candidate {
                     vectors,
                     distance: near,
-                    is_self: false,
-                    first: on_route,
-                    second: false,
+                    rank: if on_route { 2 } else { 4 },
                 });
             }
         }
     }
-    // The agent first, then the route-first class, then nearest first (ties in input
-    // order).
-    candidates.sort_by(|a, b| {
-        b.is_self
-            .cmp(&a.is_self)
-            .then(b.first.cmp(&a.first))
-            .then(b.second.cmp(&a.second))
-            .then(a.distance.total_cmp(&b.distance))
-    });
+    // By rank, then nearest first (ties in input order).
+    candidates.sort_by(|a, b| a.rank.cmp(&b.rank).then(a.distance.total_cmp(&b.distance)));
     candidates.truncate(config.max_polylines);
     let (p_max, v_max) = (config.max_polylines, config.max_vectors);
     let mut features = vec![0f32; p_max * v_max * VECTOR_FEATURES];

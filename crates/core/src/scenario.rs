@@ -172,6 +172,11 @@ impl Track {
         [self.x[step], self.y[step]]
     }
 
+    /// Speed at `step`, m/s.
+    pub fn speed(&self, step: usize) -> f64 {
+        f64::from(self.vx[step]).hypot(f64::from(self.vy[step]))
+    }
+
     pub fn is_valid_at(&self, step: usize) -> bool {
         self.valid.get(step).copied().unwrap_or(false)
     }
@@ -228,6 +233,14 @@ pub struct Map {
     /// Signal states per step (empty, or one entry per step of the scenario).
     #[serde(default)]
     pub traffic_lights: Vec<Vec<LaneSignal>>,
+}
+
+impl Map {
+    /// Where `signal`'s lane may not be entered: its stop point, else the lane's first
+    /// point (`None` for a lane the map lacks).
+    pub fn stop_point(&self, signal: &LaneSignal) -> Option<Point> {
+        signal.stop_point.or_else(|| self.lanes.iter().find(|l| l.id == signal.lane_id)?.points.first().copied())
+    }
 }
 
 /// A lane centerline and its topology.

@@ -55,7 +55,7 @@ impl Visibility {
             if !(scenario.has_future && t.valid.iter().all(|&v| v)) {
                 continue;
             }
-            let speed = |k: usize| f64::from(t.vx[k]).hypot(f64::from(t.vy[k]));
+            let speed = |k: usize| t.speed(k);
             let future = CURRENT_STEP + 1..t.valid.len();
             self.agents += 1;
             if speed(CURRENT_STEP) < STANDING_MPS {
@@ -126,7 +126,7 @@ fn samples(track: &Track) -> Vec<Sample> {
             step: k as u32,
             center: track.position(k),
             heading: f64::from(track.heading[k]),
-            speed: f64::from(track.vx[k]).hypot(f64::from(track.vy[k])),
+            speed: track.speed(k),
             lane: None,
         })
         .collect()

@@ -169,16 +169,7 @@ fn stop_limits(scenario: &Scenario, path: &Path, route: &[i64]) -> Vec<Option<f6
                     if !stop || !route.contains(&signal.lane_id) {
                         return None;
                     }
-                    let point = signal.stop_point.or_else(|| {
-                        scenario
-                            .map
-                            .lanes
-                            .iter()
-                            .find(|l| l.id == signal.lane_id)?
-                            .points
-                            .first()
-                            .copied()
-                    })?;
+                    let point = scenario.map.stop_point(signal)?;
                     let (gap, s) = path.project(point);
                     (gap <= MATCH_M).then_some(s)
                 })
@@ -228,10 +219,6 @@ pub(super) fn walk(path: &Path, v0: f64, accel: f64, stops: Option<&[Option<f64>
         .collect()
 }
 
-pub(super) fn current_speed(t: &Track) -> f64 {
-    f64::from(t.vx[CURRENT_STEP]).hypot(f64::from(t.vy[CURRENT_STEP]))
-}
-
 /// The K joint pairs of `method` for one scenario (a scenario with a future).
 pub fn predict(scenario: &Scenario, method: CeilingMethod) -> Result<PredictionRecord, EvalError> {
     let cv = constant_velocity(scenario)?;
@@ -259,7 +246,7 @@ pub fn predict(scenario: &Scenario, method: CeilingMethod) -> Result<PredictionR
     let trajectories = |agent: usize, accel: f64| -> Vec<Point> {
         match &per_agent[agent] {
             (Some(path), stops) => {
-                walk(path, current_speed(tracks[agent]), accel, stops.as_deref())
+                walk(path, tracks[agent].speed(CURRENT_STEP), accel, stops.as_deref())
             }
             (None, _) => cv_lines[agent].clone(),
         }

@@ -10,7 +10,7 @@
 //! non-learned row of Table 1, beside constant velocity.
 
 use super::ceiling::{
-    Path, SIGNAL_DECEL_MPS2, SIGNAL_START_MPS2, current_speed, walk,
+    Path, SIGNAL_DECEL_MPS2, SIGNAL_START_MPS2, walk,
 };
 use super::eval::{AgentCandidates, EvalError, PredictionRecord, ScoredPair, pair_tracks};
 use crate::geometry::{distance, wrap_angle};
@@ -190,14 +190,6 @@ fn hold_on(
     v0: f64,
 ) -> Option<Hold> {
     let map = &scenario.map;
-    let lane_point = |id: i64| {
-        map.lanes
-            .iter()
-            .find(|l| l.id == id)?
-            .points
-            .first()
-            .copied()
-    };
     let mut nearest: Option<Hold> = None;
     let mut offer = |hold: Hold, at: f64| {
         let current = match nearest {
@@ -221,7 +213,7 @@ fn hold_on(
         if !route.lanes.contains(&signal.lane_id) {
             continue;
         }
-        let Some(point) = signal.stop_point.or_else(|| lane_point(signal.lane_id)) else {
+        let Some(point) = map.stop_point(signal) else {
             continue;
         };
         let Some(at_m) = ahead_on(route, position, heading, point) else {
@@ -255,7 +247,7 @@ fn hold_on(
 fn modes(scenario: &Scenario, track: &Track) -> (Vec<Route>, Vec<Mode>) {
     let position = track.position(CURRENT_STEP);
     let heading = f64::from(track.heading[CURRENT_STEP]);
-    let v0 = current_speed(track);
+    let v0 = track.speed(CURRENT_STEP);
     let routes = routes(scenario, position, heading, horizon_reach_m(v0));
     let weights = ROUTE_WEIGHTS[routes.len() - 1];
     let counts = ROUTE_MODES[routes.len() - 1];
@@ -318,7 +310,7 @@ pub fn predict(scenario: &Scenario) -> Result<PredictionRecord, EvalError> {
         .iter()
         .map(|t| {
             let (routes, modes) = modes(scenario, t);
-            let v0 = current_speed(t);
+            let v0 = t.speed(CURRENT_STEP);
             AgentCandidates {
                 probs: modes.iter().map(|m| m.weight).collect(),
                 trajectories: modes.iter().map(|m| trajectory(&routes, m, v0)).collect(),
