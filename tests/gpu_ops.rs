@@ -152,10 +152,12 @@ fn ops_agree(label: &str, config: &ModelConfig, scenes: &[Scenario]) {
                 check(format!("{label}: joint layer {layer} (candidates: {with_candidates})"), &rd(gb, &g), &c.data, ATTENTION);
             }
         }
-        let logits = cb.pair_scorer(cp, &set, &moved).unwrap();
-        let (ga, gm) = (set_up(gb, &set), set_up(gb, &moved));
-        let split = gb.pair_scorer(gp, &ga, &gm).unwrap();
-        let naive = gb.pair_scorer_naive(gp, &ga, &gm).unwrap();
+        // ĥ_A: this agent's embedding; ĥ_B: another one (its joint-layer output).
+        let other = cb.weighted_attention(cp, 0, &agent, None, &context, &ci.polyline_mask).unwrap();
+        let logits = cb.pair_scorer(cp, &set, &moved, [&agent, &other]).unwrap();
+        let (ga, gm, g_other) = (set_up(gb, &set), set_up(gb, &moved), up(gb, &other));
+        let split = gb.pair_scorer(gp, &ga, &gm, [&g_agent, &g_other]).unwrap();
+        let naive = gb.pair_scorer_naive(gp, &ga, &gm, [&g_agent, &g_other]).unwrap();
         check(format!("{label}: pair scorer, split"), &rd(gb, &split), &logits.data, DENSE);
         check(format!("{label}: pair scorer, naive"), &rd(gb, &naive), &logits.data, DENSE);
     }
@@ -183,12 +185,13 @@ fn every_op_agrees_at_the_default_config() {
 #[test]
 fn every_op_agrees_at_odd_widths_and_counts() {
     let scenes = demo();
-    // Width 5, 7 polylines of 3 vectors, 97 targets (prime), M = 13, N = 1.
-    ops_agree("h5", &small(5, 7, 3, 97, 13, 1), &scenes[3..5]);
-    // Width 67 (past one lane per channel), one polyline of one vector, M = T = 61.
-    ops_agree("h67", &ModelConfig { subgraph_layers: 2, ..small(67, 1, 1, 61, 61, 7) }, &scenes[5..6]);
-    // Width 1.
-    ops_agree("h1", &small(1, 5, 2, 53, 11, 3), &scenes[6..8]);
+    // Width 5, 7 polylines of 3 vectors, 97 targets (prime), M = 13, N = 1, one sine.
+    ops_agree("h5", &ModelConfig { motion_basis: 1, ..small(5, 7, 3, 97, 13, 1) }, &scenes[3..5]);
+    // Width 67 (past one lane per channel), one polyline of one vector, M = T = 61,
+    // 13 sines (prime).
+    ops_agree("h67", &ModelConfig { subgraph_layers: 2, motion_basis: 13, ..small(67, 1, 1, 61, 61, 7) }, &scenes[5..6]);
+    // Width 1; a sine per step (K = F).
+    ops_agree("h1", &ModelConfig { motion_basis: 80, ..small(1, 5, 2, 53, 11, 3) }, &scenes[6..8]);
 }
 
 #[test]

@@ -59,6 +59,9 @@ pub struct TrainArgs {
     batch: usize,
     #[arg(long, default_value_t = 1e-3)]
     learning_rate: f64,
+    /// Linear warm-up over this share of each stage's steps, then the cosine decay.
+    #[arg(long, default_value_t = 5)]
+    warmup_percent: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Validation every this many steps.
@@ -73,6 +76,10 @@ pub struct TrainArgs {
     /// Skip the ablation (joint stage without the other agent's candidates in K/V).
     #[arg(long)]
     no_ablation: bool,
+    /// Train only these stages (marginal-stage1, joint, marginal, joint-no-candidates),
+    /// e.g. the three that start from the marginal stage in three processes at once.
+    #[arg(long = "stage")]
+    stages: Vec<String>,
     #[arg(long, value_enum, default_value_t = TrainBackend::Burn)]
     backend: TrainBackend,
 }
@@ -85,8 +92,14 @@ struct StagePlan {
     steps: usize,
 }
 
+/// The stages of a run, in order.
+const STAGES: [&str; 4] = ["marginal-stage1", "joint", "marginal", "joint-no-candidates"];
+
 pub fn train(args: TrainArgs) -> Result<(), CliError> {
     let started = Instant::now();
+    if let Some(unknown) = args.stages.iter().find(|s| !STAGES.contains(&s.as_str())) {
+        return Err(CliError::Usage(format!("--stage {unknown}: the stages are {}", STAGES.join(", "))));
+    }
     let device = args.backend.device()?.autodiff();
     // Initial weights from the seed (the data order comes from it too).
     device.seed(args.seed);
@@ -155,6 +168,9 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
             steps: args.joint_steps,
         });
     }
+    if !args.stages.is_empty() {
+        plan.retain(|p| args.stages.iter().any(|s| s == p.name));
+    }
     std::fs::create_dir_all(&args.out).map_err(|source| CliError::Io {
         path: args.out.clone(),
         source,
@@ -181,6 +197,7 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
             steps: stage.steps,
             batch: args.batch,
             learning_rate: args.learning_rate,
+            warmup: stage.steps * args.warmup_percent.min(100) / 100,
             seed: args.seed,
             eval_every: args.eval_every,
             ..TrainOptions::default()

@@ -119,6 +119,8 @@ fn pair_rows(backend: BackendArg, calls: usize, gpu: Option<&GpuBackend>) -> Res
         };
         let weights = Weights::random(&config, 1);
         let (a, b) = (candidates(n, batch, 1), candidates(n, batch, 2));
+        let h = config.hidden;
+        let agent = CpuTensor::new((0..batch * h).map(|i| ((i % 7) as f32 - 3.0) / 3.0).collect(), &[batch, h]);
         let (split, naive) = match (backend, gpu) {
             (BackendArg::Gpu, Some(gpu)) => {
                 let params = gpu.prepare(&weights.params(), &config).map_err(err)?;
@@ -130,12 +132,13 @@ fn pair_rows(backend: BackendArg, calls: usize, gpu: Option<&GpuBackend>) -> Res
                     })
                 };
                 let (ga, gb) = (up(&a)?, up(&b)?);
+                let g_agent = gpu.upload(&agent.data, &agent.shape).map_err(err)?;
                 let split = median_ms(calls, || {
-                    let l = gpu.pair_scorer(&params, &ga, &gb).map_err(err)?;
+                    let l = gpu.pair_scorer(&params, &ga, &gb, [&g_agent, &g_agent]).map_err(err)?;
                     block_on(gpu.read(&[&l])).map(|_| ()).map_err(err)
                 })?;
                 let naive = median_ms(calls, || {
-                    let l = gpu.pair_scorer_naive(&params, &ga, &gb).map_err(err)?;
+                    let l = gpu.pair_scorer_naive(&params, &ga, &gb, [&g_agent, &g_agent]).map_err(err)?;
                     block_on(gpu.read(&[&l])).map(|_| ()).map_err(err)
                 })?;
                 (split, naive)
@@ -143,8 +146,9 @@ fn pair_rows(backend: BackendArg, calls: usize, gpu: Option<&GpuBackend>) -> Res
             _ => {
                 let cpu = CpuBackend::new();
                 let params = cpu.prepare(&weights.params(), &config).map_err(err)?;
-                let split = median_ms(calls, || cpu.pair_scorer(&params, &a, &b).map(|_| ()).map_err(err))?;
-                let naive = median_ms(calls, || cpu.pair_scorer_naive(&params, &a, &b).map(|_| ()).map_err(err))?;
+                let agents = [&agent, &agent];
+                let split = median_ms(calls, || cpu.pair_scorer(&params, &a, &b, agents).map(|_| ()).map_err(err))?;
+                let naive = median_ms(calls, || cpu.pair_scorer_naive(&params, &a, &b, agents).map(|_| ()).map_err(err))?;
                 (split, naive)
             }
         };

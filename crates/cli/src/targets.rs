@@ -76,7 +76,7 @@ pub fn run(args: TargetsArgs) -> Result<(), CliError> {
         let mut used = 0usize;
         for s in &scenarios {
             for (slot, &agent) in s.interactive_pair.iter().enumerate() {
-                let t = targets(s, agent, &config)?;
+                let t: Vec<[f32; 2]> = targets(s, agent, &config)?.iter().map(|t| t.point).collect();
                 used += t.len();
                 if let Some(d) = best_mode_displacement(s, agent, &t) {
                     bmd[slot].push(d);
@@ -113,10 +113,17 @@ pub fn run(args: TargetsArgs) -> Result<(), CliError> {
     );
     print!("{}", table.render());
     // What the map cap of the model's polylines leaves of the road ahead.
-    for selection in [PolylineSelection::Nearest, PolylineSelection::RouteFirst] {
+    let default = prospect_core::model::config::ModelConfig::default().features;
+    let variants = [
+        (PolylineSelection::Nearest, default.lane_spacing_m),
+        (PolylineSelection::RouteFirst, default.lane_spacing_m),
+        (PolylineSelection::RouteFirst, 2.0 * default.lane_spacing_m),
+    ];
+    for (selection, lane_spacing_m) in variants {
         let features = FeatureConfig {
             polyline_selection: selection,
-            ..prospect_core::model::config::ModelConfig::default().features
+            lane_spacing_m,
+            ..default.clone()
         };
         let (mut covered, mut agents, mut objects) = (0usize, 0usize, 0usize);
         for s in &scenarios {
@@ -130,7 +137,7 @@ pub fn run(args: TargetsArgs) -> Result<(), CliError> {
             }
         }
         println!(
-            "8 s endpoint within 2 m of a kept lane polyline ({} polylines, {selection:?}): {:.1}% of {agents} agents; {:.1} object polylines kept per agent",
+            "8 s endpoint within 2 m of a kept lane polyline ({} polylines, {selection:?}, lanes every {lane_spacing_m} m): {:.1}% of {agents} agents; {:.1} object polylines kept per agent",
             features.max_polylines,
             100.0 * covered as f64 / agents.max(1) as f64,
             objects as f64 / (2 * scenarios.len().max(1)) as f64

@@ -520,3 +520,12 @@ fn diagnose_reports_each_scorers_fit_and_the_best_pairs_rank() {
     assert_eq!(report["joint"]["trajectory_scorer"]["samples"], 40);
     assert!(report["marginal"]["pair_scorer"].is_null(), "a marginal file has no pair scorer");
 }
+
+#[test]
+fn train_names_its_stages_when_asked_for_another() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = prospect(&[&"train", &"--data", &demo_dir(), &"--out", &dir.path(), &"--stage", &"joint-stage2"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--stage joint-stage2") && err.contains("marginal-stage1, joint, marginal, joint-no-candidates"), "{err}");
+}

@@ -1,6 +1,7 @@
 //! The CPU backend's main ops at the default config's shapes (docs/perf.md):
 //! `cargo bench -p prospect-core --bench ops`.
 
+use prospect_core::features::VECTOR_FEATURES;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use prospect_core::cpu::ops::{layer_norm, matmul_acc};
 use prospect_core::cpu::{CpuBackend, CpuParams, CpuTensor};
@@ -52,7 +53,7 @@ fn ops(c: &mut Criterion) {
     };
     let backend = CpuBackend::new();
     let (p, v, h, n) = (64, 10, 64, config.n);
-    let vectors = CpuTensor::new(values(p * v * 13, 4), &[1, p, v, 13]);
+    let vectors = CpuTensor::new(values(p * v * VECTOR_FEATURES, 4), &[1, p, v, VECTOR_FEATURES]);
     let mask = CpuTensor::new(vec![1.0; p * v], &[1, p, v]);
     let first = backend.subgraph_layer(&params, 0, SubgraphInput::Vectors(&vectors), &mask).unwrap();
     c.bench_function("subgraph layer 1 (64 polylines × 10 vectors)", |b| {
@@ -72,8 +73,9 @@ fn ops(c: &mut Criterion) {
     c.bench_function("weighted attention (16 candidates + 64 rows)", |b| {
         b.iter(|| backend.weighted_attention(&params, 0, &agent, Some((&embedded, &a.probs)), &first.pool, &pmask).unwrap())
     });
-    c.bench_function("pair scorer, split (256 pairs)", |b| b.iter(|| backend.pair_scorer(&params, &a, &bset).unwrap()));
-    c.bench_function("pair scorer, naive (256 pairs)", |b| b.iter(|| backend.pair_scorer_naive(&params, &a, &bset).unwrap()));
+    let agents = [&agent, &agent];
+    c.bench_function("pair scorer, split (256 pairs)", |b| b.iter(|| backend.pair_scorer(&params, &a, &bset, agents).unwrap()));
+    c.bench_function("pair scorer, naive (256 pairs)", |b| b.iter(|| backend.pair_scorer_naive(&params, &a, &bset, agents).unwrap()));
 
     let scenario = prospect_core::synthetic::junction_scenario(1, &Default::default());
     let model = Model::on_cpu(&weights);

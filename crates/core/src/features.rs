@@ -11,10 +11,11 @@
 //! objects' histories and the lane pieces, nearest first.
 
 use crate::geometry::{Frame, distance, resample};
-use crate::scenario::{CURRENT_STEP, LaneType, ObjectType, Point, Scenario, ScenarioError};
+use crate::scenario::{CURRENT_STEP, LaneType, ObjectType, Point, Scenario, ScenarioError, SignalState};
+use std::collections::{HashMap, HashSet};
 
 /// Features per vector (see [`vector`] for the layout).
-pub const VECTOR_FEATURES: usize = 13;
+pub const VECTOR_FEATURES: usize = 17;
 
 /// Layout of one vector's features, as [`polylines`] writes them (agent frame, metres;
 /// the model input replaces the end with the displacement, docs/weights.md).
@@ -28,6 +29,8 @@ pub const VECTOR_FEATURES: usize = 13;
 /// | 10 | 1 for the agent itself |
 /// | 11 | 1 for the other agent of the pair |
 /// | 12 | 1 for a lane inside a junction |
+/// | 13–15 | the lane's signal at the current step: stop, caution, go (all 0: no signal or unknown) |
+/// | 16 | 1 for a lane a stop line (a stop sign) controls |
 pub mod vector {
     pub const START_X: usize = 0;
     pub const START_Y: usize = 1;
@@ -40,6 +43,19 @@ pub mod vector {
     pub const IS_AGENT: usize = 10;
     pub const IS_OTHER_AGENT: usize = 11;
     pub const IN_JUNCTION: usize = 12;
+    /// First of the three signal slots (stop, caution, go).
+    pub const SIGNAL: usize = 13;
+    pub const STOP_SIGN: usize = 16;
+}
+
+/// The signal slot (0 stop, 1 caution, 2 go) of a state; `None` for unknown.
+pub fn signal_slot(state: SignalState) -> Option<usize> {
+    match state {
+        SignalState::Stop | SignalState::ArrowStop | SignalState::FlashingStop => Some(0),
+        SignalState::Caution | SignalState::ArrowCaution | SignalState::FlashingCaution => Some(1),
+        SignalState::Go | SignalState::ArrowGo => Some(2),
+        SignalState::Unknown => None,
+    }
 }
 
 /// Where targets are sampled: a box in the agent frame and a budget.
@@ -106,7 +122,7 @@ impl Default for FeatureConfig {
             lane_radius_m: 80.0,
             object_radius_m: 60.0,
             targets: TargetConfig::default(),
-            polyline_selection: PolylineSelection::Nearest,
+            polyline_selection: PolylineSelection::RouteFirst,
         }
     }
 }
@@ -263,8 +279,21 @@ pub fn polylines(
             });
         }
     }
+    // What controls each lane now: its signal's state at the current step (never a
+    // later one) and whether a stop line names it.
+    let signals: HashMap<i64, usize> = scenario
+        .map
+        .traffic_lights
+        .get(CURRENT_STEP)
+        .into_iter()
+        .flatten()
+        .filter_map(|s| Some((s.lane_id, signal_slot(s.state)?)))
+        .collect();
+    let stop_signs: HashSet<i64> = scenario.map.stop_lines.iter().flat_map(|s| s.lane_ids.iter().copied()).collect();
     for (li, lane) in scenario.map.lanes.iter().enumerate() {
         let driven = ahead.get(&li).copied();
+        let signal = signals.get(&lane.id).copied();
+        let stop_sign = stop_signs.contains(&lane.id);
         if driven.is_none()
             && !lane
                 .points
@@ -293,6 +322,10 @@ pub fn polylines(
                     f[vector::START_X..=vector::END_Y].copy_from_slice(&[a[0], a[1], b[0], b[1]]);
                     f[vector::TYPE + lane_slot(lane.lane_type)] = 1.0;
                     f[vector::IN_JUNCTION] = f32::from(u8::from(lane.is_junction));
+                    if let Some(slot) = signal {
+                        f[vector::SIGNAL + slot] = 1.0;
+                    }
+                    f[vector::STOP_SIGN] = f32::from(u8::from(stop_sign));
                     f
                 })
                 .collect();
@@ -330,6 +363,16 @@ pub fn polylines(
     })
 }
 
+/// A target candidate, in the agent frame: where, the lane's direction there, and
+/// which lane (index into the map's lanes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Target {
+    pub point: [f32; 2],
+    /// Unit vector along the lane's driving direction.
+    pub direction: [f32; 2],
+    pub lane: usize,
+}
+
 /// Target candidates of `agent` in its frame: points spread evenly along the lane
 /// centerlines within the lane radius and inside the target box, as many as the budget
 /// allows (never closer than `min_spacing_m`).
@@ -337,13 +380,13 @@ pub fn targets(
     scenario: &Scenario,
     agent: i64,
     config: &TargetConfig,
-) -> Result<Vec<[f32; 2]>, ScenarioError> {
+) -> Result<Vec<Target>, ScenarioError> {
     let frame = agent_frame(scenario, agent)?;
     let [x0, x1, y0, y1] = config.range;
     let inside = |q: Point| q[0] >= x0 && q[0] <= x1 && q[1] >= y0 && q[1] <= y1;
-    // Pieces of centerline inside the box, in the agent frame.
-    let mut segments: Vec<(Point, Point)> = Vec::new();
-    for lane in &scenario.map.lanes {
+    // Pieces of centerline inside the box, in the agent frame, with their lane.
+    let mut segments: Vec<(Point, Point, usize)> = Vec::new();
+    for (li, lane) in scenario.map.lanes.iter().enumerate() {
         if !lane
             .points
             .iter()
@@ -354,11 +397,11 @@ pub fn targets(
         for w in resample(&lane.points, 1.0).windows(2) {
             let (a, b) = (frame.to_local(w[0]), frame.to_local(w[1]));
             if inside(a) && inside(b) {
-                segments.push((a, b));
+                segments.push((a, b, li));
             }
         }
     }
-    let total: f64 = segments.iter().map(|(a, b)| distance(*a, *b)).sum();
+    let total: f64 = segments.iter().map(|(a, b, _)| distance(*a, *b)).sum();
     if segments.is_empty() || config.count == 0 {
         return Ok(Vec::new());
     }
@@ -367,18 +410,27 @@ pub fn targets(
     // Walk all pieces as one long line, dropping a target every `spacing` metres.
     let mut next = spacing / 2.0;
     let mut walked = 0.0;
-    for (a, b) in segments {
+    for (a, b, lane) in segments {
         let len = distance(a, b);
+        let direction = if len > 0.0 {
+            [((b[0] - a[0]) / len) as f32, ((b[1] - a[1]) / len) as f32]
+        } else {
+            [0.0, 0.0]
+        };
         while next <= walked + len && out.len() < config.count {
             let t = if len > 0.0 {
                 (next - walked) / len
             } else {
                 0.0
             };
-            out.push([
-                (a[0] + (b[0] - a[0]) * t) as f32,
-                (a[1] + (b[1] - a[1]) * t) as f32,
-            ]);
+            out.push(Target {
+                point: [
+                    (a[0] + (b[0] - a[0]) * t) as f32,
+                    (a[1] + (b[1] - a[1]) * t) as f32,
+                ],
+                direction,
+                lane,
+            });
             next += spacing;
         }
         walked += len;
@@ -569,11 +621,16 @@ mod tests {
         };
         let t = targets(&s, 1, &config).unwrap();
         assert!(!t.is_empty() && t.len() <= 300, "{}", t.len());
-        for p in &t {
+        for target in &t {
+            let p = target.point;
             assert!(
                 p[0] >= -20.0 && p[0] <= 80.0 && p[1] >= -40.0 && p[1] <= 40.0,
                 "{p:?}"
             );
+            // The lane's direction, as a unit vector, along the lane it names.
+            let [dx, dy] = target.direction;
+            assert!(((dx * dx + dy * dy).sqrt() - 1.0).abs() < 1e-4, "{target:?}");
+            assert!(target.lane < s.map.lanes.len());
         }
         let few = targets(
             &s,
@@ -586,7 +643,8 @@ mod tests {
         .unwrap();
         assert_eq!(few.len(), 10);
         // Targets on the lanes: the GT endpoint of an agent that follows lanes is close.
-        let bmd = best_mode_displacement(&s, 1, &t).unwrap();
+        let points: Vec<[f32; 2]> = t.iter().map(|t| t.point).collect();
+        let bmd = best_mode_displacement(&s, 1, &points).unwrap();
         assert!(bmd < 3.0, "{bmd}");
     }
 }

@@ -230,9 +230,17 @@ fn heads_equal_their_mlps_over_the_concatenated_rows() {
         let end = [a.targets[2 * i] + offsets.data[2 * i], a.targets[2 * i + 1] + offsets.data[2 * i + 1]];
         assert_eq!(&top.endpoints.data[2 * k..2 * k + 2], &end);
         let x: Vec<f32> = agent.iter().chain(&end).copied().collect();
-        let residual = mlp_reference(&p.params.heads.motion, &x);
+        // The ramp plus Σ_k c_k sin(kπτ), written out.
+        let c = mlp_reference(&p.params.heads.motion, &x);
+        let k_max = config.motion_basis;
         let want: Vec<f32> = (0..2 * FUTURE_STEPS)
-            .map(|j| end[j % 2] * ((j / 2 + 1) as f32 / FUTURE_STEPS as f32) + residual[j])
+            .map(|j| {
+                let tau = (j / 2 + 1) as f64 / FUTURE_STEPS as f64;
+                let wiggle: f64 = (1..=k_max)
+                    .map(|k| f64::from(c[2 * (k - 1) + j % 2]) * (k as f64 * std::f64::consts::PI * tau).sin())
+                    .sum();
+                end[j % 2] * tau as f32 + wiggle as f32
+            })
             .collect();
         let got = &traj.data[k * 2 * FUTURE_STEPS..(k + 1) * 2 * FUTURE_STEPS];
         assert_close("trajectory", got, &want, 1e-5);
@@ -340,12 +348,18 @@ fn split_pair_scorer_equals_the_naive_one() {
             margins: CpuTensor::new(vec![1.0; 4], &[2, 2]),
         };
         let (a, b) = (set(&mut r), set(&mut r));
-        let split = backend.pair_scorer(&p, &a, &b).unwrap();
-        let naive = backend.pair_scorer_naive(&p, &a, &b).unwrap();
+        let h = config.hidden;
+        let agents = [CpuTensor::new(r.vec(2 * h), &[2, h]), CpuTensor::new(r.vec(2 * h), &[2, h])];
+        let split = backend.pair_scorer(&p, &a, &b, [&agents[0], &agents[1]]).unwrap();
+        let naive = backend.pair_scorer_naive(&p, &a, &b, [&agents[0], &agents[1]]).unwrap();
         assert_eq!(split.shape, vec![2, n * n]);
         assert_close(&format!("pair logits, N = {n}"), &split.data, &naive.data, 1e-5);
-        // The naive form's input is the one documented: [p_A ; s_A ; p_B ; s_B].
-        assert_eq!(p.params.pair.as_ref().unwrap().input.in_dim, 2 * PAIR_SIDE);
+        // The naive form's input is the one documented: [p_A ; s_A ; ĥ_A ; p_B ; s_B ; ĥ_B].
+        assert_eq!(p.params.pair.as_ref().unwrap().input.in_dim, 2 * (PAIR_SIDE + h));
+        // The embeddings reach the scores: another ĥ_B, other logits.
+        let other = CpuTensor::new(r.vec(2 * h), &[2, h]);
+        let moved = backend.pair_scorer(&p, &a, &b, [&agents[0], &other]).unwrap();
+        assert!(moved.data.iter().zip(&split.data).any(|(x, y)| (x - y).abs() > 1e-4), "ĥ_B changes ψ");
     }
 }
 

@@ -119,7 +119,7 @@ pub fn heads_with(
         .flat_map(|(e, &cv)| point_features(e, cv, config.coordinate_scale))
         .collect();
     let end_features = Tensor::from_data(
-        TensorData::new(end_features, vec![b, m, prospect_core::model::input::TARGET_FEATURES]),
+        TensorData::new(end_features, vec![b, m, prospect_core::model::input::END_FEATURES]),
         &device,
     );
     let score_logits = model
@@ -293,7 +293,7 @@ pub fn joint_from(
             candidates[x] = next;
         }
     }
-    let pair_logits = pair_logits(model, pairs, &candidates, config, device);
+    let pair_logits = pair_logits(model, pairs, &candidates, agent, config, device);
     JointOutput {
         candidates,
         pair_logits,
@@ -302,11 +302,13 @@ pub fn joint_from(
     }
 }
 
-/// ψ over both agents' candidates (B's moved into A's frame) → `[B, N²]` logits.
+/// ψ over both agents' candidates (B's moved into A's frame) and their embeddings
+/// after the joint layers → `[B, N²]` logits.
 pub fn pair_logits(
     model: &ProspectNet,
     pairs: &[&PairInput],
     candidates: &[Vec<Candidates>; 2],
+    [agent_a, agent_b]: [Tensor<2>; 2],
     config: &ModelConfig,
     device: &Device,
 ) -> Tensor<2> {
@@ -318,7 +320,7 @@ pub fn pair_logits(
         .collect();
     let (probs_a, trajectories_a) = candidate_tensors(&candidates[0], 1, config, device);
     let (probs_b, trajectories_b) = candidate_tensors(&in_a, 1, config, device);
-    scorer.forward(probs_a, trajectories_a, probs_b, trajectories_b)
+    scorer.forward((probs_a, trajectories_a, agent_a), (probs_b, trajectories_b, agent_b))
 }
 
 /// K/V rows, their K_b bias and mask for agent `x`: the other agent's candidates (in

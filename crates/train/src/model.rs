@@ -13,7 +13,8 @@ use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Device, Tensor};
 use prospect_core::features::VECTOR_FEATURES;
 use prospect_core::model::config::{ModelConfig, Stage};
-use prospect_core::model::input::{STATE_FEATURES, TARGET_FEATURES};
+use prospect_core::model::motion;
+use prospect_core::model::input::{END_FEATURES, STATE_FEATURES, TARGET_FEATURES};
 use prospect_core::scenario::FUTURE_STEPS;
 
 /// Added to the logit of a padded item: exp() of it is exactly 0 in f32.
@@ -148,7 +149,7 @@ impl Encoder {
 pub struct MarginalHeads {
     /// `[agent ; target features] → [logit, dx, dy]`.
     pub target: Mlp,
-    /// `[agent ; endpoint xy] → FUTURE_STEPS × xy`.
+    /// `[agent ; endpoint xy] → motion_basis × xy` sine coefficients.
     pub motion: Mlp,
     /// `[agent ; trajectory ; end features ; target log-probability] → logit`.
     pub score: Mlp,
@@ -159,8 +160,8 @@ impl MarginalHeads {
         let h = config.hidden;
         MarginalHeads {
             target: Mlp::new(h + TARGET_FEATURES, h, 3, device),
-            motion: Mlp::new(h + 2, h, 2 * FUTURE_STEPS, device),
-            score: Mlp::new(h + 2 * FUTURE_STEPS + TARGET_FEATURES + 1, h, 1, device),
+            motion: Mlp::new(h + 2, h, 2 * config.motion_basis, device),
+            score: Mlp::new(h + 2 * FUTURE_STEPS + END_FEATURES + 1, h, 1, device),
         }
     }
 
@@ -182,19 +183,23 @@ impl MarginalHeads {
 
     /// `agent [B, h]`, `endpoints [B, M, 2]` → trajectories `[B, M, FUTURE_STEPS, 2]`.
     ///
-    /// The head predicts the residual from a uniform ramp to the endpoint, so every
-    /// trajectory starts out conditioned on its target (the layer only learns the
-    /// speed profile and the path's shape).
+    /// The uniform ramp to the endpoint plus the head's coefficients of K sine
+    /// functions (core's `model::motion`): every trajectory starts at the agent and
+    /// ends on its target, and the layer only learns a smooth speed profile and shape.
     pub fn motion(&self, agent: Tensor<2>, endpoints: Tensor<3>) -> Tensor<4> {
         let [b, m, _] = endpoints.dims();
         let device = endpoints.device();
-        let fractions: Vec<f32> = (1..=FUTURE_STEPS).map(|t| t as f32 / FUTURE_STEPS as f32).collect();
+        let fractions: Vec<f32> = (0..FUTURE_STEPS).map(motion::ramp).collect();
         let ramp = Tensor::<1>::from_data(fractions.as_slice(), &device).reshape([1, 1, FUTURE_STEPS, 1]);
-        let residual = self
-            .motion
-            .forward(with_agent(agent, endpoints.clone()))
+        let coefficients = self.motion.forward(with_agent(agent, endpoints.clone())); // [B, M, 2K]
+        let k = coefficients.dims()[2] / 2;
+        let basis = Tensor::<1>::from_data(motion::basis(k).as_slice(), &device).reshape([1, FUTURE_STEPS, k]);
+        // [B·M, K, 2] → [B·M, F, 2] through the basis [F, K].
+        let wiggle = basis
+            .expand([b * m, FUTURE_STEPS, k])
+            .matmul(coefficients.reshape([b * m, k, 2]))
             .reshape([b, m, FUTURE_STEPS, 2]);
-        endpoints.unsqueeze_dim::<4>(2) * ramp + residual
+        endpoints.unsqueeze_dim::<4>(2) * ramp + wiggle
     }
 
     /// `agent [B, h]`, `trajectories [B, M, FUTURE_STEPS, 2]`, the features of their
@@ -298,7 +303,8 @@ impl JointLayer {
     }
 }
 
-/// ψ: a two-layer MLP over `(s_A, ĥ_A, s_B, ĥ_B)`, both trajectories in A's frame.
+/// ψ: a two-layer MLP over `(s_A, ĥ_A, s_B, ĥ_B)` (each s: the candidate's
+/// probability and trajectory), both trajectories in A's frame.
 #[derive(Module, Debug)]
 pub struct PairScorer {
     pub mlp: Mlp,
@@ -307,30 +313,32 @@ pub struct PairScorer {
 impl PairScorer {
     pub fn new(config: &ModelConfig, device: &Device) -> PairScorer {
         PairScorer {
-            mlp: Mlp::new(2 * (1 + 2 * FUTURE_STEPS), config.hidden, 1, device),
+            mlp: Mlp::new(2 * (1 + 2 * FUTURE_STEPS + config.hidden), config.hidden, 1, device),
         }
     }
 
-    /// `probs_a/b [B, N]`, `trajectories_a/b [B, N, FUTURE_STEPS, 2]` (scaled, A's frame)
-    /// → logits `[B, N·N]`, pair (i, j) at `i·N + j`.
+    /// `probs_a/b [B, N]`, `trajectories_a/b [B, N, FUTURE_STEPS, 2]` (scaled, A's
+    /// frame), `agent_a/b [B, h]` (the embeddings after the joint layers: the pair
+    /// loss trains the joint block through them) → logits `[B, N·N]`, pair (i, j) at
+    /// `i·N + j`.
     pub fn forward(
         &self,
-        probs_a: Tensor<2>,
-        trajectories_a: Tensor<4>,
-        probs_b: Tensor<2>,
-        trajectories_b: Tensor<4>,
+        (probs_a, trajectories_a, agent_a): (Tensor<2>, Tensor<4>, Tensor<2>),
+        (probs_b, trajectories_b, agent_b): (Tensor<2>, Tensor<4>, Tensor<2>),
     ) -> Tensor<2> {
         let [b, n, _, _] = trajectories_a.dims();
-        let side = |probs: Tensor<2>, trajectories: Tensor<4>| {
+        let side = |probs: Tensor<2>, trajectories: Tensor<4>, agent: Tensor<2>| {
+            let h = agent.dims()[1];
             Tensor::cat(
                 vec![
                     probs.unsqueeze_dim::<3>(2),
                     trajectories.reshape([b, n, 2 * FUTURE_STEPS]),
+                    agent.unsqueeze_dim::<3>(1).expand([b, n, h]),
                 ],
                 2,
-            ) // [B, N, 1 + 2T]
+            ) // [B, N, 1 + 2T + h]
         };
-        let (a, bb) = (side(probs_a, trajectories_a), side(probs_b, trajectories_b));
+        let (a, bb) = (side(probs_a, trajectories_a, agent_a), side(probs_b, trajectories_b, agent_b));
         let d = a.dims()[2];
         let a = a.unsqueeze_dim::<4>(2).expand([b, n, n, d]);
         let bb = bb.unsqueeze_dim::<4>(1).expand([b, n, n, d]);

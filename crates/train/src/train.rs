@@ -1,4 +1,5 @@
-//! The training loop of both stages: Adam with a cosine learning rate, gradient-norm
+//! The training loop of both stages: Adam with a linear warm-up and a cosine decay of
+//! the learning rate, gradient-norm
 //! clipping, a progress bar with every loss term, validation metrics every
 //! `eval_every` steps, resumable checkpoints (weights, optimizer state, history).
 //!
@@ -36,6 +37,9 @@ pub struct TrainOptions {
     /// Pairs per step (the marginal stage takes both agents of each).
     pub batch: usize,
     pub learning_rate: f64,
+    /// Steps of linear warm-up before the cosine decay (histories without it: 0).
+    #[serde(default)]
+    pub warmup: usize,
     /// Clip the global gradient norm to this.
     pub clip_norm: f32,
     pub seed: u64,
@@ -51,6 +55,7 @@ impl Default for TrainOptions {
             steps: 1000,
             batch: 16,
             learning_rate: 1e-3,
+            warmup: 0,
             clip_norm: 5.0,
             seed: 0,
             eval_every: 250,
@@ -134,7 +139,7 @@ pub fn train(
     let seconds_before = history.seconds;
     while history.step < options.steps {
         let step = history.step;
-        let lr = cosine(options.learning_rate, step, options.steps);
+        let lr = schedule(options.learning_rate, step, options.warmup, options.steps);
         let (loss, terms) = step_loss(&model, config, &usable, options, step, device);
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         model = optimizer.step(lr, model, grads);
@@ -201,9 +206,13 @@ fn progress_bar(options: &TrainOptions, at: usize) -> Option<ProgressBar> {
     })
 }
 
-/// Cosine decay from `base` to zero over `total` steps.
-pub fn cosine(base: f64, step: usize, total: usize) -> f64 {
-    let t = step as f64 / total.max(1) as f64;
+/// The learning rate of step `step` of `total`: a linear warm-up to `base` over the
+/// first `warmup` steps, then a cosine decay to zero over the rest.
+pub fn schedule(base: f64, step: usize, warmup: usize, total: usize) -> f64 {
+    if step < warmup {
+        return base * (step + 1) as f64 / warmup as f64;
+    }
+    let t = (step - warmup) as f64 / total.saturating_sub(warmup).max(1) as f64;
     base * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
 }
 

@@ -213,13 +213,24 @@ fn every_stage_agrees_given_the_same_candidates() {
         close("joint layer", &burn_agent, &cpu_agent.data, 2e-5);
         assert_eq!(cpu_agent.data.len(), b * h);
     }
-    // ψ over the same N × N candidates.
-    let burn_logits = to_vec(forward::pair_logits(&burn.model, &pairs, &[candidates_of[0].clone(), candidates_of[1].clone()], config, &device));
+    // ψ over the same N × N candidates and the same embeddings (the encoders', equal above).
+    let burn_agents = [burn_encoded[0].agent.clone(), burn_encoded[1].agent.clone()];
+    let burn_logits = to_vec(forward::pair_logits(
+        &burn.model,
+        &pairs,
+        &[candidates_of[0].clone(), candidates_of[1].clone()],
+        burn_agents,
+        config,
+        &device,
+    ));
     let a: Vec<&Candidates> = candidates_of[0].iter().collect();
     let b_set: Vec<&Candidates> = candidates_of[1].iter().collect();
     let b_in_a = backend
         .move_candidates(&forward.upload_candidates(&b_set).unwrap(), &moves(&pairs, 1, 0))
         .unwrap();
-    let cpu_logits = backend.pair_scorer(cpu.params(), &forward.upload_candidates(&a).unwrap(), &b_in_a).unwrap();
+    let cpu_agents = [&cpu_encoded[0].0.agent, &cpu_encoded[1].0.agent];
+    let cpu_logits = backend
+        .pair_scorer(cpu.params(), &forward.upload_candidates(&a).unwrap(), &b_in_a, cpu_agents)
+        .unwrap();
     close("pair logits", &burn_logits, &cpu_logits.data, 2e-5);
 }

@@ -13,7 +13,7 @@ use prospect_core::features::VECTOR_FEATURES;
 use prospect_core::model::backend::{AgentTensors, Backend, CandidateSet, SubgraphInput, SubgraphOutput, TopM};
 use prospect_core::model::candidates::FrameMove;
 use prospect_core::model::config::ModelConfig;
-use prospect_core::model::input::{STATE_FEATURES, TARGET_FEATURES};
+use prospect_core::model::input::{END_FEATURES, STATE_FEATURES, TARGET_FEATURES};
 use prospect_core::model::params::{ModelParams, PAIR_SIDE};
 use prospect_core::scenario::FUTURE_STEPS;
 
@@ -247,7 +247,7 @@ impl GpuBackend {
         let per_row = [
             f.max_polylines * f.max_vectors * h.max(VECTOR_FEATURES),
             f.targets.count * h.max(TARGET_FEATURES),
-            config.m * (2 * FUTURE_STEPS + TARGET_FEATURES + 1).max(h),
+            config.m * (2 * FUTURE_STEPS + END_FEATURES + 1).max(h),
             config.n * config.n * (2 * PAIR_SIDE).max(h),
         ]
         .into_iter()
@@ -461,8 +461,8 @@ impl Backend for GpuBackend {
         let b = agent.batch();
         let m = top.log_probs.shape.get(1).copied().unwrap_or(0);
         expect("motion_head", "endpoints", &top.endpoints, &[b, m, 2])?;
-        let residual = self.split_mlp(&params.buffer, &params.motion, agent, &top.endpoints, m, 2)?;
-        self.motion(&top.endpoints, &residual, b, m)
+        let coefficients = self.split_mlp(&params.buffer, &params.motion, agent, &top.endpoints, m, 2)?;
+        self.motion(&top.endpoints, &coefficients, params.config.motion_basis, b, m)
     }
 
     fn score_head(
@@ -477,7 +477,7 @@ impl Backend for GpuBackend {
         let m = top.log_probs.shape.get(1).copied().unwrap_or(0);
         expect("score_head", "trajectories", trajectories, &[b, m, FUTURE_STEPS, 2])?;
         let rows = self.score_rows(params, trajectories, &top.log_probs, &inputs.constant_velocity_end, b, m)?;
-        let width = 2 * FUTURE_STEPS + TARGET_FEATURES + 1;
+        let width = 2 * FUTURE_STEPS + END_FEATURES + 1;
         let logits = self.split_mlp(&params.buffer, &params.score, agent, &rows, m, width)?;
         Ok(GpuTensor {
             shape: vec![b, m],
@@ -563,7 +563,13 @@ impl Backend for GpuBackend {
         )
     }
 
-    fn pair_scorer(&self, params: &GpuParams, a: &CandidateSet<GpuTensor>, b_in_a: &CandidateSet<GpuTensor>) -> Result<GpuTensor, GpuError> {
-        self.pair_scores(params, a, b_in_a)
+    fn pair_scorer(
+        &self,
+        params: &GpuParams,
+        a: &CandidateSet<GpuTensor>,
+        b_in_a: &CandidateSet<GpuTensor>,
+        agents: [&GpuTensor; 2],
+    ) -> Result<GpuTensor, GpuError> {
+        self.pair_scores(params, a, b_in_a, agents)
     }
 }

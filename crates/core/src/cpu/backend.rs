@@ -15,7 +15,8 @@ use crate::features::VECTOR_FEATURES;
 use crate::model::backend::{AgentTensors, Backend, CandidateSet, SubgraphInput, SubgraphOutput, TopM};
 use crate::model::candidates::{FrameMove, select_candidates};
 use crate::model::config::ModelConfig;
-use crate::model::input::{STATE_FEATURES, TARGET_FEATURES, point_features};
+use crate::model::input::{END_FEATURES, STATE_FEATURES, TARGET_FEATURES, point_features};
+use crate::model::motion;
 use crate::model::params::{AttentionParams, GateParams, LinearParams, MlpParams, ModelParams, PAIR_SIDE};
 use crate::model::selection::top_k;
 use crate::scenario::FUTURE_STEPS;
@@ -148,18 +149,25 @@ impl CpuBackend {
         self.affine(&pre, &mlp.output)
     }
 
-    /// ψ in its naive form: the `[N², 2·(1 + 2F)]` input materialised and the MLP run
-    /// over it. The split form ([`Backend::pair_scorer`]) is tested against this.
-    pub fn pair_scorer_naive(&self, params: &CpuParams, a: &CandidateSet<CpuTensor>, b_in_a: &CandidateSet<CpuTensor>) -> Result<CpuTensor, CpuError> {
-        let (mlp, n, batch) = pair_setup(params, a, b_in_a)?;
+    /// ψ in its naive form: the `[N², 2·(1 + 2F + h)]` input materialised and the MLP
+    /// run over it. The split form ([`Backend::pair_scorer`]) is tested against this.
+    pub fn pair_scorer_naive(
+        &self,
+        params: &CpuParams,
+        a: &CandidateSet<CpuTensor>,
+        b_in_a: &CandidateSet<CpuTensor>,
+        agents: [&CpuTensor; 2],
+    ) -> Result<CpuTensor, CpuError> {
+        let (mlp, n, batch) = pair_setup(params, a, b_in_a, agents)?;
+        let side = PAIR_SIDE + params.config.hidden;
         let mut out = CpuTensor::zeros(&[batch, n * n]);
         for b in 0..batch {
-            let (sa, sb) = (pair_sides(params, a, b, n), pair_sides(params, b_in_a, b, n));
-            let mut x = Vec::with_capacity(n * n * 2 * PAIR_SIDE);
+            let (sa, sb) = (pair_sides(params, a, agents[0], b, n), pair_sides(params, b_in_a, agents[1], b, n));
+            let mut x = Vec::with_capacity(n * n * 2 * side);
             for i in 0..n {
                 for j in 0..n {
-                    x.extend_from_slice(&sa[i * PAIR_SIDE..(i + 1) * PAIR_SIDE]);
-                    x.extend_from_slice(&sb[j * PAIR_SIDE..(j + 1) * PAIR_SIDE]);
+                    x.extend_from_slice(&sa[i * side..(i + 1) * side]);
+                    x.extend_from_slice(&sb[j * side..(j + 1) * side]);
                 }
             }
             out.row_mut(b).copy_from_slice(&self.mlp(mlp, &x));
@@ -196,6 +204,7 @@ fn pair_setup<'a>(
     params: &'a CpuParams,
     a: &CandidateSet<CpuTensor>,
     b_in_a: &CandidateSet<CpuTensor>,
+    agents: [&CpuTensor; 2],
 ) -> Result<(&'a MlpParams, usize, usize), CpuError> {
     let mlp = params.params.pair.as_ref().ok_or(CpuError::Missing {
         op: "pair_scorer",
@@ -206,18 +215,22 @@ fn pair_setup<'a>(
         t.check_shape("pair_scorer", what, &[batch, n, FUTURE_STEPS, 2])?;
     }
     b_in_a.probs.check_shape("pair_scorer", "B's probabilities", &[batch, n])?;
+    for (what, t) in [("A's embedding", agents[0]), ("B's embedding", agents[1])] {
+        t.check_shape("pair_scorer", what, &[batch, params.config.hidden])?;
+    }
     Ok((mlp, n, batch))
 }
 
-/// One agent's side of ψ's input for every candidate: `[N, 1 + 2F]` (probability,
-/// trajectory ÷ scale).
-fn pair_sides(params: &CpuParams, c: &CandidateSet<CpuTensor>, b: usize, n: usize) -> Vec<f32> {
+/// One agent's side of ψ's input for every candidate: `[N, 1 + 2F + h]`
+/// (probability, trajectory ÷ scale, the agent's embedding).
+fn pair_sides(params: &CpuParams, c: &CandidateSet<CpuTensor>, agent: &CpuTensor, b: usize, n: usize) -> Vec<f32> {
     let scale = params.config.coordinate_scale;
     let (traj, probs) = (c.trajectories.row(b), c.probs.row(b));
-    let mut out = Vec::with_capacity(n * PAIR_SIDE);
+    let mut out = Vec::with_capacity(n * (PAIR_SIDE + params.config.hidden));
     for i in 0..n {
         out.push(probs[i]);
         out.extend(traj[i * 2 * FUTURE_STEPS..(i + 1) * 2 * FUTURE_STEPS].iter().map(|v| v / scale));
+        out.extend_from_slice(agent.row(b));
     }
     out
 }
@@ -445,19 +458,17 @@ impl Backend for CpuBackend {
         let batch = agent.batch();
         let m = top.log_probs.stride();
         top.endpoints.check_shape("motion_head", "endpoints", &[batch, m, 2])?;
+        let functions = params.config.motion_basis;
+        let basis = motion::basis(functions);
         let mut trajectories = CpuTensor::zeros(&[batch, m, FUTURE_STEPS, 2]);
         for b in 0..batch {
             let ends = top.endpoints.row(b);
-            let residual = self.split_mlp(&params.params.heads.motion, agent.row(b), ends, 2);
+            let coefficients = self.split_mlp(&params.params.heads.motion, agent.row(b), ends, 2);
             let out = trajectories.row_mut(b);
             for k in 0..m {
-                for t in 0..FUTURE_STEPS {
-                    let ramp = (t + 1) as f32 / FUTURE_STEPS as f32;
-                    for c in 0..2 {
-                        let at = (k * FUTURE_STEPS + t) * 2 + c;
-                        out[at] = ends[2 * k + c] * ramp + residual[at];
-                    }
-                }
+                let c = &coefficients[k * 2 * functions..(k + 1) * 2 * functions];
+                let t = &mut out[k * 2 * FUTURE_STEPS..(k + 1) * 2 * FUTURE_STEPS];
+                motion::decode([ends[2 * k], ends[2 * k + 1]], c, &basis, t);
             }
         }
         Ok(trajectories)
@@ -474,7 +485,7 @@ impl Backend for CpuBackend {
         let batch = agent.batch();
         let m = top.log_probs.stride();
         trajectories.check_shape("score_head", "trajectories", &[batch, m, FUTURE_STEPS, 2])?;
-        let width = 2 * FUTURE_STEPS + TARGET_FEATURES + 1;
+        let width = 2 * FUTURE_STEPS + END_FEATURES + 1;
         let mut logits = CpuTensor::zeros(&[batch, m]);
         for b in 0..batch {
             let traj = trajectories.row(b);
@@ -489,7 +500,7 @@ impl Backend for CpuBackend {
             let mut rows = Vec::with_capacity(m * width);
             for k in 0..m {
                 rows.extend_from_slice(&traj[k * 2 * FUTURE_STEPS..(k + 1) * 2 * FUTURE_STEPS]);
-                rows.extend_from_slice(&end_features[k * TARGET_FEATURES..(k + 1) * TARGET_FEATURES]);
+                rows.extend_from_slice(&end_features[k * END_FEATURES..(k + 1) * END_FEATURES]);
                 rows.push(top.log_probs.row(b)[k]);
             }
             let out = self.split_mlp(&params.params.heads.score, agent.row(b), &rows, width);
@@ -624,18 +635,25 @@ impl Backend for CpuBackend {
         Ok(CpuTensor::new(out, &[batch, h]))
     }
 
-    fn pair_scorer(&self, params: &CpuParams, a: &CandidateSet<CpuTensor>, b_in_a: &CandidateSet<CpuTensor>) -> Result<CpuTensor, CpuError> {
-        let (mlp, n, batch) = pair_setup(params, a, b_in_a)?;
+    fn pair_scorer(
+        &self,
+        params: &CpuParams,
+        a: &CandidateSet<CpuTensor>,
+        b_in_a: &CandidateSet<CpuTensor>,
+        agents: [&CpuTensor; 2],
+    ) -> Result<CpuTensor, CpuError> {
+        let (mlp, n, batch) = pair_setup(params, a, b_in_a, agents)?;
         let h = mlp.input.out_dim;
+        let side = PAIR_SIDE + params.config.hidden;
         let w = &mlp.input.weight;
         let mut out = CpuTensor::zeros(&[batch, n * n]);
         for b in 0..batch {
             // ψ's first layer split by rows: U_i for A's candidate i, V_j (+ bias) for B's j.
-            let (sa, sb) = (pair_sides(params, a, b, n), pair_sides(params, b_in_a, b, n));
+            let (sa, sb) = (pair_sides(params, a, agents[0], b, n), pair_sides(params, b_in_a, agents[1], b, n));
             let mut u = vec![0.0; n * h];
-            self.matmul(&sa, PAIR_SIDE, &w[..PAIR_SIDE * h], h, &mut u);
+            self.matmul(&sa, side, &w[..side * h], h, &mut u);
             let mut v = repeat(&mlp.input.bias, n);
-            self.matmul(&sb, PAIR_SIDE, &w[PAIR_SIDE * h..], h, &mut v);
+            self.matmul(&sb, side, &w[side * h..], h, &mut v);
             let mut pre = Vec::with_capacity(n * n * h);
             for i in 0..n {
                 for j in 0..n {

@@ -147,8 +147,9 @@ pub trait Backend {
         m: usize,
     ) -> impl Future<Output = Result<TopM<Self::Tensor>, Self::Error>>;
 
-    /// The motion head: per end point the residual from a uniform ramp to it →
-    /// trajectories `[B, M, F, 2]`, scaled.
+    /// The motion head: per end point the coefficients of the sine basis
+    /// ([`crate::model::motion`]) added to the uniform ramp to it → trajectories
+    /// `[B, M, F, 2]`, scaled.
     fn motion_head(
         &self,
         params: &Self::Params,
@@ -205,12 +206,14 @@ pub trait Backend {
         polyline_mask: &Self::Tensor,
     ) -> Result<Self::Tensor, Self::Error>;
 
-    /// ψ over all N × N pairs of A's candidates and B's (both in A's frame) →
-    /// logits `[B, N·N]`, pair (i, j) at i·N + j.
+    /// ψ(s_A, ĥ_A, s_B, ĥ_B) over all N × N pairs of A's candidates and B's (both in
+    /// A's frame), with both agents' embeddings after the joint layers (`agents`:
+    /// `[B, h]` each) → logits `[B, N·N]`, pair (i, j) at i·N + j.
     fn pair_scorer(
         &self,
         params: &Self::Params,
         a: &CandidateSet<Self::Tensor>,
         b_in_a: &CandidateSet<Self::Tensor>,
+        agents: [&Self::Tensor; 2],
     ) -> Result<Self::Tensor, Self::Error>;
 }

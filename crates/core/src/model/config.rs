@@ -2,12 +2,13 @@
 //! safetensors metadata), so a weights file carries the shapes it was trained with.
 
 use crate::features::{FeatureConfig, VECTOR_FEATURES};
+use crate::model::input::{END_FEATURES, TARGET_FEATURES};
 use crate::model::selection::SelectionConfig;
 use crate::scenario::FUTURE_STEPS;
 
 /// Version of the weights contract (tensor names, layouts, metadata keys) in
 /// docs/weights.md. A file of another version is refused.
-pub const WEIGHTS_FORMAT_VERSION: u32 = 2;
+pub const WEIGHTS_FORMAT_VERSION: u32 = 3;
 
 /// What a weights file holds: the marginal stage only, or the whole joint model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -40,6 +41,10 @@ pub struct ModelConfig {
     pub m: usize,
     /// Candidates per agent after duplicate rejection (N).
     pub n: usize,
+    /// Sine functions of the motion head's residual (`model::motion`): a trajectory is
+    /// the ramp to its end point plus a sum of this many, so it cannot zig-zag faster
+    /// than the highest one (8 → 0.5 Hz over 8 s).
+    pub motion_basis: usize,
     /// Duplicate rejection of the M trajectories down to N.
     pub duplicate: DuplicateConfig,
     /// Temperature of the trajectory-scoring target softmax(−D/α), metres.
@@ -68,6 +73,7 @@ impl Default for ModelConfig {
             subgraph_layers: 3,
             m: 50,
             n: 16,
+            motion_basis: 8,
             duplicate: DuplicateConfig {
                 threshold_m: 2.0,
                 decay: 0.5,
@@ -76,7 +82,7 @@ impl Default for ModelConfig {
             joint_layers: 1,
             gru_stride: 5,
             attend_other_candidates: true,
-            pair_alpha: 2.0,
+            pair_alpha: 0.5,
             selection: SelectionConfig::default(),
             coordinate_scale: 50.0,
         }
@@ -152,6 +158,7 @@ impl ModelConfig {
         at_least("features.max_polylines", 1, self.features.max_polylines)?;
         at_least("features.max_vectors", 1, self.features.max_vectors)?;
         at_least("n", 1, self.n)?;
+        at_least("motion_basis", 1, self.motion_basis)?;
         at_least("selection.k", 1, self.selection.k)?;
         // Bounds well above any sensible model, so a config read from a file can never
         // ask for an allocation or a loop beyond reason.
@@ -164,6 +171,7 @@ impl ModelConfig {
             ("m", 10_000, self.m),
             ("n", 1024, self.n),
             ("joint_layers", 64, self.joint_layers),
+            ("motion_basis", FUTURE_STEPS, self.motion_basis),
             ("selection.k", 1024, self.selection.k),
         ] {
             if got > max {
@@ -238,6 +246,7 @@ impl ModelConfig {
         let t = self.features.targets.count as u64;
         let (m, n) = (self.m as u64, self.n as u64);
         let out = 2 * FUTURE_STEPS as u64;
+        let (target_in, end_in) = (TARGET_FEATURES as u64, END_FEATURES as u64);
         let mlp = |rows: u64, input: u64, output: u64| 2 * rows * (input * h + h * output);
         // Subgraph: the first layer reads the vector features, the others [x; pool].
         let subgraph = 2 * p * v * h * (VECTOR_FEATURES as u64 + (self.subgraph_layers as u64 - 1) * 2 * h);
@@ -245,8 +254,10 @@ impl ModelConfig {
         let global = 2 * p * h * h * 4 + 2 * 2 * p * p * h;
         // The state MLP (6 → h → h) is a rounding error beside these.
         let encoder = 2 * (subgraph + global + 2 * (6 * h + h * h));
-        // Target prediction over all targets (8 features each), motion over M, scoring over M.
-        let heads_one = mlp(t, h + 8, 3) + mlp(m, h + 2, out) + mlp(m, h + out + 9, 1);
+        // Target prediction over all targets, motion over M (sine coefficients, then the
+        // basis: F × K per coordinate), scoring over M.
+        let basis = self.motion_basis as u64;
+        let heads_one = mlp(t, h + target_in, 3) + mlp(m, h + 2, 2 * basis) + 2 * m * out * basis + mlp(m, h + out + end_in + 1, 1);
         let mut count = FlopCount {
             encoder,
             marginal_heads: 2 * heads_one,
@@ -261,7 +272,8 @@ impl ModelConfig {
             let attention = 2 * (h * h + 2 * rows * h * h + 2 * rows * h + h * h);
             count.joint_block = q * 2 * (gru + attention);
             count.marginal_heads += q * 2 * heads_one;
-            count.pair_scoring = mlp(n * n, 2 * (1 + out), 1);
+            // ψ over [s ; ĥ] of both agents.
+            count.pair_scoring = mlp(n * n, 2 * (1 + out + h), 1);
         }
         count
     }
@@ -276,7 +288,8 @@ mod tests {
         let config = ModelConfig::default();
         config.validate().unwrap();
         let flops = config.flops();
-        assert!(flops.total() <= 150_000_000, "{flops:?}");
+        // The browser budget: 200 MFLOP per pair (docs/model.md).
+        assert!(flops.total() <= 200_000_000, "{flops:?}");
         assert!(flops.joint_block > 0 && flops.pair_scoring > 0);
         let marginal = ModelConfig {
             stage: Stage::Marginal,

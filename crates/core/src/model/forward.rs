@@ -211,7 +211,8 @@ impl<B: Backend> Forward<'_, B> {
                 }
             }
             let b_in_a = backend.move_candidates(&predicted[1].candidates, &moves(pairs, 1, 0))?;
-            pair_logits = Some(backend.pair_scorer(self.params, &predicted[0].candidates, &b_in_a)?);
+            let agents = [0, 1].map(|x| agent_now[x].as_ref().unwrap_or(&encoded[x].agent));
+            pair_logits = Some(backend.pair_scorer(self.params, &predicted[0].candidates, &b_in_a, agents)?);
         }
         let mut wanted: Vec<&B::Tensor> = Vec::new();
         for p in &predicted {

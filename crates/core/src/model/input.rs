@@ -13,7 +13,14 @@ use crate::scenario::{CURRENT_STEP, FUTURE_STEPS, HISTORY_STEPS, STEP_HZ, Scenar
 /// endpoint (in [`TARGET_RELATIVE_UNIT_M`]), and the lengths of both with their
 /// squares. A linear layer can then already peak at a distance ("about this far along
 /// a lane"), which a function of the coordinates alone cannot.
-pub const TARGET_FEATURES: usize = 8;
+pub const END_FEATURES: usize = 8;
+
+/// Features of a target at the target head: its [`END_FEATURES`], then the direction
+/// of its lane (unit x, y in the agent frame) and 1 when the agent can reach that lane
+/// within the horizon (`lanes::reachable`): which way a target's lane runs and whether
+/// it leads away from the agent are what tell a target ahead from one on the opposite
+/// carriageway.
+pub const TARGET_FEATURES: usize = END_FEATURES + 3;
 pub const TARGET_RELATIVE_UNIT_M: f32 = 10.0;
 
 /// The agent's own state now (see [`agent_state`]).
@@ -39,7 +46,7 @@ pub struct AgentInput {
     pub vector_mask: Vec<bool>,
     /// `[T, 2]`, ÷ `coordinate_scale`.
     pub targets: Vec<f32>,
-    /// `[T, TARGET_FEATURES]` (see [`point_features`]).
+    /// `[T, TARGET_FEATURES]` (see [`TARGET_FEATURES`]).
     pub target_features: Vec<f32>,
     /// `[T]`.
     pub target_mask: Vec<bool>,
@@ -113,10 +120,20 @@ impl AgentInput {
         }
 
         let count = config.features.targets.count;
-        let mut points = features::targets(scenario, agent, &config.features.targets)?;
+        let lane_targets = features::targets(scenario, agent, &config.features.targets)?;
+        let reach = crate::lanes::horizon_reach_m(track.speed(CURRENT_STEP));
+        let reachable = crate::lanes::reachable(&scenario.map.lanes, frame.origin, frame.heading, reach);
+        // [direction x, direction y, reachable] per target; the fallback targets run
+        // along the agent's heading.
+        let mut lane_features: Vec<[f32; 3]> = lane_targets
+            .iter()
+            .map(|t| [t.direction[0], t.direction[1], f32::from(u8::from(reachable.contains_key(&t.lane)))])
+            .collect();
+        let mut points: Vec<[f32; 2]> = lane_targets.iter().map(|t| t.point).collect();
         let mut k = 0;
         while points.len() < config.m.min(count) {
             points.push([k as f32 * FALLBACK_TARGET_SPACING_M, 0.0]);
+            lane_features.push([1.0, 0.0, 0.0]);
             k += 1;
         }
         let mut targets = vec![0.0; count * 2];
@@ -134,11 +151,12 @@ impl AgentInput {
             now[1] + f64::from(track.vy[CURRENT_STEP]) * seconds,
         ]);
         let constant_velocity_end = [end[0] as f32, end[1] as f32];
-        let mut target_features = point_features(&targets, constant_velocity_end, scale);
-        for (f, &real) in target_features.chunks_exact_mut(TARGET_FEATURES).zip(&target_mask) {
-            if !real {
-                f.fill(0.0);
-            }
+        let ends = point_features(&targets, constant_velocity_end, scale);
+        let mut target_features = vec![0.0; count * TARGET_FEATURES];
+        for (i, lane) in lane_features.iter().enumerate() {
+            let f = &mut target_features[i * TARGET_FEATURES..(i + 1) * TARGET_FEATURES];
+            f[..END_FEATURES].copy_from_slice(&ends[i * END_FEATURES..(i + 1) * END_FEATURES]);
+            f[END_FEATURES..].copy_from_slice(lane);
         }
         let truth = if scenario.has_future { truth(track, &frame, &points) } else { None };
         Ok(AgentInput {
@@ -223,9 +241,9 @@ fn nearest(targets: &[[f32; 2]], p: [f32; 2]) -> usize {
 
 /// The features of end points (targets, or the ends of trajectories) the target and
 /// scoring heads read: `points` `[R, 2]` ÷ `scale`, the constant-velocity endpoint in
-/// metres → `[R, TARGET_FEATURES]` (see [`TARGET_FEATURES`]).
+/// metres → `[R, END_FEATURES]` (see [`END_FEATURES`]).
 pub fn point_features(points: &[f32], constant_velocity_end: [f32; 2], scale: f32) -> Vec<f32> {
-    let mut out = Vec::with_capacity(points.len() / 2 * TARGET_FEATURES);
+    let mut out = Vec::with_capacity(points.len() / 2 * END_FEATURES);
     for p in points.chunks_exact(2) {
         let rx = (p[0] * scale - constant_velocity_end[0]) / TARGET_RELATIVE_UNIT_M;
         let ry = (p[1] * scale - constant_velocity_end[1]) / TARGET_RELATIVE_UNIT_M;
@@ -258,6 +276,71 @@ mod tests {
         assert_eq!(v[vector::IS_AGENT], 1.0);
         let scale = config.coordinate_scale;
         assert!((v[0] * scale + v[2]).abs() < 1e-3 && (v[1] * scale + v[3]).abs() < 1e-3, "{v:?}");
+    }
+
+    /// The lane vectors of agent 0 that carry `slot`.
+    fn lane_vectors_with(a: &AgentInput, slot: usize) -> usize {
+        a.vectors
+            .chunks_exact(VECTOR_FEATURES)
+            .zip(&a.vector_mask)
+            .filter(|(v, m)| **m && v[vector::IS_OBJECT] == 0.0 && v[slot] == 1.0)
+            .count()
+    }
+
+    #[test]
+    fn signals_now_and_stop_signs_reach_the_lanes_and_later_states_do_not() {
+        use crate::scenario::{LaneSignal, SignalState, StopLine};
+        let mut s = junction_scenario(3, &SyntheticConfig::default());
+        let config = ModelConfig::default();
+        let steps = s.tracks[0].valid.len();
+        let lanes: Vec<i64> = s.map.lanes.iter().map(|l| l.id).collect();
+        s.map.traffic_lights = (0..steps)
+            .map(|_| lanes.iter().map(|&id| LaneSignal { lane_id: id, state: SignalState::Go, stop_point: None }).collect())
+            .collect();
+        s.map.stop_lines = vec![StopLine { id: 900, lane_ids: vec![lanes[0]], points: vec![s.map.lanes[0].points[0]] }];
+        let before = PairInput::new(&s, &config).unwrap();
+        let a = &before.agents[0];
+        assert!(lane_vectors_with(a, vector::SIGNAL + 2) > 0, "go reaches the lanes");
+        assert_eq!(lane_vectors_with(a, vector::SIGNAL), 0);
+        // Every future state red, every future position moved: the inputs stay the same
+        // but for the truth.
+        let mut changed = s.clone();
+        for states in &mut changed.map.traffic_lights[CURRENT_STEP + 1..] {
+            for state in states.iter_mut() {
+                state.state = SignalState::Stop;
+            }
+        }
+        let after = PairInput::new(&changed, &config).unwrap();
+        for (x, y) in before.agents.iter().zip(&after.agents) {
+            assert_eq!((&x.vectors, &x.target_features, &x.state), (&y.vectors, &y.target_features, &y.state));
+        }
+        // Red now: the stop slot, not go.
+        for state in changed.map.traffic_lights[CURRENT_STEP].iter_mut() {
+            state.state = SignalState::Stop;
+        }
+        let red = PairInput::new(&changed, &config).unwrap();
+        assert!(lane_vectors_with(&red.agents[0], vector::SIGNAL) > 0);
+        assert_eq!(lane_vectors_with(&red.agents[0], vector::SIGNAL + 2), 0);
+        // The stop line marks the lane it names when that lane is kept.
+        let kept_stop = lane_vectors_with(a, vector::STOP_SIGN);
+        s.map.stop_lines.clear();
+        assert_eq!(lane_vectors_with(&PairInput::new(&s, &config).unwrap().agents[0], vector::STOP_SIGN), 0);
+        assert!(kept_stop > 0 || lane_vectors_with(&before.agents[1], vector::STOP_SIGN) > 0);
+    }
+
+    #[test]
+    fn targets_carry_their_lanes_direction_and_reachability() {
+        let s = junction_scenario(3, &SyntheticConfig::default());
+        let config = ModelConfig::default();
+        let a = &PairInput::new(&s, &config).unwrap().agents[0];
+        let rows: Vec<&[f32]> = a.target_features.chunks_exact(TARGET_FEATURES).take(a.target_count()).collect();
+        for f in &rows {
+            let (dx, dy) = (f[END_FEATURES], f[END_FEATURES + 1]);
+            assert!(((dx * dx + dy * dy).sqrt() - 1.0).abs() < 1e-4, "{f:?}");
+            assert!(f[END_FEATURES + 2] == 0.0 || f[END_FEATURES + 2] == 1.0);
+        }
+        let reachable = rows.iter().filter(|f| f[END_FEATURES + 2] == 1.0).count();
+        assert!(reachable > 0 && reachable < rows.len(), "{reachable} of {}", rows.len());
     }
 
     #[test]

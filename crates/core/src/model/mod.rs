@@ -13,6 +13,7 @@ pub mod compare;
 pub mod config;
 pub mod forward;
 pub mod input;
+pub mod motion;
 pub mod pairs;
 pub mod params;
 pub mod predict;

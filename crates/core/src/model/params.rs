@@ -7,7 +7,7 @@
 
 use crate::features::VECTOR_FEATURES;
 use crate::model::config::{ModelConfig, Stage};
-use crate::model::input::{STATE_FEATURES, TARGET_FEATURES};
+use crate::model::input::{END_FEATURES, STATE_FEATURES, TARGET_FEATURES};
 use crate::scenario::FUTURE_STEPS;
 
 /// Gives the schema walk its tensors.
@@ -173,8 +173,8 @@ pub fn build(config: &ModelConfig, source: &mut dyn TensorSource) -> ModelParams
     };
     let heads = HeadsParams {
         target: w.mlp("heads.target", h + TARGET_FEATURES, h, 3),
-        motion: w.mlp("heads.motion", h + 2, h, 2 * FUTURE_STEPS),
-        score: w.mlp("heads.score", h + 2 * FUTURE_STEPS + TARGET_FEATURES + 1, h, 1),
+        motion: w.mlp("heads.motion", h + 2, h, 2 * config.motion_basis),
+        score: w.mlp("heads.score", h + 2 * FUTURE_STEPS + END_FEATURES + 1, h, 1),
     };
     let (joint, pair) = if config.stage == Stage::Joint {
         let gru = GruParams {
@@ -185,7 +185,7 @@ pub fn build(config: &ModelConfig, source: &mut dyn TensorSource) -> ModelParams
         let layers = (0..config.joint_layers)
             .map(|i| w.attention(&format!("joint.layers.{i}"), h))
             .collect();
-        let pair = w.mlp("pair.mlp", 2 * PAIR_SIDE, h, 1);
+        let pair = w.mlp("pair.mlp", 2 * (PAIR_SIDE + h), h, 1);
         (Some(JointParams { gru, layers }), Some(pair))
     } else {
         (None, None)

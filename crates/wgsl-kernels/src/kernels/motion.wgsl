@@ -1,18 +1,20 @@
-// Trajectories from the motion head's residuals: point t of trajectory m is its end
-// point × (t + 1)/F plus the residual (a uniform ramp to the target, then the learned
-// shape). One invocation per coordinate.
+// Trajectories from the motion head's coefficients: point t of trajectory m is its end
+// point × (t + 1)/F plus Σ_k c_k · basis[t][k], the basis sin(kπ(t + 1)/F) of
+// prospect_core::model::motion (uploaded, not computed here). One invocation per
+// coordinate.
 
 struct Info {
-    count: u32, // B · M · F · 2
-    steps: u32, // F
+    count: u32,     // B · M · F · 2
+    steps: u32,     // F
+    functions: u32, // K
     _pad0: u32,
-    _pad1: u32,
 }
 
 @group(0) @binding(0) var<uniform> info: Info;
-@group(0) @binding(1) var<storage, read> endpoints: array<f32>; // [B·M, 2]
-@group(0) @binding(2) var<storage, read> residual: array<f32>;  // [B·M, F·2]
-@group(0) @binding(3) var<storage, read_write> trajectories: array<f32>; // [B·M, F, 2]
+@group(0) @binding(1) var<storage, read> endpoints: array<f32>;    // [B·M, 2]
+@group(0) @binding(2) var<storage, read> coefficients: array<f32>; // [B·M, K, 2]
+@group(0) @binding(3) var<storage, read> basis: array<f32>;        // [F, K]
+@group(0) @binding(4) var<storage, read_write> trajectories: array<f32>; // [B·M, F, 2]
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
@@ -24,6 +26,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let row = i / per;
     let t = (i % per) / 2u;
     let c = i % 2u;
+    let k = info.functions;
+    var wiggle = 0.0;
+    for (var j = 0u; j < k; j = j + 1u) {
+        wiggle = wiggle + basis[t * k + j] * coefficients[row * 2u * k + 2u * j + c];
+    }
     let ramp = f32(t + 1u) / f32(info.steps);
-    trajectories[i] = endpoints[2u * row + c] * ramp + residual[i];
+    trajectories[i] = endpoints[2u * row + c] * ramp + wiggle;
 }

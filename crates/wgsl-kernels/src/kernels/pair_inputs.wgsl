@@ -5,7 +5,7 @@
 struct Info {
     count: u32, // B · N · N · 2W
     n: u32,
-    width: u32, // W = 1 + 2F
+    width: u32, // W = 1 + 2F + h
     _pad0: u32,
 }
 

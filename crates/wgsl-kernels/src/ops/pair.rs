@@ -1,4 +1,5 @@
-//! The pair scorer ψ: `pair_sides.wgsl` (each agent's side of the input),
+//! The pair scorer ψ(s_A, ĥ_A, s_B, ĥ_B): `pair_sides.wgsl` (each agent's side of
+//! the input: candidate and embedding),
 //! `pair_scores.wgsl` (decomposed: U_i + V_j per pair, never the N² × D input) and
 //! `pair_inputs.wgsl` (the naive input, materialised, for the oracle). CPU references:
 //! `CpuBackend::pair_scorer` and `CpuBackend::pair_scorer_naive`.
@@ -21,29 +22,49 @@ impl GpuBackend {
         })
     }
 
-    /// `[B · N, 1 + 2F]`: probability and trajectory ÷ scale per candidate.
-    fn pair_sides(&self, params: &GpuParams, c: &CandidateSet<GpuTensor>) -> Result<GpuTensor, GpuError> {
+    /// `[B · N, 1 + 2F + h]`: probability, trajectory ÷ scale and the agent's
+    /// embedding per candidate.
+    fn pair_sides(&self, params: &GpuParams, c: &CandidateSet<GpuTensor>, agent: &GpuTensor) -> Result<GpuTensor, GpuError> {
         let (b, n) = (c.probs.batch(), c.probs.shape.get(1).copied().unwrap_or(0));
-        if c.trajectories.len != b * n * FUTURE_STEPS * 2 {
+        let h = params.config.hidden;
+        if c.trajectories.len != b * n * FUTURE_STEPS * 2 || agent.len != b * h {
             return Err(GpuError::Shape {
                 op: "pair_sides",
-                message: format!("trajectories {:?}, probabilities {:?}", c.trajectories.shape, c.probs.shape),
+                message: format!(
+                    "trajectories {:?}, probabilities {:?}, embeddings {:?}",
+                    c.trajectories.shape, c.probs.shape, agent.shape
+                ),
             });
         }
-        let count = b * n * PAIR_SIDE;
-        let out = self.empty(&[b * n, PAIR_SIDE])?;
-        let info = [count as u32, PAIR_SIDE as u32, params.config.coordinate_scale.to_bits()];
-        self.dispatch(self.kernels.get("pair_sides"), &info, &[&c.probs, &c.trajectories, &out], threads(count))?;
+        let width = PAIR_SIDE + h;
+        let count = b * n * width;
+        let out = self.empty(&[b * n, width])?;
+        let info = [
+            count as u32,
+            width as u32,
+            params.config.coordinate_scale.to_bits(),
+            n as u32,
+            (2 * FUTURE_STEPS) as u32,
+            h as u32,
+        ];
+        self.dispatch(self.kernels.get("pair_sides"), &info, &[&c.probs, &c.trajectories, agent, &out], threads(count))?;
         Ok(out)
     }
 
-    /// ψ over all N × N pairs, decomposed → logits `[B, N²]`.
-    pub(crate) fn pair_scores(&self, params: &GpuParams, a: &CandidateSet<GpuTensor>, b_in_a: &CandidateSet<GpuTensor>) -> Result<GpuTensor, GpuError> {
+    /// ψ over all N × N pairs, decomposed → logits `[B, N²]`. ĥ is part of each
+    /// side, so U_i and V_j carry it and the N² pass stays the same.
+    pub(crate) fn pair_scores(
+        &self,
+        params: &GpuParams,
+        a: &CandidateSet<GpuTensor>,
+        b_in_a: &CandidateSet<GpuTensor>,
+        agents: [&GpuTensor; 2],
+    ) -> Result<GpuTensor, GpuError> {
         let mlp = self.pair_mlp(params)?;
         let (b, n) = (a.probs.batch(), a.probs.shape.get(1).copied().unwrap_or(0));
         let h = mlp.input.out_dim as usize;
-        let side = PAIR_SIDE as u32;
-        let (sa, sb) = (self.pair_sides(params, a)?, self.pair_sides(params, b_in_a)?);
+        let side = (PAIR_SIDE + params.config.hidden) as u32;
+        let (sa, sb) = (self.pair_sides(params, a, agents[0])?, self.pair_sides(params, b_in_a, agents[1])?);
         let u = self.linear(&params.buffer, &sa, mlp.input.rows(0, side), &[b * n, h], LinearOptions { bias: false, ..LinearOptions::default() })?;
         let v = self.linear(&params.buffer, &sb, mlp.input.rows(side, 2 * side), &[b * n, h], LinearOptions::default())?;
         let pairs = b * n * n;
@@ -61,17 +82,24 @@ impl GpuBackend {
         Ok(logits)
     }
 
-    /// ψ in its naive form: the `[B · N², 2(1 + 2F)]` input materialised, then the
+    /// ψ in its naive form: the `[B · N², 2(1 + 2F + h)]` input materialised, then the
     /// generic `linear_norm` and `linear` kernels over it. The peer and test oracle of
     /// the decomposed form.
-    pub fn pair_scorer_naive(&self, params: &GpuParams, a: &CandidateSet<GpuTensor>, b_in_a: &CandidateSet<GpuTensor>) -> Result<GpuTensor, GpuError> {
+    pub fn pair_scorer_naive(
+        &self,
+        params: &GpuParams,
+        a: &CandidateSet<GpuTensor>,
+        b_in_a: &CandidateSet<GpuTensor>,
+        agents: [&GpuTensor; 2],
+    ) -> Result<GpuTensor, GpuError> {
         let mlp = self.pair_mlp(params)?;
         let (b, n) = (a.probs.batch(), a.probs.shape.get(1).copied().unwrap_or(0));
         let h = mlp.input.out_dim as usize;
-        let (sa, sb) = (self.pair_sides(params, a)?, self.pair_sides(params, b_in_a)?);
-        let count = b * n * n * 2 * PAIR_SIDE;
-        let rows = self.empty(&[b * n * n, 2 * PAIR_SIDE])?;
-        let info = [count as u32, n as u32, PAIR_SIDE as u32];
+        let side = PAIR_SIDE + params.config.hidden;
+        let (sa, sb) = (self.pair_sides(params, a, agents[0])?, self.pair_sides(params, b_in_a, agents[1])?);
+        let count = b * n * n * 2 * side;
+        let rows = self.empty(&[b * n * n, 2 * side])?;
+        let info = [count as u32, n as u32, side as u32];
         self.dispatch(self.kernels.get("pair_inputs"), &info, &[&sa, &sb, &rows], threads(count))?;
         let hidden = self.linear_norm(&params.buffer, &rows, mlp.input, mlp.norm, &[b * n * n, h], NormOptions::default())?;
         self.linear(&params.buffer, &hidden, mlp.output, &[b, n * n], LinearOptions::default())

@@ -26,7 +26,7 @@ impl GpuBackend {
                 message: format!("log-probabilities {:?}, end points {:?}", top_log_probs.shape, constant_velocity_end.shape),
             });
         }
-        let width = 2 * FUTURE_STEPS + 9;
+        let width = 2 * FUTURE_STEPS + prospect_core::model::input::END_FEATURES + 1;
         let out = self.empty(&[b * m, width])?;
         let info = [(b * m) as u32, m as u32, FUTURE_STEPS as u32, params.config.coordinate_scale.to_bits()];
         self.dispatch(
