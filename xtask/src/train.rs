@@ -35,5 +35,5 @@ pub fn train(root: &Path, data: &Path, out: &Path, seed: u64) -> Result<()> {
         .arg(format!("marginal-pool={}:marginal-pool", out.join("marginal.safetensors").display()))
         .args(["--ci", "joint-marginal", "--ci", "joint-marginal-pool"])
         .args(["--ci", "joint-joint-no-candidates", "--ci", "joint-kinematic"])
-        .args(["--ci", "joint-constant_velocity"]))
+        .args(["--ci", "joint-constant_velocity", "--ci", "marginal-pool-marginal"]))
 }

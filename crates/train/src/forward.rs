@@ -12,7 +12,7 @@ pub use prospect_core::model::candidates::Candidates;
 use prospect_core::model::candidates::select_candidates;
 use prospect_core::model::config::ModelConfig;
 use prospect_core::model::input::{PairInput, point_features};
-use prospect_core::model::pairs::{l_inf, pair_target};
+use prospect_core::model::pairs::{l_inf, pair_target, product_prior};
 use prospect_core::model::selection::{Margins, top_k};
 use prospect_core::scenario::FUTURE_STEPS;
 
@@ -303,7 +303,8 @@ pub fn joint_from(
 }
 
 /// ψ over both agents' candidates (B's moved into A's frame) and their embeddings
-/// after the joint layers → `[B, N²]` logits.
+/// after the joint layers, plus the product prior when the config sets it → `[B, N²]`
+/// logits.
 pub fn pair_logits(
     model: &ProspectNet,
     pairs: &[&PairInput],
@@ -320,7 +321,14 @@ pub fn pair_logits(
         .collect();
     let (probs_a, trajectories_a) = candidate_tensors(&candidates[0], 1, config, device);
     let (probs_b, trajectories_b) = candidate_tensors(&in_a, 1, config, device);
-    scorer.forward((probs_a, trajectories_a, agent_a), (probs_b, trajectories_b, agent_b))
+    let psi = scorer.forward((probs_a, trajectories_a, agent_a), (probs_b, trajectories_b, agent_b));
+    if !config.pair_prior {
+        return psi;
+    }
+    // ψ corrects the marginal product: + log p_A,i + log p_B,j (data, like the candidates).
+    let prior: Vec<f32> = candidates[0].iter().zip(&in_a).flat_map(|(a, b)| product_prior(&a.probs, &b.probs)).collect();
+    let nn = config.n * config.n;
+    psi + Tensor::from_data(TensorData::new(prior, vec![pairs.len(), nn]), device)
 }
 
 /// K/V rows, their K_b bias and mask for agent `x`: the other agent's candidates (in

@@ -229,8 +229,18 @@ fn every_stage_agrees_given_the_same_candidates() {
         .move_candidates(&forward.upload_candidates(&b_set).unwrap(), &moves(&pairs, 1, 0))
         .unwrap();
     let cpu_agents = [&cpu_encoded[0].0.agent, &cpu_encoded[1].0.agent];
-    let cpu_logits = backend
+    let mut cpu_logits = backend
         .pair_scorer(cpu.params(), &forward.upload_candidates(&a).unwrap(), &b_in_a, cpu_agents)
         .unwrap();
+    if config.pair_prior {
+        // The forward adds the product prior on the host, after ψ.
+        let nn = config.n * config.n;
+        for (i, (ca, cb)) in candidates_of[0].iter().zip(&candidates_of[1]).enumerate() {
+            let prior = prospect_core::model::pairs::product_prior(&ca.probs, &cb.probs);
+            for (x, p) in cpu_logits.data[i * nn..(i + 1) * nn].iter_mut().zip(prior) {
+                *x += p;
+            }
+        }
+    }
     close("pair logits", &burn_logits, &cpu_logits.data, 2e-5);
 }

@@ -58,6 +58,11 @@ pub struct ModelConfig {
     pub attend_other_candidates: bool,
     /// Temperature α of the pair target D = softmax(−l∞/(2α)), metres.
     pub pair_alpha: f32,
+    /// true: the pair logits are ψ plus the marginal product's log p_A,i + log p_B,j
+    /// (`pairs::product_prior`), so ψ learns the correction to the product (files
+    /// without the field: false, ψ alone).
+    #[serde(default)]
+    pub pair_prior: bool,
     /// Final selection of K pairs.
     pub selection: SelectionConfig,
     /// Coordinates are divided by this before they enter a layer, metres.
@@ -83,6 +88,7 @@ impl Default for ModelConfig {
             gru_stride: 5,
             attend_other_candidates: true,
             pair_alpha: 0.5,
+            pair_prior: true,
             selection: SelectionConfig::default(),
             coordinate_scale: 50.0,
         }

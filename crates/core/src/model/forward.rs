@@ -12,6 +12,7 @@ use crate::model::candidates::{
 };
 use crate::model::config::{ModelConfig, Stage};
 use crate::model::input::{AgentInput, PairInput, STATE_FEATURES, TARGET_FEATURES};
+use crate::model::pairs::product_prior;
 use crate::model::selection::Margins;
 use crate::scenario::FUTURE_STEPS;
 
@@ -264,7 +265,15 @@ impl<B: Backend> Forward<'_, B> {
                     candidates: [&a, &b],
                 };
                 let (mut record, selection) = match (mode, logits) {
-                    (Mode::Joint, Some(l)) => joint_selection(&view, &l[i * n * n..(i + 1) * n * n], self.config),
+                    (Mode::Joint, Some(l)) => {
+                        let mut l = l[i * n * n..(i + 1) * n * n].to_vec();
+                        if self.config.pair_prior {
+                            for (x, p) in l.iter_mut().zip(product_prior(&a.probs, &b.probs)) {
+                                *x += p;
+                            }
+                        }
+                        joint_selection(&view, &l, self.config)
+                    }
                     (Mode::MarginalPool, _) => marginal_pool_selection(&view, self.config),
                     _ => marginal_selection(&view, self.config),
                 };

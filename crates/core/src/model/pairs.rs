@@ -29,6 +29,15 @@ pub fn pair_target(l_inf_a: &[f32], l_inf_b: &[f32], alpha: f32) -> Vec<f32> {
     softmax(&logits)
 }
 
+/// The marginal product as a prior on the N_A × N_B pair logits: log p_A,i + log p_B,j
+/// (row-major, as the logits). Added to ψ when `ModelConfig::pair_prior` is set.
+pub fn product_prior(probs_a: &[f32], probs_b: &[f32]) -> Vec<f32> {
+    probs_a
+        .iter()
+        .flat_map(|&a| probs_b.iter().map(move |&b| a.max(f32::MIN_POSITIVE).ln() + b.max(f32::MIN_POSITIVE).ln()))
+        .collect()
+}
+
 /// Cross-entropy −Σ D log softmax(logits).
 pub fn pair_loss(logits: &[f32], target: &[f32]) -> f32 {
     assert_eq!(logits.len(), target.len(), "one logit per pair");
@@ -71,6 +80,22 @@ mod tests {
         // The loss is smallest when the logits equal log D.
         let best: Vec<f32> = d.iter().map(|x| x.ln()).collect();
         assert!(pair_loss(&best, &d) < pair_loss(&logits, &d));
+    }
+
+    #[test]
+    fn the_prior_is_the_log_of_the_product() {
+        let prior = product_prior(&[0.5, 0.25], &[0.1, 0.9, 0.0]);
+        let want = [0.05f32, 0.45, 0.0, 0.025, 0.225, 0.0];
+        for (p, w) in prior.iter().zip(want) {
+            assert!(if w == 0.0 { p.exp() < 1e-30 } else { (p.exp() - w).abs() < 1e-6 }, "{prior:?}");
+        }
+        // Alone, the prior ranks the pairs as the marginal product does.
+        let order = |v: &[f32]| {
+            let mut i: Vec<usize> = (0..v.len()).collect();
+            i.sort_by(|&x, &y| v[y].total_cmp(&v[x]));
+            i
+        };
+        assert_eq!(order(&softmax(&prior)), order(&want));
     }
 
     #[test]
