@@ -204,7 +204,8 @@ fn bad_weights_are_refused() {
     cases.push((write(dir.path(), "nan.safetensors", &nan), "non-finite value"));
     let patched = replace_bytes(&marginal, br#"\"stage\":\"marginal\""#, br#"\"stage\":\"joint\"   "#);
     cases.push((write(dir.path(), "mismatched.safetensors", patched), "missing tensors"));
-    let versioned = replace_bytes(&joint, br#""prospectnet_format_version":"2""#, br#""prospectnet_format_version":"7""#);
+    let current = format!(r#""prospectnet_format_version":"{}""#, prospect_core::model::config::WEIGHTS_FORMAT_VERSION);
+    let versioned = replace_bytes(&joint, current.as_bytes(), br#""prospectnet_format_version":"7""#);
     cases.push((write(dir.path(), "version.safetensors", versioned), "format version 7"));
     let resized = replace_bytes(&joint, br#"\"hidden\":64"#, br#"\"hidden\":99"#);
     cases.push((write(dir.path(), "config.safetensors", resized), "has shape"));

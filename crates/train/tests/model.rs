@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use prospect_core::cpu::ops::weighted_attention;
-use prospect_core::model::config::{ModelConfig, Stage};
+use prospect_core::features::VECTOR_FEATURES;
+use prospect_core::model::config::{ModelConfig, Stage, WEIGHTS_FORMAT_VERSION};
 use prospect_core::scenario::Scenario;
 use prospect_train::error::ModelError;
 use prospect_train::forward::{self, to_vec};
@@ -70,7 +71,7 @@ fn padding_never_reaches_a_result() {
         for (i, m) in a.vector_mask.iter().enumerate() {
             if !*m {
                 padded.0 += 1;
-                for f in &mut a.vectors[i * 13..(i + 1) * 13] {
+                for f in &mut a.vectors[i * VECTOR_FEATURES..(i + 1) * VECTOR_FEATURES] {
                     *f = rng.random_range(-1e3..1e3);
                 }
             }
@@ -242,11 +243,8 @@ fn export_round_trip_is_bit_exact_and_bad_files_are_typed_errors() {
     let err = export::load_bytes(patched, "patched", &device).unwrap_err();
     assert!(matches!(err, ModelError::Weights { .. }), "{err}");
     // Another format version is refused.
-    let patched = replace_bytes(
-        &bytes,
-        b"\"prospectnet_format_version\":\"2\"",
-        b"\"prospectnet_format_version\":\"9\"",
-    );
+    let current = format!("\"prospectnet_format_version\":\"{WEIGHTS_FORMAT_VERSION}\"");
+    let patched = replace_bytes(&bytes, current.as_bytes(), b"\"prospectnet_format_version\":\"9\"");
     let err = export::load_bytes(patched, "v9", &device).unwrap_err();
     assert!(matches!(err, ModelError::Weights { source: WeightsError::Version { .. }, .. }), "{err}");
     // Not a safetensors file at all.
