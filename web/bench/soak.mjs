@@ -8,9 +8,48 @@ import { launch, demoUrl, newPage } from '../tests/browser.mjs';
 
 const calls = Number(process.env.CALLS ?? 1000);
 const paths = (process.env.PATHS ?? 'cpu,webgpu').split(',');
+// A headless browser that stops answering (seen rarely: every process idle, the page's
+// promise never settling) is a stall of the harness, not of the predictor: the run is
+// abandoned after this long and started once more in a fresh browser, saying so.
+const STALL_MS = Number(process.env.STALL_MS ?? Math.max(120_000, calls * 200));
 let failed = false;
 for (const backend of paths) {
+  let run = null;
+  for (let attempt = 1; attempt <= 2 && !run; attempt++) {
+    run = await soak(backend);
+    if (!run) console.error(`${backend}: the browser stalled for ${STALL_MS / 1000} s (attempt ${attempt} of 2)`);
+  }
+  if (!run) {
+    console.error(`${backend}: the browser stalled twice`);
+    failed = true;
+    continue;
+  }
+  const { r, problems } = run;
+  const growth = (a, b) => (100 * (b - a)) / Math.max(a, 1);
+  const wasm = growth(r.base.wasm, Math.max(r.peakWasm, r.end.wasm));
+  const heap = growth(r.base.heap, r.end.heap);
+  console.log(`${calls} calls on ${r.backend} in ${r.seconds.toFixed(1)} s: wasm memory ${(r.base.wasm / 1e6).toFixed(1)} MB after warm-up, peak ${(r.peakWasm / 1e6).toFixed(1)} MB (${wasm.toFixed(1)}%); JS heap ${(r.base.heap / 1e6).toFixed(1)} → ${(r.end.heap / 1e6).toFixed(1)} MB (${heap.toFixed(1)}%)`);
+  if (wasm > 5 || heap > 5 || problems.length) {
+    console.error(`memory grew or the page erred: ${problems.join('; ')}`);
+    failed = true;
+  }
+}
+process.exit(failed ? 1 : 0);
+
+/** One soak in a fresh browser: its measurements, or null if the browser stalled. */
+async function soak(backend) {
   const browser = await launch({ webgpu: backend === 'webgpu', gc: true });
+  let timer;
+  const stalled = new Promise((resolve) => { timer = setTimeout(() => resolve(null), STALL_MS); });
+  try {
+    return await Promise.race([measure(browser, backend), stalled]);
+  } finally {
+    clearTimeout(timer);
+    await browser.close().catch(() => {});
+  }
+}
+
+async function measure(browser, backend) {
   const { page, problems } = await newPage(browser);
   await page.goto(new URL('embed-test.html', demoUrl).href);
   const r = await page.evaluate(async ({ backend, calls }) => {
@@ -42,14 +81,5 @@ for (const backend of paths) {
     base.heap = floor(samples.slice(0, 5));
     return { backend: predictor.backend, seconds: (performance.now() - started) / 1000, base, end: { wasm: wasmMemoryBytes(), heap: floor(samples.slice(-5)) }, peakWasm };
   }, { backend, calls });
-  const growth = (a, b) => (100 * (b - a)) / Math.max(a, 1);
-  const wasm = growth(r.base.wasm, Math.max(r.peakWasm, r.end.wasm));
-  const heap = growth(r.base.heap, r.end.heap);
-  console.log(`${calls} calls on ${r.backend} in ${r.seconds.toFixed(1)} s: wasm memory ${(r.base.wasm / 1e6).toFixed(1)} MB after warm-up, peak ${(r.peakWasm / 1e6).toFixed(1)} MB (${wasm.toFixed(1)}%); JS heap ${(r.base.heap / 1e6).toFixed(1)} → ${(r.end.heap / 1e6).toFixed(1)} MB (${heap.toFixed(1)}%)`);
-  if (wasm > 5 || heap > 5 || problems.length) {
-    console.error(`memory grew or the page erred: ${problems.join('; ')}`);
-    failed = true;
-  }
-  await browser.close();
+  return { r, problems };
 }
-process.exit(failed ? 1 : 0);
