@@ -215,6 +215,43 @@ pub fn polylines(
     agent: i64,
     config: &FeatureConfig,
 ) -> Result<Polylines, ScenarioError> {
+    let ahead = match config.polyline_selection {
+        PolylineSelection::RouteFirst => lanes_ahead(scenario, agent)?,
+        PolylineSelection::Nearest => LanesAhead::default(),
+    };
+    polylines_given(scenario, agent, config, &ahead)
+}
+
+/// The lanes an agent can reach within its horizon.
+#[derive(Debug, Clone, Default)]
+pub struct LanesAhead {
+    /// Lane index → distance driven to its start (`lanes::reachable`).
+    pub driven: HashMap<usize, f64>,
+    /// How far ahead the lanes matter (`lanes::horizon_reach_m` of the current speed).
+    pub reach_m: f64,
+}
+
+/// The lanes ahead of `agent` (one of the pair) from where it stands now.
+pub fn lanes_ahead(scenario: &Scenario, agent: i64) -> Result<LanesAhead, ScenarioError> {
+    let frame = agent_frame(scenario, agent)?;
+    let track = scenario
+        .track(agent)
+        .ok_or(ScenarioError::PairTrackMissing { track_id: agent })?;
+    let reach_m = crate::lanes::horizon_reach_m(track.speed(CURRENT_STEP));
+    Ok(LanesAhead {
+        driven: crate::lanes::reachable(&scenario.map.lanes, frame.origin, frame.heading, reach_m),
+        reach_m,
+    })
+}
+
+/// [`polylines`] with the lanes ahead already found: route-first selection reads them,
+/// nearest-first selection ignores them.
+pub fn polylines_given(
+    scenario: &Scenario,
+    agent: i64,
+    config: &FeatureConfig,
+    ahead: &LanesAhead,
+) -> Result<Polylines, ScenarioError> {
     let frame = agent_frame(scenario, agent)?;
     let partner = scenario
         .interactive_pair
@@ -223,14 +260,6 @@ pub fn polylines(
         .find(|&id| id != agent);
     let origin = frame.origin;
     let route_first = config.polyline_selection == PolylineSelection::RouteFirst;
-    // Lane index → distance driven to its start, for the lanes ahead within the horizon.
-    let (ahead, reach) = match scenario.track(agent).filter(|_| route_first) {
-        Some(track) => {
-            let reach = crate::lanes::horizon_reach_m(track.speed(CURRENT_STEP));
-            (crate::lanes::reachable(&scenario.map.lanes, origin, frame.heading, reach), reach)
-        }
-        None => (Default::default(), 0.0),
-    };
     let mut candidates: Vec<Candidate> = Vec::new();
     for track in &scenario.tracks {
         if !track.is_valid_at(CURRENT_STEP)
@@ -291,7 +320,7 @@ pub fn polylines(
         .collect();
     let stop_signs: HashSet<i64> = scenario.map.stop_lines.iter().flat_map(|s| s.lane_ids.iter().copied()).collect();
     for (li, lane) in scenario.map.lanes.iter().enumerate() {
-        let driven = ahead.get(&li).copied();
+        let driven = ahead.driven.get(&li).copied().filter(|_| route_first);
         let signal = signals.get(&lane.id).copied();
         let stop_sign = stop_signs.contains(&lane.id);
         if driven.is_none()
@@ -313,7 +342,7 @@ pub fn polylines(
             along += piece.iter().map(|w| distance(w[0], w[1])).sum::<f64>();
             // On the way ahead: the piece ends in front of the agent and starts within
             // the horizon.
-            let on_route = driven.is_some_and(|d| d + along >= 0.0 && d + start <= reach);
+            let on_route = driven.is_some_and(|d| d + along >= 0.0 && d + start <= ahead.reach_m);
             let vectors: Vec<[f32; VECTOR_FEATURES]> = piece
                 .iter()
                 .map(|w| {

@@ -158,11 +158,11 @@ impl CpuBackend {
         b_in_a: &CandidateSet<CpuTensor>,
         agents: [&CpuTensor; 2],
     ) -> Result<CpuTensor, CpuError> {
-        let (mlp, n, batch) = pair_setup(params, a, b_in_a, agents)?;
-        let side = PAIR_SIDE + params.config.hidden;
+        let setup = pair_setup(params, a, b_in_a, agents)?;
+        let PairSetup { mlp, n, batch, side, .. } = setup;
         let mut out = CpuTensor::zeros(&[batch, n * n]);
         for b in 0..batch {
-            let (sa, sb) = (pair_sides(params, a, agents[0], b, n), pair_sides(params, b_in_a, agents[1], b, n));
+            let (sa, sb) = setup.sides(b);
             let mut x = Vec::with_capacity(n * n * 2 * side);
             for i in 0..n {
                 for j in 0..n {
@@ -200,12 +200,34 @@ fn gate(g: &GateParams) -> GruGate<'_> {
     }
 }
 
+/// What both forms of ψ start from: its MLP, N, the batch, the width of one side, and
+/// the candidates and embeddings the sides are built from.
+struct PairSetup<'a> {
+    params: &'a CpuParams,
+    mlp: &'a MlpParams,
+    n: usize,
+    batch: usize,
+    side: usize,
+    sets: [&'a CandidateSet<CpuTensor>; 2],
+    agents: [&'a CpuTensor; 2],
+}
+
+impl PairSetup<'_> {
+    /// A's and B's sides `[N, side]` for pair `b` of the batch.
+    fn sides(&self, b: usize) -> (Vec<f32>, Vec<f32>) {
+        (
+            pair_sides(self.params, self.sets[0], self.agents[0], b, self.n),
+            pair_sides(self.params, self.sets[1], self.agents[1], b, self.n),
+        )
+    }
+}
+
 fn pair_setup<'a>(
     params: &'a CpuParams,
-    a: &CandidateSet<CpuTensor>,
-    b_in_a: &CandidateSet<CpuTensor>,
-    agents: [&CpuTensor; 2],
-) -> Result<(&'a MlpParams, usize, usize), CpuError> {
+    a: &'a CandidateSet<CpuTensor>,
+    b_in_a: &'a CandidateSet<CpuTensor>,
+    agents: [&'a CpuTensor; 2],
+) -> Result<PairSetup<'a>, CpuError> {
     let mlp = params.params.pair.as_ref().ok_or(CpuError::Missing {
         op: "pair_scorer",
         what: "pair scorer (a marginal-stage file)".into(),
@@ -218,7 +240,15 @@ fn pair_setup<'a>(
     for (what, t) in [("A's embedding", agents[0]), ("B's embedding", agents[1])] {
         t.check_shape("pair_scorer", what, &[batch, params.config.hidden])?;
     }
-    Ok((mlp, n, batch))
+    Ok(PairSetup {
+        params,
+        mlp,
+        n,
+        batch,
+        side: PAIR_SIDE + params.config.hidden,
+        sets: [a, b_in_a],
+        agents,
+    })
 }
 
 /// One agent's side of ψ's input for every candidate: `[N, 1 + 2F + h]`
@@ -642,14 +672,14 @@ impl Backend for CpuBackend {
         b_in_a: &CandidateSet<CpuTensor>,
         agents: [&CpuTensor; 2],
     ) -> Result<CpuTensor, CpuError> {
-        let (mlp, n, batch) = pair_setup(params, a, b_in_a, agents)?;
+        let setup = pair_setup(params, a, b_in_a, agents)?;
+        let PairSetup { mlp, n, batch, side, .. } = setup;
         let h = mlp.input.out_dim;
-        let side = PAIR_SIDE + params.config.hidden;
         let w = &mlp.input.weight;
         let mut out = CpuTensor::zeros(&[batch, n * n]);
         for b in 0..batch {
             // ψ's first layer split by rows: U_i for A's candidate i, V_j (+ bias) for B's j.
-            let (sa, sb) = (pair_sides(params, a, agents[0], b, n), pair_sides(params, b_in_a, agents[1], b, n));
+            let (sa, sb) = setup.sides(b);
             let mut u = vec![0.0; n * h];
             self.matmul(&sa, side, &w[..side * h], h, &mut u);
             let mut v = repeat(&mlp.input.bias, n);

@@ -109,7 +109,10 @@ impl AgentInput {
             .track(agent)
             .ok_or(ScenarioError::PairTrackMissing { track_id: agent })?;
         let scale = config.coordinate_scale;
-        let polylines = features::polylines(scenario, agent, &config.features)?;
+        // One search of the lanes ahead serves the route-first polylines and the
+        // targets' reachability.
+        let ahead = features::lanes_ahead(scenario, agent)?;
+        let polylines = features::polylines_given(scenario, agent, &config.features, &ahead)?;
         let mut vectors = polylines.features;
         for v in vectors.chunks_exact_mut(VECTOR_FEATURES) {
             let (dx, dy) = (v[vector::END_X] - v[vector::START_X], v[vector::END_Y] - v[vector::START_Y]);
@@ -121,13 +124,11 @@ impl AgentInput {
 
         let count = config.features.targets.count;
         let lane_targets = features::targets(scenario, agent, &config.features.targets)?;
-        let reach = crate::lanes::horizon_reach_m(track.speed(CURRENT_STEP));
-        let reachable = crate::lanes::reachable(&scenario.map.lanes, frame.origin, frame.heading, reach);
         // [direction x, direction y, reachable] per target; the fallback targets run
         // along the agent's heading.
         let mut lane_features: Vec<[f32; 3]> = lane_targets
             .iter()
-            .map(|t| [t.direction[0], t.direction[1], f32::from(u8::from(reachable.contains_key(&t.lane)))])
+            .map(|t| [t.direction[0], t.direction[1], f32::from(u8::from(ahead.driven.contains_key(&t.lane)))])
             .collect();
         let mut points: Vec<[f32; 2]> = lane_targets.iter().map(|t| t.point).collect();
         let mut k = 0;

@@ -14,11 +14,38 @@ use crate::ops::{LinearOptions, NormOptions, threads};
 use crate::params::{GpuParams, MlpAt};
 use crate::tensor::GpuTensor;
 
+/// What both forms of ψ start from: its MLP, the batch B, the candidates N, ψ's
+/// hidden width, the width of one side and each agent's side rows `[B · N, side]`.
+struct PairSetup<'a> {
+    mlp: &'a MlpAt,
+    b: usize,
+    n: usize,
+    h: usize,
+    side: usize,
+    sa: GpuTensor,
+    sb: GpuTensor,
+}
+
 impl GpuBackend {
-    fn pair_mlp<'a>(&self, params: &'a GpuParams) -> Result<&'a MlpAt, GpuError> {
-        params.pair.as_ref().ok_or_else(|| GpuError::Shape {
+    fn pair_setup<'a>(
+        &self,
+        params: &'a GpuParams,
+        a: &CandidateSet<GpuTensor>,
+        b_in_a: &CandidateSet<GpuTensor>,
+        agents: [&GpuTensor; 2],
+    ) -> Result<PairSetup<'a>, GpuError> {
+        let mlp = params.pair.as_ref().ok_or_else(|| GpuError::Shape {
             op: "pair_scorer",
             message: "the model has no pair scorer (a marginal-stage file)".into(),
+        })?;
+        Ok(PairSetup {
+            mlp,
+            b: a.probs.batch(),
+            n: a.probs.shape.get(1).copied().unwrap_or(0),
+            h: mlp.input.out_dim as usize,
+            side: PAIR_SIDE + params.config.hidden,
+            sa: self.pair_sides(params, a, agents[0])?,
+            sb: self.pair_sides(params, b_in_a, agents[1])?,
         })
     }
 
@@ -60,11 +87,8 @@ impl GpuBackend {
         b_in_a: &CandidateSet<GpuTensor>,
         agents: [&GpuTensor; 2],
     ) -> Result<GpuTensor, GpuError> {
-        let mlp = self.pair_mlp(params)?;
-        let (b, n) = (a.probs.batch(), a.probs.shape.get(1).copied().unwrap_or(0));
-        let h = mlp.input.out_dim as usize;
-        let side = (PAIR_SIDE + params.config.hidden) as u32;
-        let (sa, sb) = (self.pair_sides(params, a, agents[0])?, self.pair_sides(params, b_in_a, agents[1])?);
+        let PairSetup { mlp, b, n, h, side, sa, sb } = self.pair_setup(params, a, b_in_a, agents)?;
+        let side = side as u32;
         let u = self.linear(&params.buffer, &sa, mlp.input.rows(0, side), &[b * n, h], LinearOptions { bias: false, ..LinearOptions::default() })?;
         let v = self.linear(&params.buffer, &sb, mlp.input.rows(side, 2 * side), &[b * n, h], LinearOptions::default())?;
         let pairs = b * n * n;
@@ -92,11 +116,7 @@ impl GpuBackend {
         b_in_a: &CandidateSet<GpuTensor>,
         agents: [&GpuTensor; 2],
     ) -> Result<GpuTensor, GpuError> {
-        let mlp = self.pair_mlp(params)?;
-        let (b, n) = (a.probs.batch(), a.probs.shape.get(1).copied().unwrap_or(0));
-        let h = mlp.input.out_dim as usize;
-        let side = PAIR_SIDE + params.config.hidden;
-        let (sa, sb) = (self.pair_sides(params, a, agents[0])?, self.pair_sides(params, b_in_a, agents[1])?);
+        let PairSetup { mlp, b, n, h, side, sa, sb } = self.pair_setup(params, a, b_in_a, agents)?;
         let count = b * n * n * 2 * side;
         let rows = self.empty(&[b * n * n, 2 * side])?;
         let info = [count as u32, n as u32, side as u32];
