@@ -185,11 +185,12 @@ fn every_op_agrees_at_the_default_config() {
 #[test]
 fn every_op_agrees_at_odd_widths_and_counts() {
     let scenes = demo();
-    // Width 5, 7 polylines of 3 vectors, 97 targets (prime), M = 13, N = 1, one sine.
-    ops_agree("h5", &ModelConfig { motion_basis: 1, ..small(5, 7, 3, 97, 13, 1) }, &scenes[3..5]);
+    // Width 5, 7 polylines of 3 vectors, 97 targets (prime), M = 13, N = 1, one sine,
+    // relative to the distance.
+    ops_agree("h5", &ModelConfig { motion_basis: 1, motion_relative: true, ..small(5, 7, 3, 97, 13, 1) }, &scenes[3..5]);
     // Width 67 (past one lane per channel), one polyline of one vector, M = T = 61,
-    // 13 sines (prime).
-    ops_agree("h67", &ModelConfig { subgraph_layers: 2, motion_basis: 13, ..small(67, 1, 1, 61, 61, 7) }, &scenes[5..6]);
+    // 13 relative sines (prime).
+    ops_agree("h67", &ModelConfig { subgraph_layers: 2, motion_basis: 13, motion_relative: true, ..small(67, 1, 1, 61, 61, 7) }, &scenes[5..6]);
     // Width 1; a sine per step (K = F).
     ops_agree("h1", &ModelConfig { motion_basis: 80, ..small(1, 5, 2, 53, 11, 3) }, &scenes[6..8]);
 }

@@ -194,7 +194,8 @@ fn global_graph_equals_masked_attention_in_plain_loops() {
 
 #[test]
 fn heads_equal_their_mlps_over_the_concatenated_rows() {
-    let config = small(Stage::Marginal);
+    // Relative sine terms: the written-out decoding below covers both forms.
+    let config = ModelConfig { motion_relative: true, ..small(Stage::Marginal) };
     let p = params(&config, 5);
     let backend = CpuBackend::new();
     let scenario = junction_scenario(2, &SyntheticConfig::default());
@@ -230,16 +231,17 @@ fn heads_equal_their_mlps_over_the_concatenated_rows() {
         let end = [a.targets[2 * i] + offsets.data[2 * i], a.targets[2 * i + 1] + offsets.data[2 * i + 1]];
         assert_eq!(&top.endpoints.data[2 * k..2 * k + 2], &end);
         let x: Vec<f32> = agent.iter().chain(&end).copied().collect();
-        // The ramp plus Σ_k c_k sin(kπτ), written out.
+        // The ramp plus amplitude · Σ_k c_k sin(kπτ), written out (|e| for relative sine terms).
         let c = mlp_reference(&p.params.heads.motion, &x);
         let k_max = config.motion_basis;
+        let amplitude = if config.motion_relative { f64::from(end[0]).hypot(f64::from(end[1])) } else { 1.0 };
         let want: Vec<f32> = (0..2 * FUTURE_STEPS)
             .map(|j| {
                 let tau = (j / 2 + 1) as f64 / FUTURE_STEPS as f64;
                 let wiggle: f64 = (1..=k_max)
                     .map(|k| f64::from(c[2 * (k - 1) + j % 2]) * (k as f64 * std::f64::consts::PI * tau).sin())
                     .sum();
-                end[j % 2] * tau as f32 + wiggle as f32
+                end[j % 2] * tau as f32 + (amplitude * wiggle) as f32
             })
             .collect();
         let got = &traj.data[k * 2 * FUTURE_STEPS..(k + 1) * 2 * FUTURE_STEPS];

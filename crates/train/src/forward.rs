@@ -105,7 +105,7 @@ pub fn heads_with(
     let top_log_probs = log_probs.gather(1, top.clone());
     let top = top.unsqueeze_dim::<3>(2).expand([b, m, 2]);
     let endpoints = (batch.targets.clone().gather(1, top.clone()) + offsets.clone().gather(1, top)).detach();
-    let trajectories = model.heads.motion(agent.clone(), endpoints);
+    let trajectories = model.heads.motion(agent.clone(), endpoints, config.motion_relative);
     // The score head reads the features of each trajectory's end (core's point_features).
     let ends = to_vec(
         trajectories
@@ -182,7 +182,7 @@ pub fn marginal_loss(
     // Teacher forcing: the trajectory to the true endpoint.
     let forced = model
         .heads
-        .motion(agent, truth.endpoint.clone().unsqueeze_dim::<3>(1))
+        .motion(agent, truth.endpoint.clone().unsqueeze_dim::<3>(1), config.motion_relative)
         .squeeze_dim::<3>(1)
         * scale; // [B, T, 2]
     let valid = truth.valid.clone();

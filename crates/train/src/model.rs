@@ -184,9 +184,10 @@ impl MarginalHeads {
     /// `agent [B, h]`, `endpoints [B, M, 2]` → trajectories `[B, M, FUTURE_STEPS, 2]`.
     ///
     /// The uniform ramp to the endpoint plus the head's coefficients of K sine
-    /// functions (core's `model::motion`): every trajectory starts at the agent and
-    /// ends on its target, and the layer only learns a smooth speed profile and shape.
-    pub fn motion(&self, agent: Tensor<2>, endpoints: Tensor<3>) -> Tensor<4> {
+    /// functions (core's `model::motion`), multiplied by the distance to the endpoint
+    /// when `relative`: every trajectory starts at the agent and ends on its target,
+    /// and the layer only learns a smooth speed profile and shape.
+    pub fn motion(&self, agent: Tensor<2>, endpoints: Tensor<3>, relative: bool) -> Tensor<4> {
         let [b, m, _] = endpoints.dims();
         let device = endpoints.device();
         let fractions: Vec<f32> = (0..FUTURE_STEPS).map(motion::ramp).collect();
@@ -199,6 +200,13 @@ impl MarginalHeads {
             .expand([b * m, FUTURE_STEPS, k])
             .matmul(coefficients.reshape([b * m, k, 2]))
             .reshape([b, m, FUTURE_STEPS, 2]);
+        let wiggle = if relative {
+            // |e| per trajectory, [B, M, 1, 1] (core's `motion::amplitude`).
+            let distance = (endpoints.clone() * endpoints.clone()).sum_dim(2).sqrt();
+            wiggle * distance.unsqueeze_dim::<4>(3)
+        } else {
+            wiggle
+        };
         endpoints.unsqueeze_dim::<4>(2) * ramp + wiggle
     }
 

@@ -136,10 +136,24 @@ fn close(what: &str, burn: &[f32], cpu: &[f32], tol: f32) {
 /// The same inputs, the same top-M, the same candidates given to both at every stage.
 #[test]
 fn every_stage_agrees_given_the_same_candidates() {
+    stages_agree(&root().join("weights/joint.safetensors"));
+}
+
+/// The stages of a freshly initialised joint model whose sine terms are relative to
+/// the distance (the shipped files' are absolute).
+#[test]
+fn every_stage_agrees_with_relative_sine_terms() {
+    let config = ModelConfig { motion_relative: true, ..ModelConfig::default() };
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fresh.safetensors");
+    export::save(&ProspectNet::new(&config, &Device::flex()), &config, &path).unwrap();
+    stages_agree(&path);
+}
+
+fn stages_agree(path: &std::path::Path) {
     let device = Device::flex();
-    let path = root().join("weights/joint.safetensors");
-    let burn = Predictor::load(&path, &device).unwrap();
-    let cpu = Model::from_safetensors(&std::fs::read(&path).unwrap()).unwrap();
+    let burn = Predictor::load(path, &device).unwrap();
+    let cpu = Model::from_safetensors(&std::fs::read(path).unwrap()).unwrap();
     let config: &ModelConfig = cpu.config();
     let scenarios: Vec<Scenario> = test_shard().into_iter().step_by(25).chain(demo_set().into_iter().take(4)).collect();
     let inputs: Vec<PairInput> = scenarios.iter().map(|s| PairInput::new(s, config).unwrap()).collect();

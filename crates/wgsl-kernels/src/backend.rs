@@ -462,7 +462,7 @@ impl Backend for GpuBackend {
         let m = top.log_probs.shape.get(1).copied().unwrap_or(0);
         expect("motion_head", "endpoints", &top.endpoints, &[b, m, 2])?;
         let coefficients = self.split_mlp(&params.buffer, &params.motion, agent, &top.endpoints, m, 2)?;
-        self.motion(&top.endpoints, &coefficients, params.config.motion_basis, b, m)
+        self.motion(&top.endpoints, &coefficients, params.config.motion_basis, params.config.motion_relative, b, m)
     }
 
     fn score_head(

@@ -498,7 +498,8 @@ impl Backend for CpuBackend {
             for k in 0..m {
                 let c = &coefficients[k * 2 * functions..(k + 1) * 2 * functions];
                 let t = &mut out[k * 2 * FUTURE_STEPS..(k + 1) * 2 * FUTURE_STEPS];
-                motion::decode([ends[2 * k], ends[2 * k + 1]], c, &basis, t);
+                let end = [ends[2 * k], ends[2 * k + 1]];
+                motion::decode(end, c, &basis, motion::amplitude(end, params.config.motion_relative), t);
             }
         }
         Ok(trajectories)

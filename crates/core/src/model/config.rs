@@ -45,6 +45,13 @@ pub struct ModelConfig {
     /// the ramp to its end point plus a sum of this many, so it cannot zig-zag faster
     /// than the highest one (8 → 0.5 Hz over 8 s).
     pub motion_basis: usize,
+    /// true: the sine terms are relative to the distance to the end point,
+    /// `x(t) = e · τ + |e| Σ_k c_k sin(k π τ)` with |e| in the layers' coordinates
+    /// (metres / `coordinate_scale`; `model::motion::amplitude`), so an agent that
+    /// barely moves cannot curl a loop around its start; false (the shipped weights;
+    /// files without the field): absolute, `x(t) = e · τ + Σ_k c_k sin(k π τ)`.
+    #[serde(default)]
+    pub motion_relative: bool,
     /// Duplicate rejection of the M trajectories down to N.
     pub duplicate: DuplicateConfig,
     /// Temperature of the trajectory-scoring target softmax(−D/α), metres.
@@ -79,6 +86,7 @@ impl Default for ModelConfig {
             m: 50,
             n: 16,
             motion_basis: 8,
+            motion_relative: false,
             duplicate: DuplicateConfig {
                 threshold_m: 2.0,
                 decay: 0.5,

@@ -1,13 +1,14 @@
 // Trajectories from the motion head's coefficients: point t of trajectory m is its end
-// point × (t + 1)/F plus Σ_k c_k · basis[t][k], the basis sin(kπ(t + 1)/F) of
-// prospect_core::model::motion (uploaded, not computed here). One invocation per
-// coordinate.
+// point e × (t + 1)/F plus a · Σ_k c_k · basis[t][k], the basis sin(kπ(t + 1)/F) of
+// prospect_core::model::motion (uploaded, not computed here) and a = |e| when the
+// sine terms are relative to the distance (ModelConfig::motion_relative), else 1. One
+// invocation per coordinate.
 
 struct Info {
     count: u32,     // B · M · F · 2
     steps: u32,     // F
     functions: u32, // K
-    _pad0: u32,
+    relative: u32,  // 1: the sine terms are multiplied by |e|
 }
 
 @group(0) @binding(0) var<uniform> info: Info;
@@ -32,5 +33,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         wiggle = wiggle + basis[t * k + j] * coefficients[row * 2u * k + 2u * j + c];
     }
     let ramp = f32(t + 1u) / f32(info.steps);
-    trajectories[i] = endpoints[2u * row + c] * ramp + wiggle;
+    let end = vec2<f32>(endpoints[2u * row], endpoints[2u * row + 1u]);
+    var amplitude = 1.0;
+    if (info.relative != 0u) {
+        amplitude = length(end);
+    }
+    trajectories[i] = endpoints[2u * row + c] * ramp + amplitude * wiggle;
 }

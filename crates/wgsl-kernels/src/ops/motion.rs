@@ -16,6 +16,7 @@ impl GpuBackend {
         endpoints: &GpuTensor,
         coefficients: &GpuTensor,
         functions: usize,
+        relative: bool,
         b: usize,
         m: usize,
     ) -> Result<GpuTensor, GpuError> {
@@ -30,7 +31,7 @@ impl GpuBackend {
         // about 1e-3 over 8π.
         let basis = self.upload_tensor(&motion::basis(functions), &[FUTURE_STEPS, functions])?;
         let out = self.empty(&[b, m, FUTURE_STEPS, 2])?;
-        let info = [count as u32, FUTURE_STEPS as u32, functions as u32];
+        let info = [count as u32, FUTURE_STEPS as u32, functions as u32, relative as u32];
         self.dispatch(self.kernels.get("motion"), &info, &[endpoints, coefficients, &basis, &out], threads(count))?;
         Ok(out)
     }
