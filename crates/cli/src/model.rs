@@ -76,6 +76,10 @@ pub struct TrainArgs {
     /// Skip the ablation (joint stage without the other agent's candidates in K/V).
     #[arg(long)]
     no_ablation: bool,
+    /// Sine terms of the motion head relative to the distance to the end point
+    /// (`ModelConfig::motion_relative`; the shipped weights' are absolute).
+    #[arg(long)]
+    motion_relative: bool,
     /// Train only these stages (marginal-stage1, joint, marginal, joint-no-candidates),
     /// e.g. the three that start from the marginal stage in three processes at once.
     #[arg(long = "stage")]
@@ -90,6 +94,22 @@ struct StagePlan {
     config: ModelConfig,
     from: Option<&'static str>,
     steps: usize,
+}
+
+/// The config fields in which two marginal stages differ, leaving out those only the
+/// joint stages read (a marginal stage written before one of them was added is as good).
+fn marginal_differences(a: &ModelConfig, b: &ModelConfig) -> Vec<String> {
+    const JOINT_ONLY: [&str; 7] = ["stage", "joint_layers", "gru_stride", "attend_other_candidates", "pair_alpha", "pair_prior", "selection"];
+    let fields = |c: &ModelConfig| match serde_json::to_value(c) {
+        Ok(serde_json::Value::Object(map)) => map,
+        _ => serde_json::Map::new(),
+    };
+    let (a, b) = (fields(a), fields(b));
+    a.keys()
+        .chain(b.keys().filter(|k| !a.contains_key(*k)))
+        .filter(|k| !JOINT_ONLY.contains(&k.as_str()) && a.get(*k) != b.get(*k))
+        .cloned()
+        .collect()
 }
 
 /// The stages of a run, in order.
@@ -112,14 +132,17 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
     if let Some(n) = args.val_limit {
         val_scenarios.truncate(n);
     }
-    let marginal = ModelConfig {
-        stage: Stage::Marginal,
+    let joint = ModelConfig {
+        motion_relative: args.motion_relative,
         ..ModelConfig::default()
     };
-    let joint = ModelConfig::default();
+    let marginal = ModelConfig {
+        stage: Stage::Marginal,
+        ..joint.clone()
+    };
     let ablation = ModelConfig {
         attend_other_candidates: false,
-        ..ModelConfig::default()
+        ..joint.clone()
     };
     let features = |scenarios: &[Scenario]| -> Result<Vec<PairInput>, CliError> {
         Ok(scenarios
@@ -155,7 +178,7 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
         },
         StagePlan {
             name: "marginal",
-            config: marginal,
+            config: marginal.clone(),
             from: Some("marginal-stage1"),
             steps: args.joint_steps,
         },
@@ -185,7 +208,16 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
         let model = match stage.from {
             None => ProspectNet::new(&stage.config, &device),
             Some(from) => {
-                let (start, _) = export::load(&args.out.join(format!("{from}.safetensors")), &device)?;
+                let path = args.out.join(format!("{from}.safetensors"));
+                let (start, trained) = export::load(&path, &device)?;
+                let differ = marginal_differences(&trained, &marginal);
+                if !differ.is_empty() {
+                    return Err(CliError::Usage(format!(
+                        "{} was trained with another config than this run's marginal stage ({}): train it again or use another --out",
+                        path.display(),
+                        differ.join(", ")
+                    )));
+                }
                 let start = burn::module::Module::train(start);
                 match stage.config.stage {
                     Stage::Marginal => start,

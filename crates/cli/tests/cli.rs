@@ -529,3 +529,33 @@ fn train_names_its_stages_when_asked_for_another() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--stage joint-stage2") && err.contains("marginal-stage1, joint, marginal, joint-no-candidates"), "{err}");
 }
+
+/// A stage that starts from the marginal stage refuses a marginal-stage file of
+/// another config (here: absolute sine terms for a `--motion-relative` run) and takes
+/// one of the same.
+#[cfg(feature = "model")]
+#[test]
+fn train_starts_only_from_a_marginal_stage_of_its_config() {
+    use prospect_data::dataset::{Split, write_dataset};
+    let dir = tempfile::tempdir().unwrap();
+    let scenarios = prospect_data::read_scenarios(&demo_dir()).unwrap();
+    let data = dir.path().join("data");
+    write_dataset(&data, &[(Split::Train, &scenarios[..2]), (Split::Val, &scenarios[2..3])], 10, "test").unwrap();
+    let out = dir.path().join("run");
+    std::fs::create_dir_all(&out).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    std::fs::copy(root.join("weights/marginal-stage1.safetensors"), out.join("marginal-stage1.safetensors")).unwrap();
+    let run = |extra: &[&dyn AsRef<std::ffi::OsStr>]| {
+        let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
+            vec![&"train", &"--data", &data, &"--out", &out, &"--stage", &"joint", &"--joint-steps", &"1", &"--batch", &"1"];
+        args.extend_from_slice(extra);
+        prospect(&args)
+    };
+    let refused = run(&[&"--motion-relative"]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("marginal-stage1.safetensors was trained with another config"), "{err}");
+    assert!(!out.join("joint.safetensors").exists());
+    ok(&run(&[]));
+    assert!(out.join("joint.safetensors").exists());
+}
