@@ -5,7 +5,7 @@ use crate::{Result, run};
 use std::path::Path;
 use std::process::Command;
 
-pub const MARGINAL_STEPS: &str = "4000";
+pub const MARGINAL_STEPS: &str = "8000";
 pub const JOINT_STEPS: &str = "4000";
 pub const EVAL_EVERY: &str = "500";
 
