@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::Command;
 
 pub const MARGINAL_STEPS: &str = "8000";
-pub const JOINT_STEPS: &str = "4000";
+pub const JOINT_STEPS: &str = "8000";
 pub const EVAL_EVERY: &str = "500";
 
 pub fn train(root: &Path, data: &Path, out: &Path, seed: u64) -> Result<()> {
