@@ -10,17 +10,23 @@ const calls = Number(process.env.CALLS ?? 1000);
 const paths = (process.env.PATHS ?? 'cpu,webgpu').split(',');
 // A headless browser that stops answering (seen rarely: every process idle, the page's
 // promise never settling) is a stall of the harness, not of the predictor: the run is
-// abandoned after this long and started once more in a fresh browser, saying so.
+// abandoned after this long and started again in a fresh browser (up to three times),
+// saying how far the page had come and which requests were still open.
 const STALL_MS = Number(process.env.STALL_MS ?? Math.max(120_000, calls * 200));
+const ATTEMPTS = 3;
 let failed = false;
 for (const backend of paths) {
   let run = null;
-  for (let attempt = 1; attempt <= 2 && !run; attempt++) {
-    run = await soak(backend);
-    if (!run) console.error(`${backend}: the browser stalled for ${STALL_MS / 1000} s (attempt ${attempt} of 2)`);
+  for (let attempt = 1; attempt <= ATTEMPTS && !run; attempt++) {
+    const trace = { stage: 'launching the browser', open: new Set() };
+    run = await soak(backend, trace);
+    if (!run) {
+      const open = [...trace.open].join(', ') || 'none';
+      console.error(`${backend}: the browser stalled for ${STALL_MS / 1000} s (attempt ${attempt} of ${ATTEMPTS}) while ${trace.stage}; open requests: ${open}`);
+    }
   }
   if (!run) {
-    console.error(`${backend}: the browser stalled twice`);
+    console.error(`${backend}: the browser stalled ${ATTEMPTS} times`);
     failed = true;
     continue;
   }
@@ -36,27 +42,43 @@ for (const backend of paths) {
 }
 process.exit(failed ? 1 : 0);
 
-/** One soak in a fresh browser: its measurements, or null if the browser stalled. */
-async function soak(backend) {
+/** One soak in a fresh browser: its measurements, or null if the browser stalled
+ * (`trace` then says how far it came). */
+async function soak(backend, trace) {
   const browser = await launch({ webgpu: backend === 'webgpu', gc: true });
   let timer;
   const stalled = new Promise((resolve) => { timer = setTimeout(() => resolve(null), STALL_MS); });
   try {
-    return await Promise.race([measure(browser, backend), stalled]);
+    return await Promise.race([measure(browser, backend, trace), stalled]);
   } finally {
     clearTimeout(timer);
     await browser.close().catch(() => {});
   }
 }
 
-async function measure(browser, backend) {
+async function measure(browser, backend, trace) {
   const { page, problems } = await newPage(browser);
+  const path = (r) => new URL(r.url()).pathname;
+  page.on('request', (r) => trace.open.add(path(r)));
+  page.on('requestfinished', (r) => trace.open.delete(path(r)));
+  page.on('requestfailed', (r) => trace.open.delete(path(r)));
+  page.on('console', (m) => {
+    if (m.text().startsWith('soak: ')) trace.stage = m.text().slice(6);
+  });
+  trace.stage = 'loading the page';
   await page.goto(new URL('embed-test.html', demoUrl).href);
+  trace.stage = 'importing the module';
   const r = await page.evaluate(async ({ backend, calls }) => {
     const { Predictor, loadScenarioUrl, wasmMemoryBytes } = await import('./prospect.js');
+    console.log('soak: loading the weights');
     const predictor = await Predictor.create({ weights: 'weights/joint.safetensors', backend });
+    console.log('soak: loading the scenarios');
     const names = await (await fetch('scenarios/index.json')).json();
-    const scenes = await Promise.all(names.map((n) => loadScenarioUrl(`scenarios/${n}`)));
+    // One at a time: twenty parallel fetches are where the stalls were seen (one
+    // request never answered), and the soak measures the predictor, not the server.
+    const scenes = [];
+    for (const n of names) scenes.push(await loadScenarioUrl(`scenarios/${n}`));
+    console.log('soak: predicting');
     // The JS heap after a full collection: what is still held, not what awaits the GC.
     const heap = () => {
       globalThis.gc?.();

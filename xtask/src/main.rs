@@ -67,8 +67,8 @@ enum Task {
         ship: bool,
     },
     /// Train the ProspectNet weights on the SUMO dataset (built first if missing), then
-    /// evaluate them on its test split: Table 1 (docs/training.md; about three and a half
-    /// hours of training on 2 cores).
+    /// evaluate them on its test split: Table 1 (docs/training.md; five to six hours of
+    /// training on 2 cores).
     Train {
         #[arg(long, default_value = "datasets/sumo")]
         data: PathBuf,
