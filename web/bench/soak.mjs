@@ -8,8 +8,8 @@ import { launch, demoUrl, newPage } from '../tests/browser.mjs';
 
 const calls = Number(process.env.CALLS ?? 1000);
 const paths = (process.env.PATHS ?? 'cpu,webgpu').split(',');
-// A headless browser that stops answering (seen rarely: every process idle, the page's
-// promise never settling) is a stall of the harness, not of the predictor: the run is
+// A headless browser that stops answering (every process idle, the page's promise
+// never settling; docs/reliability.md) is a stall of the harness, not of the predictor: the run is
 // abandoned after this long and started again in a fresh browser (up to three times),
 // saying how far the page had come and which requests were still open.
 const STALL_MS = Number(process.env.STALL_MS ?? Math.max(120_000, calls * 200));
