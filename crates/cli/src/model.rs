@@ -64,6 +64,15 @@ pub struct TrainArgs {
     warmup_percent: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Weight of the trajectory-score loss in every stage.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    score_weight: f32,
+    /// Weight of the pair loss in the joint stages.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pair_weight: f32,
+    /// Temperature α of the pair target D = softmax(−l∞ / 2α), metres (`ModelConfig::pair_alpha`).
+    #[arg(long, allow_negative_numbers = true)]
+    pair_alpha: Option<f32>,
     /// Validation every this many steps.
     #[arg(long, default_value_t = 250)]
     eval_every: usize,
@@ -120,6 +129,19 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
     if let Some(unknown) = args.stages.iter().find(|s| !STAGES.contains(&s.as_str())) {
         return Err(CliError::Usage(format!("--stage {unknown}: the stages are {}", STAGES.join(", "))));
     }
+    for (flag, weight) in [("--score-weight", args.score_weight), ("--pair-weight", args.pair_weight)] {
+        if !(weight.is_finite() && weight >= 0.0) {
+            return Err(CliError::Usage(format!("{flag} {weight}: a loss weight is a finite number ≥ 0")));
+        }
+    }
+    let defaults = ModelConfig::default();
+    let joint = ModelConfig {
+        motion_relative: args.motion_relative,
+        pair_alpha: args.pair_alpha.unwrap_or(defaults.pair_alpha),
+        ..defaults
+    };
+    // A bad flag fails before any data is read or any stage trains, not when the joint stage starts.
+    joint.validate().map_err(|e| CliError::Usage(e.to_string()))?;
     let device = args.backend.device()?.autodiff();
     // Initial weights from the seed (the data order comes from it too).
     device.seed(args.seed);
@@ -132,10 +154,6 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
     if let Some(n) = args.val_limit {
         val_scenarios.truncate(n);
     }
-    let joint = ModelConfig {
-        motion_relative: args.motion_relative,
-        ..ModelConfig::default()
-    };
     let marginal = ModelConfig {
         stage: Stage::Marginal,
         ..joint.clone()
@@ -232,6 +250,8 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
             warmup: stage.steps * args.warmup_percent.min(100) / 100,
             seed: args.seed,
             eval_every: args.eval_every,
+            score_weight: args.score_weight,
+            pair_weight: args.pair_weight,
             ..TrainOptions::default()
         };
         let checkpoint = args.out.join("checkpoints").join(stage.name);

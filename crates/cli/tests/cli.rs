@@ -530,6 +530,22 @@ fn train_names_its_stages_when_asked_for_another() {
     assert!(err.contains("--stage joint-stage2") && err.contains("marginal-stage1, joint, marginal, joint-no-candidates"), "{err}");
 }
 
+#[test]
+fn train_refuses_bad_loss_weights_and_temperatures_before_training() {
+    let dir = tempfile::tempdir().unwrap();
+    for (flag, value, expected) in [
+        ("--score-weight", "-1", "--score-weight -1"),
+        ("--pair-weight", "NaN", "--pair-weight NaN"),
+        ("--pair-alpha", "0", "pair_alpha"),
+    ] {
+        let out = prospect(&[&"train", &"--data", &demo_dir(), &"--out", &dir.path(), &flag, &value]);
+        assert!(!out.status.success(), "{flag} {value} was accepted");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expected), "{flag} {value}: {err}");
+    }
+    assert!(!dir.path().join("checkpoints").exists(), "nothing trained");
+}
+
 /// A stage that starts from the marginal stage refuses a marginal-stage file of
 /// another config (here: absolute sine terms for a `--motion-relative` run) and takes
 /// one of the same.

@@ -52,8 +52,9 @@ pub const TARGET_SIGMA_M: f32 = 2.0;
 pub const MOTION_WEIGHT: f32 = 0.1;
 
 impl MarginalLoss {
-    pub fn total(&self) -> Tensor<1> {
-        self.target.clone() + self.offset.clone() + self.motion.clone() * MOTION_WEIGHT + self.score.clone()
+    /// The total loss, with the trajectory-score term weighted by `score_weight`.
+    pub fn weighted(&self, score_weight: f32) -> Tensor<1> {
+        self.target.clone() + self.offset.clone() + self.motion.clone() * MOTION_WEIGHT + self.score.clone() * score_weight
     }
 
     pub fn add(self, other: MarginalLoss) -> MarginalLoss {

@@ -47,6 +47,16 @@ pub struct TrainOptions {
     pub eval_every: usize,
     /// Show a progress bar.
     pub progress: bool,
+    /// Weight of the trajectory-score loss, in every stage (histories without it: 1).
+    #[serde(default = "unit_weight")]
+    pub score_weight: f32,
+    /// Weight of the pair loss in the joint stage (histories without it: 1).
+    #[serde(default = "unit_weight")]
+    pub pair_weight: f32,
+}
+
+fn unit_weight() -> f32 {
+    1.0
 }
 
 impl Default for TrainOptions {
@@ -60,6 +70,8 @@ impl Default for TrainOptions {
             seed: 0,
             eval_every: 250,
             progress: true,
+            score_weight: 1.0,
+            pair_weight: 1.0,
         }
     }
 }
@@ -243,14 +255,14 @@ fn step_loss(
             let chosen = batch_of(&agents, 2 * options.batch, options.seed, step);
             let batch = AgentBatch::new(&chosen, config, device);
             let loss = marginal_loss_of(model, config, &batch);
-            let terms = terms_of(&loss, None);
-            (loss.total(), terms)
+            let terms = terms_of(&loss, None, options);
+            (loss.weighted(options.score_weight), terms)
         }
         Stage::Joint => {
             let chosen = batch_of(pairs, options.batch, options.seed, step);
             let (loss, pair) = joint_loss_of(model, config, &chosen, device);
-            let terms = terms_of(&loss, Some(pair.clone()));
-            (loss.total() + pair, terms)
+            let terms = terms_of(&loss, Some(pair.clone()), options);
+            (loss.weighted(options.score_weight) + pair * options.pair_weight, terms)
         }
     }
 }
@@ -284,13 +296,17 @@ fn scalar(t: &Tensor<1>) -> f32 {
     forward::to_vec(t.clone())[0]
 }
 
-fn terms_of(loss: &MarginalLoss, pair: Option<Tensor<1>>) -> StepLoss {
+fn terms_of(loss: &MarginalLoss, pair: Option<Tensor<1>>, options: &TrainOptions) -> StepLoss {
     let pair = pair.map(|p| scalar(&p)).unwrap_or(0.0);
     let (target, offset, motion, score) =
         (scalar(&loss.target), scalar(&loss.offset), scalar(&loss.motion), scalar(&loss.score));
     StepLoss {
         step: 0,
-        total: target + offset + forward::MOTION_WEIGHT * motion + score + pair,
+        total: target
+            + offset
+            + forward::MOTION_WEIGHT * motion
+            + options.score_weight * score
+            + options.pair_weight * pair,
         target,
         offset,
         motion,
