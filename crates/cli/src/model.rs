@@ -406,6 +406,16 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
         "p90",
         "within 6",
     ]);
+    let mut per_agent = Table::new([
+        "model",
+        "agents",
+        "N",
+        "best candidate's rank: median",
+        "mean",
+        "ranked first",
+        "entropy of p",
+        "uniform (ln N)",
+    ]);
     for spec in &args.models {
         let (name, file) = match spec.split_once('=') {
             Some((n, f)) if !n.is_empty() => (n.to_string(), f),
@@ -434,7 +444,12 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
                 cell(&|r| format!("{:.1}%", 100.0 * r.within_k)),
             ]);
         };
-        row("trajectory (M)", &d.trajectory_scorer, None);
+        if let Some(first) = &d.trajectory_scorer_first_pass {
+            row("trajectory (M), first pass", first, None);
+            row("trajectory (M), joint block", &d.trajectory_scorer, None);
+        } else {
+            row("trajectory (M)", &d.trajectory_scorer, None);
+        }
         if let (Some(fit), Some(rank)) = (&d.pair_scorer, &d.best_pair_rank_joint) {
             row("pair (N²)", fit, Some(rank));
         }
@@ -453,6 +468,17 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
                 format!("{:.1}%", 100.0 * rank.within_k),
             ]);
         }
+        let c = &d.best_candidate_rank;
+        per_agent.row([
+            name.clone(),
+            c.agents.to_string(),
+            c.n.to_string(),
+            format!("{:.0} of {}", c.median, c.n),
+            format!("{:.2}", c.mean),
+            format!("{:.1}%", 100.0 * c.first),
+            format!("{:.3}", c.entropy),
+            format!("{:.3}", (c.n as f64).ln()),
+        ]);
         report.insert(name, serde_json::to_value(&d).expect("serialisable"));
     }
     if args.json {
@@ -460,6 +486,8 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
     } else {
         println!("{} scenarios from {} ({} split)", scenarios.len(), args.data.display(), args.split);
         print!("{}", t.render());
+        println!("\nEach agent's N final candidates:");
+        print!("{}", per_agent.render());
     }
     Ok(())
 }

@@ -518,7 +518,15 @@ fn diagnose_reports_each_scorers_fit_and_the_best_pairs_rank() {
     let median = joint["best_pair_rank_joint"]["median"].as_f64().unwrap();
     assert!((1.0..=256.0).contains(&median), "{median}");
     assert_eq!(report["joint"]["trajectory_scorer"]["samples"], 40);
+    assert_eq!(report["joint"]["trajectory_scorer_first_pass"]["samples"], 40);
+    assert!(report["marginal"]["trajectory_scorer_first_pass"].is_null(), "a marginal file has one pass");
     assert!(report["marginal"]["pair_scorer"].is_null(), "a marginal file has no pair scorer");
+    for model in ["joint", "marginal"] {
+        let c = &report[model]["best_candidate_rank"];
+        assert_eq!((c["agents"].as_u64(), c["n"].as_u64()), (Some(40), Some(16)), "{model}: {c}");
+        let (median, entropy) = (c["median"].as_f64().unwrap(), c["entropy"].as_f64().unwrap());
+        assert!((1.0..=16.0).contains(&median) && (0.0..=16f64.ln() + 1e-6).contains(&entropy), "{model}: {c}");
+    }
 }
 
 #[test]

@@ -1,7 +1,8 @@
 //! Whether the scorers learned: each scorer's cross-entropy against its soft training
 //! target, minus the target's own entropy (the part of the loss no scorer can remove),
-//! beside the same excess for a uniform guess; and where the best of the N² pairs ranks
-//! under the pair scores.
+//! beside the same excess for a uniform guess; where the best of the N² pairs ranks
+//! under the pair scores; and, per agent, where the best of its N final candidates ranks
+//! under their probabilities and how far those are from uniform.
 //!
 //! The targets are soft (softmax of −distance / α), so a raw cross-entropy compared with
 //! ln N says nothing: a target spread over many near-equal candidates has a large
@@ -9,13 +10,15 @@
 //! the scorer from the target: 0 for a perfect scorer, ln N − H for the uniform one.
 
 use burn::tensor::activation::log_softmax;
-use prospect_core::model::config::Stage;
+use prospect_core::model::candidates::Candidates;
+use prospect_core::model::config::{ModelConfig, Stage};
+use prospect_core::model::input::Truth;
 use prospect_core::model::input::PairInput;
 use prospect_core::model::pairs::{l_inf, pair_loss};
 use prospect_core::model::selection::rank_order;
 use serde::Serialize;
 
-use crate::forward::{self, to_vec};
+use crate::forward::{self, HeadsOutput, to_vec};
 use crate::predict::{INFERENCE_BATCH, Predictor};
 use crate::sample::AgentBatch;
 
@@ -56,17 +59,38 @@ pub struct BestPairRank {
     pub within_k: f64,
 }
 
+/// Per agent, the rank (1 = first) of the best of its N final candidates — the one
+/// nearest the truth by l∞ — under the candidates' probabilities, and their entropy.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CandidateRank {
+    pub agents: usize,
+    pub n: usize,
+    pub median: f64,
+    pub mean: f64,
+    /// The share of agents whose best candidate is ranked first.
+    pub first: f64,
+    /// Mean entropy of the N probabilities, nats (ln N for a uniform guess).
+    pub entropy: f64,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Diagnosis {
-    /// The trajectory scorer of the marginal heads (on the encoder's agent encoding;
-    /// over the M trajectories), both agents of every pair.
+    /// The trajectory scorer over the M trajectories, both agents of every pair, where
+    /// it ranks the final candidates: on the encoder's agent encoding for marginal
+    /// models, on the encoding after the last joint layer for joint ones.
     pub trajectory_scorer: ScorerFit,
+    /// Joint models: the same heads on the encoder's encoding, before the joint block
+    /// (the first candidates, which only feed the other agent's keys and values).
+    pub trajectory_scorer_first_pass: Option<ScorerFit>,
     /// The pair scorer over the N² pairs of the final candidates (joint models).
     pub pair_scorer: Option<ScorerFit>,
     /// The best pair's rank under the pair scores (joint models).
     pub best_pair_rank_joint: Option<BestPairRank>,
     /// Its rank under the marginal product p_A · p_B of the same N × N candidates.
     pub best_pair_rank_product: Option<BestPairRank>,
+    /// Each agent's final candidates: the joint block's for joint models, duplicate
+    /// rejection's of the marginal heads for marginal ones.
+    pub best_candidate_rank: CandidateRank,
 }
 
 fn entropy(p: &[f32]) -> f64 {
@@ -93,6 +117,28 @@ impl FitSum {
         self.excess += f64::from(pair_loss(logits, target)) - h;
         self.uniform += (logits.len() as f64).ln() - h;
         self.entropy += h;
+    }
+
+    /// Agent `x` of every pair of `chunk`: the scores of the M trajectories of `heads`
+    /// against the training target softmax(−D / α), D their l∞ to the truth.
+    fn add_trajectories(&mut self, heads: &HeadsOutput, chunk: &[&PairInput], x: usize, config: &ModelConfig) {
+        let scale = config.coordinate_scale;
+        let [b, m, t, _] = heads.trajectories.dims();
+        let points = to_vec(heads.trajectories.clone());
+        let logits = to_vec(log_softmax(heads.score_logits.clone(), 1));
+        for (i, sample) in chunk.iter().enumerate().take(b) {
+            let truth = sample.agents[x].truth.as_ref().expect("pairs with a future");
+            let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+            let distances: Vec<f32> = points[i * m * t * 2..(i + 1) * m * t * 2]
+                .chunks_exact(t * 2)
+                .map(|traj| {
+                    let traj: Vec<[f32; 2]> = traj.chunks_exact(2).map(|p| [p[0] * scale, p[1] * scale]).collect();
+                    l_inf(&traj, &future, &truth.valid)
+                })
+                .collect();
+            let target = prospect_core::cpu::ops::softmax(&distances.iter().map(|d| -d / config.score_alpha).collect::<Vec<_>>());
+            self.add(&logits[i * m..(i + 1) * m], &target);
+        }
     }
 
     fn fit(&self) -> ScorerFit {
@@ -129,13 +175,45 @@ fn ranks(mut r: Vec<usize>, n2: usize) -> BestPairRank {
     }
 }
 
+#[derive(Default)]
+struct CandidateSum {
+    ranks: Vec<usize>,
+    n: usize,
+    entropy: f64,
+}
+
+impl CandidateSum {
+    fn add(&mut self, candidates: &Candidates, truth: &Truth) {
+        let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+        let distances: Vec<f32> = candidates.trajectories.iter().map(|t| -l_inf(t, &future, &truth.valid)).collect();
+        let Some(&best) = rank_order(&distances).first() else { return };
+        self.ranks.push(rank_of(&candidates.probs, best));
+        self.n = candidates.probs.len();
+        self.entropy += entropy(&candidates.probs);
+    }
+
+    fn rank(mut self) -> CandidateRank {
+        self.ranks.sort_unstable();
+        let agents = self.ranks.len();
+        let count = agents.max(1) as f64;
+        CandidateRank {
+            agents,
+            n: self.n,
+            median: self.ranks.get(agents / 2).map_or(f64::NAN, |&r| r as f64),
+            mean: self.ranks.iter().sum::<usize>() as f64 / count,
+            first: self.ranks.iter().filter(|&&r| r == 1).count() as f64 / count,
+            entropy: self.entropy / count,
+        }
+    }
+}
+
 /// The diagnosis of `predictor` on pairs with a future.
 pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
     let (model, config, device) = (&predictor.model, &predictor.config, &predictor.device);
-    let scale = config.coordinate_scale;
-    let mut trajectory = FitSum::default();
+    let (mut trajectory, mut first_pass) = (FitSum::default(), FitSum::default());
     let mut pair = FitSum::default();
     let (mut joint_ranks, mut product_ranks) = (Vec::new(), Vec::new());
+    let mut candidates = CandidateSum::default();
     let usable: Vec<&PairInput> = samples.iter().filter(|p| p.has_truth()).collect();
     for chunk in usable.chunks(INFERENCE_BATCH) {
         let batches = [0, 1].map(|x| {
@@ -145,27 +223,13 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
         for (x, batch) in batches.iter().enumerate() {
             let encoded = model.encoder.forward(batch);
             let heads = forward::heads(model, encoded.agent, batch, config);
-            let [b, m, t, _] = heads.trajectories.dims();
-            let points = to_vec(heads.trajectories.clone());
-            let logits = to_vec(log_softmax(heads.score_logits.clone(), 1));
-            for (i, sample) in chunk.iter().enumerate().take(b) {
-                let truth = sample.agents[x].truth.as_ref().expect("filtered");
-                let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
-                let distances: Vec<f32> = (0..m)
-                    .map(|k| {
-                        let start = (i * m + k) * t * 2;
-                        let traj: Vec<[f32; 2]> = points[start..start + t * 2]
-                            .chunks_exact(2)
-                            .map(|p| [p[0] * scale, p[1] * scale])
-                            .collect();
-                        l_inf(&traj, &future, &truth.valid)
-                    })
-                    .collect();
-                // The training target: softmax(−D / α) over the M trajectories.
-                let target = prospect_core::cpu::ops::softmax(
-                    &distances.iter().map(|d| -d / config.score_alpha).collect::<Vec<_>>(),
-                );
-                trajectory.add(&logits[i * m..(i + 1) * m], &target);
+            if config.stage == Stage::Joint {
+                first_pass.add_trajectories(&heads, chunk, x, config);
+            } else {
+                trajectory.add_trajectories(&heads, chunk, x, config);
+                for (sample, c) in chunk.iter().zip(forward::candidates(&heads, config).0) {
+                    candidates.add(&c, sample.agents[x].truth.as_ref().expect("filtered"));
+                }
             }
         }
         if config.stage != Stage::Joint {
@@ -174,6 +238,9 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
         let output = forward::joint(model, chunk, &batches, config, false, device);
         let n = config.n;
         let pair_logits = to_vec(output.pair_logits.clone());
+        for (x, heads) in output.last_heads.iter().enumerate() {
+            trajectory.add_trajectories(heads, chunk, x, config);
+        }
         for (i, sample) in chunk.iter().enumerate() {
             let target = forward::pair_target_of(&output, i, sample, config);
             let logits = &pair_logits[i * n * n..(i + 1) * n * n];
@@ -183,15 +250,20 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
             let [pa, pb] = [0, 1].map(|x| &output.candidates[x][i].probs);
             let product: Vec<f32> = pa.iter().flat_map(|&a| pb.iter().map(move |&b| a.ln() + b.ln())).collect();
             product_ranks.push(rank_of(&product, best));
+            for x in 0..2 {
+                candidates.add(&output.candidates[x][i], sample.agents[x].truth.as_ref().expect("filtered"));
+            }
         }
     }
     let joint = config.stage == Stage::Joint;
     let n2 = config.n * config.n;
     Diagnosis {
         trajectory_scorer: trajectory.fit(),
+        trajectory_scorer_first_pass: joint.then(|| first_pass.fit()),
         pair_scorer: joint.then(|| pair.fit()),
         best_pair_rank_joint: joint.then(|| ranks(joint_ranks, n2)),
         best_pair_rank_product: joint.then(|| ranks(product_ranks, n2)),
+        best_candidate_rank: candidates.rank(),
     }
 }
 
@@ -214,6 +286,34 @@ mod tests {
         assert!((u.excess - u.uniform_excess).abs() < 1e-5, "{u:?}");
         assert!(u.learned().abs() < 1e-4);
         assert!((u.uniform_excess - (3f64.ln() - entropy(&target))).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_best_candidate_is_the_nearest_to_the_truth_ranked_by_probability() {
+        let line = |y: f32| -> Vec<[f32; 2]> { (0..4).map(|t| [t as f32, y]).collect() };
+        let truth = Truth {
+            future: line(0.2).iter().flatten().copied().collect(),
+            valid: vec![true; 4],
+            endpoint: [3.0, 0.2],
+            label: 0,
+        };
+        let candidates = Candidates {
+            trajectories: vec![line(5.0), line(0.0), line(-3.0)],
+            probs: vec![0.5, 0.3, 0.2],
+        };
+        let mut sum = CandidateSum::default();
+        sum.add(&candidates, &truth);
+        let uniform = Candidates {
+            probs: vec![1.0 / 3.0; 3],
+            ..candidates.clone()
+        };
+        sum.add(&uniform, &truth);
+        let r = sum.rank();
+        assert_eq!((r.agents, r.n), (2, 3));
+        // The nearest (y = 0) has the second probability; with equal ones, its index.
+        assert_eq!((r.median, r.mean, r.first), (2.0, 2.0, 0.0));
+        let h = (entropy(&[0.5, 0.3, 0.2]) + 3f64.ln()) / 2.0;
+        assert!((r.entropy - h).abs() < 1e-6, "{r:?}");
     }
 
     #[test]

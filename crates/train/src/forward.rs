@@ -230,6 +230,8 @@ pub struct JointOutput {
     pub margins: Vec<Margins>,
     /// The marginal losses of every re-prediction (training only).
     pub loss: Option<MarginalLoss>,
+    /// Each agent's heads after the last joint layer: what scored the final candidates.
+    pub last_heads: Vec<HeadsOutput>,
 }
 
 /// The joint stage over a batch of pairs: both agents encoded, their marginal
@@ -270,7 +272,9 @@ pub fn joint_from(
     let mut agent = [encoded[0].agent.clone(), encoded[1].agent.clone()];
     let mut margins = vec![Margins::NONE; pairs.len()];
     let mut loss: Option<MarginalLoss> = None;
+    let mut last_heads = Vec::with_capacity(2);
     for layer in &block.layers {
+        last_heads.clear();
         let updated = [0, 1].map(|x| {
             let y = 1 - x;
             let (keys, bias, mask) = keys_of(block, &encoded[x], pairs, &candidates[y], x, config, device);
@@ -292,6 +296,7 @@ pub fn joint_from(
                 *acc = acc.min(m);
             }
             candidates[x] = next;
+            last_heads.push(output);
         }
     }
     let pair_logits = pair_logits(model, pairs, &candidates, agent, config, device);
@@ -300,6 +305,7 @@ pub fn joint_from(
         pair_logits,
         margins,
         loss,
+        last_heads,
     }
 }
 
