@@ -74,10 +74,9 @@ async function measure(browser, backend, trace) {
     const predictor = await Predictor.create({ weights: 'weights/joint.safetensors', backend });
     console.log('soak: loading the scenarios');
     const names = await (await fetch('scenarios/index.json')).json();
-    // One at a time: twenty parallel fetches are where the stalls were seen (one
-    // request never answered), and the soak measures the predictor, not the server.
-    const scenes = [];
-    for (const n of names) scenes.push(await loadScenarioUrl(`scenarios/${n}`));
+    // All at once, as a dashboard would: twenty parallel requests are where the
+    // server of xtask once left one unanswered (docs/reliability.md).
+    const scenes = await Promise.all(names.map((n) => loadScenarioUrl(`scenarios/${n}`)));
     console.log('soak: predicting');
     // The JS heap after a full collection: what is still held, not what awaits the GC.
     const heap = () => {

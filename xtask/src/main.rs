@@ -57,6 +57,9 @@ enum Task {
         calls: usize,
         #[arg(long, default_value_t = 1_000)]
         browser_calls: usize,
+        /// The browser's paths, comma-separated.
+        #[arg(long, default_value = "cpu,webgpu")]
+        browser_paths: String,
     },
     /// Simulate and mine the full SUMO dataset (about an hour on 2 cores).
     Dataset {
@@ -94,11 +97,11 @@ fn main() -> ExitCode {
             let budget = seconds.map_or(fuzz::Budget::Runs(runs), fuzz::Budget::Seconds);
             build_prospect(&root).and_then(|p| fuzz::fuzz(&root, &p, budget))
         }
-        Task::Soak { calls, browser_calls } => {
+        Task::Soak { calls, browser_calls, browser_paths } => {
             let root = root();
             setup::for_tests()
                 .and_then(|()| build_prospect(&root))
-                .and_then(|p| soak(&root, &p, calls, browser_calls, "cpu,webgpu"))
+                .and_then(|p| soak(&root, &p, calls, browser_calls, &browser_paths))
         }
         Task::Dataset { out, ship } => {
             let out = if out.is_absolute() {
