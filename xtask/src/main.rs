@@ -248,7 +248,9 @@ fn soak(root: &Path, prospect: &Path, calls: usize, browser_calls: usize, paths:
     for backend in ["cpu", "gpu"] {
         let mut cmd = Command::new(prospect);
         cmd.current_dir(root)
-            .args(["bench", "soak", "--backend", backend, "--calls", &calls.to_string()]);
+            .args(["bench", "soak", "--backend", backend, "--calls", &calls.to_string()])
+            // Half the calls at most as the warm-up, so a short soak still measures.
+            .args(["--warmup", &(calls / 2).min(100).to_string()]);
         setup::test_env(&mut cmd);
         run(&mut cmd)?;
     }

@@ -87,6 +87,12 @@ fn soak<B: prospect_core::model::Backend>(
 }
 
 pub fn run(args: SoakArgs) -> Result<(), CliError> {
+    if args.calls <= args.warmup {
+        return Err(CliError::Usage(format!(
+            "--calls {} with --warmup {}: no call after the warm-up, nothing would be measured",
+            args.calls, args.warmup
+        )));
+    }
     let scenarios = read_scenarios(&args.data)?;
     if scenarios.is_empty() {
         return Err(CliError::Usage(format!("{}: no scenarios", args.data.display())));

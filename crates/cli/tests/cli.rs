@@ -539,6 +539,21 @@ fn train_names_its_stages_when_asked_for_another() {
 }
 
 #[test]
+fn soak_refuses_a_run_with_nothing_after_the_warm_up() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let weights = root.join("weights/joint.safetensors");
+    let soak = |calls: &str, warmup: &str| {
+        prospect(&[&"bench", &"soak", &"--model", &weights, &"--data", &demo_dir(), &"--calls", &calls, &"--warmup", &warmup])
+    };
+    let refused = soak("5", "100");
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("--calls 5 with --warmup 100") && err.contains("nothing would be measured"), "{err}");
+    let out = ok(&soak("3", "1"));
+    assert!(out.contains("3 calls on cpu"), "{out}");
+}
+
+#[test]
 fn train_refuses_bad_loss_weights_and_temperatures_before_training() {
     let dir = tempfile::tempdir().unwrap();
     for (flag, value, expected) in [
