@@ -128,7 +128,7 @@ impl FitSum {
         let logits = to_vec(log_softmax(heads.score_logits.clone(), 1));
         for (i, sample) in chunk.iter().enumerate().take(b) {
             let truth = sample.agents[x].truth.as_ref().expect("pairs with a future");
-            let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+            let future = truth.future_points();
             let distances: Vec<f32> = points[i * m * t * 2..(i + 1) * m * t * 2]
                 .chunks_exact(t * 2)
                 .map(|traj| {
@@ -158,19 +158,21 @@ fn rank_of(scores: &[f32], best: usize) -> usize {
     rank_order(scores).iter().position(|&k| k == best).expect("best is an index") + 1
 }
 
+/// The `q` quantile of sorted ranks (the nearest rank; NaN when there are none).
+fn quantile(sorted: &[usize], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize] as f64
+}
+
 fn ranks(mut r: Vec<usize>, n2: usize) -> BestPairRank {
     r.sort_unstable();
-    let quantile = |q: f64| -> f64 {
-        if r.is_empty() {
-            return f64::NAN;
-        }
-        r[((r.len() - 1) as f64 * q).round() as usize] as f64
-    };
     BestPairRank {
         pairs: r.len(),
         n2,
-        median: quantile(0.5),
-        p90: quantile(0.9),
+        median: quantile(&r, 0.5),
+        p90: quantile(&r, 0.9),
         within_k: r.iter().filter(|&&x| x <= 6).count() as f64 / r.len().max(1) as f64,
     }
 }
@@ -184,7 +186,7 @@ struct CandidateSum {
 
 impl CandidateSum {
     fn add(&mut self, candidates: &Candidates, truth: &Truth) {
-        let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+        let future = truth.future_points();
         let distances: Vec<f32> = candidates.trajectories.iter().map(|t| -l_inf(t, &future, &truth.valid)).collect();
         let Some(&best) = rank_order(&distances).first() else { return };
         self.ranks.push(rank_of(&candidates.probs, best));
@@ -199,7 +201,7 @@ impl CandidateSum {
         CandidateRank {
             agents,
             n: self.n,
-            median: self.ranks.get(agents / 2).map_or(f64::NAN, |&r| r as f64),
+            median: quantile(&self.ranks, 0.5),
             mean: self.ranks.iter().sum::<usize>() as f64 / count,
             first: self.ranks.iter().filter(|&&r| r == 1).count() as f64 / count,
             entropy: self.entropy / count,

@@ -404,7 +404,7 @@ pub fn candidate_tensors(
 pub fn pair_target_of(output: &JointOutput, i: usize, pair: &PairInput, config: &ModelConfig) -> Vec<f32> {
     let per_agent = [0, 1].map(|x| {
         let truth = pair.agents[x].truth.as_ref().expect("pairs with a future");
-        let future: Vec<[f32; 2]> = truth.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+        let future = truth.future_points();
         output.candidates[x][i]
             .trajectories
             .iter()

@@ -71,6 +71,13 @@ pub struct Truth {
     pub label: usize,
 }
 
+impl Truth {
+    /// `future` as `[FUTURE_STEPS]` points.
+    pub fn future_points(&self) -> Vec<[f32; 2]> {
+        self.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect()
+    }
+}
+
 /// Both agents of a scenario's interactive pair.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PairInput {
