@@ -408,6 +408,7 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
     ]);
     let mut per_agent = Table::new([
         "model",
+        "ranked by",
         "agents",
         "N",
         "best candidate's rank: median",
@@ -453,10 +454,15 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
         if let (Some(fit), Some(rank)) = (&d.pair_scorer, &d.best_pair_rank_joint) {
             row("pair (N²)", fit, Some(rank));
         }
-        if let Some(rank) = &d.best_pair_rank_product {
+        let rankings = [
+            ("product p_A·p_B (N²)", &d.best_pair_rank_product),
+            ("nearest constant velocity (N²)", &d.best_pair_rank_constant_velocity),
+        ];
+        for (ranking, rank) in rankings {
+            let Some(rank) = rank else { continue };
             t.row([
                 name.clone(),
-                "product p_A·p_B (N²)".into(),
+                ranking.into(),
                 rank.pairs.to_string(),
                 rank.n2.to_string(),
                 "-".into(),
@@ -468,17 +474,19 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
                 format!("{:.1}%", 100.0 * rank.within_k),
             ]);
         }
-        let c = &d.best_candidate_rank;
-        per_agent.row([
-            name.clone(),
-            c.agents.to_string(),
-            c.n.to_string(),
-            format!("{:.0} of {}", c.median, c.n),
-            format!("{:.2}", c.mean),
-            format!("{:.1}%", 100.0 * c.first),
-            format!("{:.3}", c.entropy),
-            format!("{:.3}", (c.n as f64).ln()),
-        ]);
+        for (ranking, c) in [("probabilities", &d.best_candidate_rank), ("nearest constant velocity", &d.best_candidate_rank_constant_velocity)] {
+            per_agent.row([
+                name.clone(),
+                ranking.into(),
+                c.agents.to_string(),
+                c.n.to_string(),
+                format!("{:.0} of {}", c.median, c.n),
+                format!("{:.2}", c.mean),
+                format!("{:.1}%", 100.0 * c.first),
+                c.entropy.map_or("-".into(), |h| format!("{h:.3}")),
+                format!("{:.3}", (c.n as f64).ln()),
+            ]);
+        }
         report.insert(name, serde_json::to_value(&d).expect("serialisable"));
     }
     if args.json {

@@ -526,7 +526,13 @@ fn diagnose_reports_each_scorers_fit_and_the_best_pairs_rank() {
         assert_eq!((c["agents"].as_u64(), c["n"].as_u64()), (Some(40), Some(16)), "{model}: {c}");
         let (median, entropy) = (c["median"].as_f64().unwrap(), c["entropy"].as_f64().unwrap());
         assert!((1.0..=16.0).contains(&median) && (0.0..=16f64.ln() + 1e-6).contains(&entropy), "{model}: {c}");
+        let cv = &report[model]["best_candidate_rank_constant_velocity"];
+        assert_eq!((cv["agents"].as_u64(), cv["n"].as_u64()), (Some(40), Some(16)), "{model}: {cv}");
+        assert!(cv["entropy"].is_null() && (1.0..=16.0).contains(&cv["mean"].as_f64().unwrap()), "{model}: {cv}");
     }
+    let cv = &joint["best_pair_rank_constant_velocity"];
+    assert_eq!((cv["pairs"].as_u64(), cv["n2"].as_u64()), (Some(20), Some(256)), "{cv}");
+    assert!(report["marginal"]["best_pair_rank_constant_velocity"].is_null());
 }
 
 #[test]

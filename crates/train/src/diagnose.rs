@@ -2,7 +2,9 @@
 //! target, minus the target's own entropy (the part of the loss no scorer can remove),
 //! beside the same excess for a uniform guess; where the best of the N² pairs ranks
 //! under the pair scores; and, per agent, where the best of its N final candidates ranks
-//! under their probabilities and how far those are from uniform.
+//! under their probabilities and how far those are from uniform. Each ranking stands
+//! beside a non-learned one of the same candidates: nearest to where constant velocity
+//! ends first.
 //!
 //! The targets are soft (softmax of −distance / α), so a raw cross-entropy compared with
 //! ln N says nothing: a target spread over many near-equal candidates has a large
@@ -12,8 +14,7 @@
 use burn::tensor::activation::log_softmax;
 use prospect_core::model::candidates::Candidates;
 use prospect_core::model::config::{ModelConfig, Stage};
-use prospect_core::model::input::Truth;
-use prospect_core::model::input::PairInput;
+use prospect_core::model::input::{AgentInput, PairInput, Truth};
 use prospect_core::model::pairs::{l_inf, pair_loss};
 use prospect_core::model::selection::rank_order;
 use serde::Serialize;
@@ -60,7 +61,7 @@ pub struct BestPairRank {
 }
 
 /// Per agent, the rank (1 = first) of the best of its N final candidates — the one
-/// nearest the truth by l∞ — under the candidates' probabilities, and their entropy.
+/// nearest the truth by l∞ — under a ranking of the candidates.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CandidateRank {
     pub agents: usize,
@@ -69,8 +70,9 @@ pub struct CandidateRank {
     pub mean: f64,
     /// The share of agents whose best candidate is ranked first.
     pub first: f64,
-    /// Mean entropy of the N probabilities, nats (ln N for a uniform guess).
-    pub entropy: f64,
+    /// Mean entropy of the N probabilities, nats (ln N for a uniform guess); none for a
+    /// ranking without probabilities.
+    pub entropy: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -88,9 +90,15 @@ pub struct Diagnosis {
     pub best_pair_rank_joint: Option<BestPairRank>,
     /// Its rank under the marginal product p_A · p_B of the same N × N candidates.
     pub best_pair_rank_product: Option<BestPairRank>,
+    /// Its rank when the pairs are ordered by the sum of the agents' squared distances
+    /// from their candidate's endpoint to constant velocity's (joint models).
+    pub best_pair_rank_constant_velocity: Option<BestPairRank>,
     /// Each agent's final candidates: the joint block's for joint models, duplicate
     /// rejection's of the marginal heads for marginal ones.
     pub best_candidate_rank: CandidateRank,
+    /// The same candidates ordered by how near their endpoint comes to constant
+    /// velocity's: what a ranking that learned nothing but the agent's motion would do.
+    pub best_candidate_rank_constant_velocity: CandidateRank,
 }
 
 fn entropy(p: &[f32]) -> f64 {
@@ -177,35 +185,59 @@ fn ranks(mut r: Vec<usize>, n2: usize) -> BestPairRank {
     }
 }
 
+/// Scores of candidates by how near their endpoint comes to `end` (constant velocity's):
+/// minus the squared distance, so the nearest scores highest.
+fn nearness_to(candidates: &Candidates, end: [f32; 2]) -> Vec<f32> {
+    candidates
+        .trajectories
+        .iter()
+        .map(|t| t.last().map_or(f32::NEG_INFINITY, |e| -((e[0] - end[0]).powi(2) + (e[1] - end[1]).powi(2))))
+        .collect()
+}
+
 #[derive(Default)]
 struct CandidateSum {
-    ranks: Vec<usize>,
+    by_probability: Vec<usize>,
+    by_constant_velocity: Vec<usize>,
     n: usize,
     entropy: f64,
 }
 
 impl CandidateSum {
-    fn add(&mut self, candidates: &Candidates, truth: &Truth) {
+    fn add(&mut self, candidates: &Candidates, agent: &AgentInput) {
+        let truth = agent.truth.as_ref().expect("pairs with a future");
+        self.add_ranks(candidates, truth, agent.constant_velocity_end);
+    }
+
+    fn add_ranks(&mut self, candidates: &Candidates, truth: &Truth, constant_velocity_end: [f32; 2]) {
         let future = truth.future_points();
         let distances: Vec<f32> = candidates.trajectories.iter().map(|t| -l_inf(t, &future, &truth.valid)).collect();
         let Some(&best) = rank_order(&distances).first() else { return };
-        self.ranks.push(rank_of(&candidates.probs, best));
+        self.by_probability.push(rank_of(&candidates.probs, best));
+        self.by_constant_velocity.push(rank_of(&nearness_to(candidates, constant_velocity_end), best));
         self.n = candidates.probs.len();
         self.entropy += entropy(&candidates.probs);
     }
 
-    fn rank(mut self) -> CandidateRank {
-        self.ranks.sort_unstable();
-        let agents = self.ranks.len();
-        let count = agents.max(1) as f64;
-        CandidateRank {
-            agents,
-            n: self.n,
-            median: quantile(&self.ranks, 0.5),
-            mean: self.ranks.iter().sum::<usize>() as f64 / count,
-            first: self.ranks.iter().filter(|&&r| r == 1).count() as f64 / count,
-            entropy: self.entropy / count,
-        }
+    /// The ranks under the probabilities, and under nearness to constant velocity.
+    fn rank(self) -> [CandidateRank; 2] {
+        let summary = |mut ranks: Vec<usize>, entropy: Option<f64>| {
+            ranks.sort_unstable();
+            let agents = ranks.len();
+            let count = agents.max(1) as f64;
+            CandidateRank {
+                agents,
+                n: self.n,
+                median: quantile(&ranks, 0.5),
+                mean: ranks.iter().sum::<usize>() as f64 / count,
+                first: ranks.iter().filter(|&&r| r == 1).count() as f64 / count,
+                entropy: entropy.map(|h| h / count),
+            }
+        };
+        [
+            summary(self.by_probability, Some(self.entropy)),
+            summary(self.by_constant_velocity, None),
+        ]
     }
 }
 
@@ -214,7 +246,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
     let (model, config, device) = (&predictor.model, &predictor.config, &predictor.device);
     let (mut trajectory, mut first_pass) = (FitSum::default(), FitSum::default());
     let mut pair = FitSum::default();
-    let (mut joint_ranks, mut product_ranks) = (Vec::new(), Vec::new());
+    let (mut joint_ranks, mut product_ranks, mut constant_velocity_ranks) = (Vec::new(), Vec::new(), Vec::new());
     let mut candidates = CandidateSum::default();
     let usable: Vec<&PairInput> = samples.iter().filter(|p| p.has_truth()).collect();
     for chunk in usable.chunks(INFERENCE_BATCH) {
@@ -230,7 +262,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
             } else {
                 trajectory.add_trajectories(&heads, chunk, x, config);
                 for (sample, c) in chunk.iter().zip(forward::candidates(&heads, config).0) {
-                    candidates.add(&c, sample.agents[x].truth.as_ref().expect("filtered"));
+                    candidates.add(&c, &sample.agents[x]);
                 }
             }
         }
@@ -252,20 +284,26 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
             let [pa, pb] = [0, 1].map(|x| &output.candidates[x][i].probs);
             let product: Vec<f32> = pa.iter().flat_map(|&a| pb.iter().map(move |&b| a.ln() + b.ln())).collect();
             product_ranks.push(rank_of(&product, best));
+            let [na, nb] = [0, 1].map(|x| nearness_to(&output.candidates[x][i], sample.agents[x].constant_velocity_end));
+            let nearness: Vec<f32> = na.iter().flat_map(|&a| nb.iter().map(move |&b| a + b)).collect();
+            constant_velocity_ranks.push(rank_of(&nearness, best));
             for x in 0..2 {
-                candidates.add(&output.candidates[x][i], sample.agents[x].truth.as_ref().expect("filtered"));
+                candidates.add(&output.candidates[x][i], &sample.agents[x]);
             }
         }
     }
     let joint = config.stage == Stage::Joint;
     let n2 = config.n * config.n;
+    let [by_probability, by_constant_velocity] = candidates.rank();
     Diagnosis {
         trajectory_scorer: trajectory.fit(),
         trajectory_scorer_first_pass: joint.then(|| first_pass.fit()),
         pair_scorer: joint.then(|| pair.fit()),
         best_pair_rank_joint: joint.then(|| ranks(joint_ranks, n2)),
         best_pair_rank_product: joint.then(|| ranks(product_ranks, n2)),
-        best_candidate_rank: candidates.rank(),
+        best_pair_rank_constant_velocity: joint.then(|| ranks(constant_velocity_ranks, n2)),
+        best_candidate_rank: by_probability,
+        best_candidate_rank_constant_velocity: by_constant_velocity,
     }
 }
 
@@ -291,7 +329,7 @@ mod tests {
     }
 
     #[test]
-    fn the_best_candidate_is_the_nearest_to_the_truth_ranked_by_probability() {
+    fn the_best_candidate_is_the_nearest_to_the_truth_ranked_by_probability_and_by_constant_velocity() {
         let line = |y: f32| -> Vec<[f32; 2]> { (0..4).map(|t| [t as f32, y]).collect() };
         let truth = Truth {
             future: line(0.2).iter().flatten().copied().collect(),
@@ -304,18 +342,22 @@ mod tests {
             probs: vec![0.5, 0.3, 0.2],
         };
         let mut sum = CandidateSum::default();
-        sum.add(&candidates, &truth);
+        // Constant velocity ends on the third candidate: the best (y = 0) comes second.
+        sum.add_ranks(&candidates, &truth, [3.0, -3.0]);
         let uniform = Candidates {
             probs: vec![1.0 / 3.0; 3],
             ..candidates.clone()
         };
-        sum.add(&uniform, &truth);
-        let r = sum.rank();
+        // Here it ends beside the best.
+        sum.add_ranks(&uniform, &truth, [3.0, 0.1]);
+        let [r, cv] = sum.rank();
         assert_eq!((r.agents, r.n), (2, 3));
         // The nearest (y = 0) has the second probability; with equal ones, its index.
         assert_eq!((r.median, r.mean, r.first), (2.0, 2.0, 0.0));
         let h = (entropy(&[0.5, 0.3, 0.2]) + 3f64.ln()) / 2.0;
-        assert!((r.entropy - h).abs() < 1e-6, "{r:?}");
+        assert!((r.entropy.unwrap() - h).abs() < 1e-6, "{r:?}");
+        assert_eq!((cv.agents, cv.n, cv.mean, cv.first, cv.entropy), (2, 3, 1.5, 0.5, None));
+        assert!(nearness_to(&candidates, [3.0, 5.0])[0] == 0.0);
     }
 
     #[test]
