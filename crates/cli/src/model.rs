@@ -1,6 +1,7 @@
 //! burn from the command line: `prospect train`, and the burn backends `predict`/`eval
 //! --backend burn|burn-wgpu` run on.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -384,17 +385,29 @@ pub struct DiagnoseArgs {
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
+    /// Also diagnose each source network on its own (`by_network` in --json).
+    #[arg(long)]
+    by_network: bool,
 }
 
 /// `prospect diagnose`: whether the trajectory and the pair scorer learned
-/// (`prospect_train::diagnose`), per weights file.
+/// (`prospect_train::diagnose`), per weights file, and per source network with
+/// `--by-network`.
 pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
     use crate::table::Table;
     let scenarios = crate::eval::scenarios(&args.data, &args.split)?;
     let device = Device::flex();
+    let mut networks: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+    if args.by_network {
+        for (i, s) in scenarios.iter().enumerate() {
+            networks.entry(s.source.network.as_str()).or_default().push(i);
+        }
+    }
     let mut report = serde_json::Map::new();
+    let mut by_network: BTreeMap<&str, serde_json::Map<String, serde_json::Value>> = BTreeMap::new();
     let mut t = Table::new([
         "model",
+        "network",
         "scorer",
         "samples",
         "choices",
@@ -408,6 +421,7 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
     ]);
     let mut per_agent = Table::new([
         "model",
+        "network",
         "ranked by",
         "agents",
         "N",
@@ -429,65 +443,19 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
             .collect::<Result<Vec<_>, _>>()
             .map_err(prospect_train::ModelError::from)?;
         let d = prospect_train::diagnose::diagnose(&predictor, &samples);
-        let mut row = |scorer: &str, fit: &prospect_train::diagnose::ScorerFit, rank: Option<&prospect_train::diagnose::BestPairRank>| {
-            let cell = |f: &dyn Fn(&prospect_train::diagnose::BestPairRank) -> String| rank.map_or("-".into(), f);
-            t.row([
-                name.clone(),
-                scorer.to_string(),
-                fit.samples.to_string(),
-                fit.choices.to_string(),
-                format!("{:.3}", fit.target_entropy),
-                format!("{:.3}", fit.excess),
-                format!("{:.3}", fit.uniform_excess),
-                format!("{:.1}%", 100.0 * fit.learned()),
-                cell(&|r| format!("{:.0} of {}", r.median, r.n2)),
-                cell(&|r| format!("{:.0}", r.p90)),
-                cell(&|r| format!("{:.1}%", 100.0 * r.within_k)),
-            ]);
-        };
-        if let Some(first) = &d.trajectory_scorer_first_pass {
-            row("trajectory (M), first pass", first, None);
-            row("trajectory (M), joint block", &d.trajectory_scorer, None);
-        } else {
-            row("trajectory (M)", &d.trajectory_scorer, None);
+        diagnosis_rows(&mut t, &mut per_agent, [&name, "all"], &d);
+        report.insert(name.clone(), serde_json::to_value(&d).expect("serialisable"));
+        for (network, indices) in &networks {
+            let subset: Vec<PairInput> = indices.iter().map(|&i| samples[i].clone()).collect();
+            let d = prospect_train::diagnose::diagnose(&predictor, &subset);
+            diagnosis_rows(&mut t, &mut per_agent, [&name, network], &d);
+            by_network.entry(network).or_default().insert(name.clone(), serde_json::to_value(&d).expect("serialisable"));
         }
-        if let (Some(fit), Some(rank)) = (&d.pair_scorer, &d.best_pair_rank_joint) {
-            row("pair (N²)", fit, Some(rank));
-        }
-        let rankings = [
-            ("product p_A·p_B (N²)", &d.best_pair_rank_product),
-            ("nearest constant velocity (N²)", &d.best_pair_rank_constant_velocity),
-        ];
-        for (ranking, rank) in rankings {
-            let Some(rank) = rank else { continue };
-            t.row([
-                name.clone(),
-                ranking.into(),
-                rank.pairs.to_string(),
-                rank.n2.to_string(),
-                "-".into(),
-                "-".into(),
-                "-".into(),
-                "-".into(),
-                format!("{:.0} of {}", rank.median, rank.n2),
-                format!("{:.0}", rank.p90),
-                format!("{:.1}%", 100.0 * rank.within_k),
-            ]);
-        }
-        for (ranking, c) in [("probabilities", &d.best_candidate_rank), ("nearest constant velocity", &d.best_candidate_rank_constant_velocity)] {
-            per_agent.row([
-                name.clone(),
-                ranking.into(),
-                c.agents.to_string(),
-                c.n.to_string(),
-                format!("{:.0} of {}", c.median, c.n),
-                format!("{:.2}", c.mean),
-                format!("{:.1}%", 100.0 * c.first),
-                c.entropy.map_or("-".into(), |h| format!("{h:.3}")),
-                format!("{:.3}", (c.n as f64).ln()),
-            ]);
-        }
-        report.insert(name, serde_json::to_value(&d).expect("serialisable"));
+    }
+    if args.by_network {
+        let by: serde_json::Map<String, serde_json::Value> =
+            by_network.into_iter().map(|(n, m)| (n.to_string(), serde_json::Value::Object(m))).collect();
+        report.insert("by_network".into(), serde_json::Value::Object(by));
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
@@ -498,4 +466,66 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
         print!("{}", per_agent.render());
     }
     Ok(())
+}
+
+/// One diagnosis as rows: the scorers and the pair rankings in `t`, the per-agent
+/// candidate rankings in `per_agent`; `label` is the model and the network.
+fn diagnosis_rows(
+    t: &mut crate::table::Table,
+    per_agent: &mut crate::table::Table,
+    label: [&str; 2],
+    d: &prospect_train::diagnose::Diagnosis,
+) {
+    use prospect_train::diagnose::{BestPairRank, ScorerFit};
+    let [model, network] = label.map(str::to_string);
+    let mut row = |scorer: &str, fit: Option<&ScorerFit>, rank: Option<&BestPairRank>| {
+        let fit_cell = |f: &dyn Fn(&ScorerFit) -> String| fit.map_or("-".into(), f);
+        let rank_cell = |f: &dyn Fn(&BestPairRank) -> String| rank.map_or("-".into(), f);
+        t.row([
+            model.clone(),
+            network.clone(),
+            scorer.to_string(),
+            fit.map(|f| f.samples).or(rank.map(|r| r.pairs)).unwrap_or(0).to_string(),
+            fit.map(|f| f.choices).or(rank.map(|r| r.n2)).unwrap_or(0).to_string(),
+            fit_cell(&|f| format!("{:.3}", f.target_entropy)),
+            fit_cell(&|f| format!("{:.3}", f.excess)),
+            fit_cell(&|f| format!("{:.3}", f.uniform_excess)),
+            fit_cell(&|f| format!("{:.1}%", 100.0 * f.learned())),
+            rank_cell(&|r| format!("{:.0} of {}", r.median, r.n2)),
+            rank_cell(&|r| format!("{:.0}", r.p90)),
+            rank_cell(&|r| format!("{:.1}%", 100.0 * r.within_k)),
+        ]);
+    };
+    if let Some(first) = &d.trajectory_scorer_first_pass {
+        row("trajectory (M), first pass", Some(first), None);
+        row("trajectory (M), joint block", Some(&d.trajectory_scorer), None);
+    } else {
+        row("trajectory (M)", Some(&d.trajectory_scorer), None);
+    }
+    if let (Some(fit), Some(rank)) = (&d.pair_scorer, &d.best_pair_rank_joint) {
+        row("pair (N²)", Some(fit), Some(rank));
+    }
+    let rankings = [
+        ("product p_A·p_B (N²)", &d.best_pair_rank_product),
+        ("nearest constant velocity (N²)", &d.best_pair_rank_constant_velocity),
+    ];
+    for (ranking, rank) in rankings {
+        if let Some(rank) = rank {
+            row(ranking, None, Some(rank));
+        }
+    }
+    for (ranking, c) in [("probabilities", &d.best_candidate_rank), ("nearest constant velocity", &d.best_candidate_rank_constant_velocity)] {
+        per_agent.row([
+            model.clone(),
+            network.clone(),
+            ranking.into(),
+            c.agents.to_string(),
+            c.n.to_string(),
+            format!("{:.0} of {}", c.median, c.n),
+            format!("{:.2}", c.mean),
+            format!("{:.1}%", 100.0 * c.first),
+            c.entropy.map_or("-".into(), |h| format!("{h:.3}")),
+            format!("{:.3}", (c.n as f64).ln()),
+        ]);
+    }
 }

@@ -507,8 +507,15 @@ fn diagnose_reports_each_scorers_fit_and_the_best_pairs_rank() {
         &"--model",
         &format!("marginal={}", root.join("weights/marginal.safetensors").display()),
         &"--json",
+        &"--by-network",
     ]));
     let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+    // The demo scenes come from one network: its own diagnosis is the whole one.
+    let networks = report["by_network"].as_object().unwrap();
+    assert_eq!(networks.keys().collect::<Vec<_>>(), ["berlin"], "{networks:?}");
+    for model in ["joint", "marginal"] {
+        assert_eq!(networks["berlin"][model], report[model], "{model}");
+    }
     let joint = &report["joint"];
     let fit = &joint["pair_scorer"];
     assert_eq!(fit["choices"], 256);
