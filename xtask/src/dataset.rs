@@ -54,6 +54,20 @@ pub const PLAN: &[(&str, u64, f64, &str)] = &[
     ("generated:grid-tls", 101, 0.5, "val"),
 ];
 
+/// The held-out-place validation set (`cargo xtask dataset --heldout`): layouts that
+/// no split of `PLAN` holds — three generated families never trained on and two random
+/// layouts (netgenerate's seed is the layout) of the one family that is — to tell
+/// whether what the model learned transfers to a place it has not seen. `PLAN`'s
+/// validation split holds the training networks' own places in other seeds, so it
+/// cannot show that; the test network is never used to choose.
+pub const HELDOUT_PLAN: &[(&str, u64, f64, &str)] = &[
+    ("generated:random", 101, 0.15, "val"),
+    ("generated:random", 102, 0.15, "val"),
+    ("generated:grid-rbl", 101, 0.5, "val"),
+    ("generated:spider", 101, 0.5, "val"),
+    ("generated:grid-priority", 101, 0.5, "val"),
+];
+
 /// Whether an earlier, interrupted build already made this plan entry's part: its
 /// manifest records exactly this simulation (so a build resumes where it stopped).
 fn part_is_done(part: &Path, net: &str, seed: u64, hours: f64, split: &str) -> bool {
@@ -71,10 +85,10 @@ fn part_is_done(part: &Path, net: &str, seed: u64, hours: f64, split: &str) -> b
             && sim["simulated_s"].as_f64().is_some_and(|s| (s - hours * 3600.0).abs() < 1e-6))
 }
 
-pub fn build(root: &Path, out: &Path, ship: bool) -> Result<()> {
+pub fn build(root: &Path, out: &Path, plan: &[(&str, u64, f64, &str)], ship: bool) -> Result<()> {
     let prospect = crate::build_prospect(root)?;
     // Two simulations at a time (SUMO is single-threaded; the machine has 2 cores).
-    let jobs = Mutex::new(PLAN.iter());
+    let jobs = Mutex::new(plan.iter());
     let failures = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..2 {

@@ -63,11 +63,16 @@ enum Task {
     },
     /// Simulate and mine the full SUMO dataset (about an hour on 2 cores).
     Dataset {
-        #[arg(long, default_value = "datasets/sumo")]
-        out: PathBuf,
-        /// Also rewrite the shipped sets (data/test, data/demo) from its test split.
+        /// Default: datasets/sumo, or datasets/heldout with --heldout.
         #[arg(long)]
+        out: Option<PathBuf>,
+        /// Also rewrite the shipped sets (data/test, data/demo) from its test split.
+        #[arg(long, conflicts_with = "heldout")]
         ship: bool,
+        /// The held-out-place validation set instead: layouts no training run saw
+        /// (about two minutes).
+        #[arg(long)]
+        heldout: bool,
     },
     /// Train the ProspectNet weights on the SUMO dataset (built first if missing), then
     /// evaluate them on its test split: Table 1 (docs/training.md; five to six hours of
@@ -103,13 +108,19 @@ fn main() -> ExitCode {
                 .and_then(|()| build_prospect(&root))
                 .and_then(|p| soak(&root, &p, calls, browser_calls, &browser_paths))
         }
-        Task::Dataset { out, ship } => {
+        Task::Dataset { out, ship, heldout } => {
+            let (plan, default) = if heldout {
+                (dataset::HELDOUT_PLAN, "datasets/heldout")
+            } else {
+                (dataset::PLAN, "datasets/sumo")
+            };
+            let out = out.unwrap_or_else(|| default.into());
             let out = if out.is_absolute() {
                 out
             } else {
                 root().join(out)
             };
-            dataset::build(&root(), &out, ship)
+            dataset::build(&root(), &out, plan, ship)
         }
         Task::Train { data, out, seed } => {
             let absolute = |p: PathBuf| if p.is_absolute() { p } else { root().join(p) };

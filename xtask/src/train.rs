@@ -12,7 +12,7 @@ pub const EVAL_EVERY: &str = "500";
 pub fn train(root: &Path, data: &Path, out: &Path, seed: u64) -> Result<()> {
     if !data.join("manifest.json").exists() {
         eprintln!("{} has no dataset: building it first", data.display());
-        crate::dataset::build(root, data, false)?;
+        crate::dataset::build(root, data, crate::dataset::PLAN, false)?;
     }
     let prospect = crate::build_prospect(root)?;
     run(Command::new(&prospect)
