@@ -43,9 +43,10 @@ impl TrainBackend {
 
 #[derive(Args)]
 pub struct TrainArgs {
-    /// A dataset directory (its train and val splits).
-    #[arg(long)]
-    data: PathBuf,
+    /// Dataset directories (repeatable): training on the union of their train splits,
+    /// validation on the union of their val splits (a dataset may lack either).
+    #[arg(long, required = true)]
+    data: Vec<PathBuf>,
     /// Where the weights, histories and curves go.
     #[arg(long)]
     out: PathBuf,
@@ -146,9 +147,19 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
     let device = args.backend.device()?.autodiff();
     // Initial weights from the seed (the data order comes from it too).
     device.seed(args.seed);
-    let dataset = Dataset::open(&args.data)?;
-    let mut train_scenarios = dataset.load(Split::Train)?;
-    let mut val_scenarios = dataset.load(Split::Val)?;
+    let (mut train_scenarios, mut val_scenarios) = (Vec::new(), Vec::new());
+    for dir in &args.data {
+        let dataset = Dataset::open(dir)?;
+        for (split, scenarios) in [(Split::Train, &mut train_scenarios), (Split::Val, &mut val_scenarios)] {
+            if dataset.has_split(split) {
+                scenarios.extend(dataset.load(split)?);
+            }
+        }
+    }
+    if train_scenarios.is_empty() {
+        let dirs: Vec<String> = args.data.iter().map(|d| d.display().to_string()).collect();
+        return Err(CliError::Usage(format!("no training pairs: no train split in {}", dirs.join(", "))));
+    }
     if let Some(n) = args.train_limit {
         train_scenarios.truncate(n);
     }
@@ -260,7 +271,8 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
             model,
             &stage.config,
             &train_samples,
-            Some(&validation),
+            // Without validation pairs a stage trains without validating.
+            (!val_samples.is_empty()).then_some(&validation),
             &options,
             Some(&checkpoint),
             &device,

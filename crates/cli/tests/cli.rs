@@ -611,3 +611,34 @@ fn train_starts_only_from_a_marginal_stage_of_its_config() {
     ok(&run(&[]));
     assert!(out.join("joint.safetensors").exists());
 }
+
+/// Training takes the union of several datasets' train splits and validates on the
+/// union of their val splits; datasets without a train split leave nothing to train on.
+#[cfg(feature = "model")]
+#[test]
+fn train_takes_the_union_of_several_datasets() {
+    use prospect_data::dataset::{Split, write_dataset};
+    let dir = tempfile::tempdir().unwrap();
+    let scenarios = prospect_data::read_scenarios(&demo_dir()).unwrap();
+    let (first, second, val_only) = (dir.path().join("first"), dir.path().join("second"), dir.path().join("val-only"));
+    write_dataset(&first, &[(Split::Train, &scenarios[..2]), (Split::Val, &scenarios[2..3])], 10, "test").unwrap();
+    write_dataset(&second, &[(Split::Train, &scenarios[3..6])], 10, "test").unwrap();
+    write_dataset(&val_only, &[(Split::Val, &scenarios[6..8])], 10, "test").unwrap();
+    let out = dir.path().join("run");
+    let train = |data: &[&std::path::Path]| {
+        let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
+            vec![&"train", &"--out", &out, &"--stage", &"marginal-stage1", &"--marginal-steps", &"1", &"--batch", &"1"];
+        for d in data {
+            args.push(&"--data");
+            args.push(d);
+        }
+        prospect(&args)
+    };
+    let refused = train(&[&val_only]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("no training pairs") && err.contains("val-only"), "{err}");
+    let log = ok(&train(&[&first, &second, &val_only]));
+    assert!(log.contains("5 training pairs, 3 validation pairs"), "{log}");
+    assert!(out.join("marginal-stage1.safetensors").exists());
+}
