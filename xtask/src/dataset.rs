@@ -54,7 +54,7 @@ pub const PLAN: &[(&str, u64, f64, &str)] = &[
     ("generated:grid-tls", 101, 0.5, "val"),
 ];
 
-/// The held-out-place validation set (`cargo xtask dataset --heldout`): layouts that
+/// The held-out-place validation set (`cargo xtask dataset --plan heldout`): layouts that
 /// no split of `PLAN` holds — three generated families never trained on and two random
 /// layouts (netgenerate's seed is the layout) of the one family that is — to tell
 /// whether what the model learned transfers to a place it has not seen. `PLAN`'s
@@ -67,6 +67,43 @@ pub const HELDOUT_PLAN: &[(&str, u64, f64, &str)] = &[
     ("generated:spider", 101, 0.5, "val"),
     ("generated:grid-priority", 101, 0.5, "val"),
 ];
+
+/// Place diversity for training (`cargo xtask dataset --plan places`): 36 random
+/// layouts (netgenerate seeds 1001–1036, apart from the held-out 101 and 102), 0.15 h
+/// each, as a second training dataset beside the full one (`prospect train --data
+/// datasets/sumo --data datasets/places`; docs/training.md).
+pub fn places_plan() -> Vec<(&'static str, u64, f64, &'static str)> {
+    (1001..=1036).map(|seed| ("generated:random", seed, 0.15, "train")).collect()
+}
+
+/// Which plan `cargo xtask dataset` builds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Plan {
+    /// `PLAN`: the project's dataset.
+    Full,
+    /// `HELDOUT_PLAN`: places no training run saw, to choose by.
+    Heldout,
+    /// `places_plan`: many random layouts for training.
+    Places,
+}
+
+impl Plan {
+    pub fn entries(self) -> Vec<(&'static str, u64, f64, &'static str)> {
+        match self {
+            Plan::Full => PLAN.to_vec(),
+            Plan::Heldout => HELDOUT_PLAN.to_vec(),
+            Plan::Places => places_plan(),
+        }
+    }
+
+    pub fn default_dir(self) -> &'static str {
+        match self {
+            Plan::Full => "datasets/sumo",
+            Plan::Heldout => "datasets/heldout",
+            Plan::Places => "datasets/places",
+        }
+    }
+}
 
 /// Whether an earlier, interrupted build already made this plan entry's part: its
 /// manifest records exactly this simulation (so a build resumes where it stopped).

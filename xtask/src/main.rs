@@ -61,18 +61,18 @@ enum Task {
         #[arg(long, default_value = "cpu,webgpu")]
         browser_paths: String,
     },
-    /// Simulate and mine the full SUMO dataset (about an hour on 2 cores).
+    /// Simulate and mine the full SUMO dataset (about an hour on 2 cores), or another
+    /// of the plans of xtask/src/dataset.rs.
     Dataset {
-        /// Default: datasets/sumo, or datasets/heldout with --heldout.
+        #[arg(long, value_enum, default_value = "full")]
+        plan: dataset::Plan,
+        /// Default: datasets/sumo, datasets/heldout or datasets/places, by plan.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Also rewrite the shipped sets (data/test, data/demo) from its test split.
-        #[arg(long, conflicts_with = "heldout")]
-        ship: bool,
-        /// The held-out-place validation set instead: layouts no training run saw
-        /// (about two minutes).
+        /// Also rewrite the shipped sets (data/test, data/demo) from the full plan's
+        /// test split.
         #[arg(long)]
-        heldout: bool,
+        ship: bool,
     },
     /// Train the ProspectNet weights on the SUMO dataset (built first if missing), then
     /// evaluate them on its test split: Table 1 (docs/training.md; five to six hours of
@@ -108,19 +108,18 @@ fn main() -> ExitCode {
                 .and_then(|()| build_prospect(&root))
                 .and_then(|p| soak(&root, &p, calls, browser_calls, &browser_paths))
         }
-        Task::Dataset { out, ship, heldout } => {
-            let (plan, default) = if heldout {
-                (dataset::HELDOUT_PLAN, "datasets/heldout")
-            } else {
-                (dataset::PLAN, "datasets/sumo")
-            };
-            let out = out.unwrap_or_else(|| default.into());
+        Task::Dataset { plan, out, ship } => {
+            let out = out.unwrap_or_else(|| plan.default_dir().into());
             let out = if out.is_absolute() {
                 out
             } else {
                 root().join(out)
             };
-            dataset::build(&root(), &out, plan, ship)
+            if ship && plan != dataset::Plan::Full {
+                Err("--ship makes the shipped sets from the full plan's test split".into())
+            } else {
+                dataset::build(&root(), &out, &plan.entries(), ship)
+            }
         }
         Task::Train { data, out, seed } => {
             let absolute = |p: PathBuf| if p.is_absolute() { p } else { root().join(p) };
