@@ -57,6 +57,15 @@ enum BucketingArg {
     Release2022,
 }
 
+/// The indices of `scenarios` by source network, networks in name order.
+pub fn by_network(scenarios: &[Scenario]) -> BTreeMap<&str, Vec<usize>> {
+    let mut networks: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+    for (i, s) in scenarios.iter().enumerate() {
+        networks.entry(s.source.network.as_str()).or_default().push(i);
+    }
+    networks
+}
+
 pub fn scenarios(path: &Path, split: &str) -> Result<Vec<Scenario>, CliError> {
     if InputKind::detect(path)? == InputKind::Dataset {
         let split = Split::parse(split).expect("clap checked the value");
@@ -177,10 +186,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         report.insert(name.clone(), value);
     }
     report.insert("truth_jerk_p95".into(), truth_jerk.into());
-    let mut networks: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
-    for (i, s) in scenarios.iter().enumerate() {
-        networks.entry(s.source.network.as_str()).or_default().push(i);
-    }
+    let networks = by_network(&scenarios);
     let per_network: Vec<(&str, usize, Vec<(String, prospect_core::metrics::eval::MethodReport)>)> = if args.by_network {
         networks
             .iter()

@@ -409,12 +409,7 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
     use crate::table::Table;
     let scenarios = crate::eval::scenarios(&args.data, &args.split)?;
     let device = Device::flex();
-    let mut networks: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
-    if args.by_network {
-        for (i, s) in scenarios.iter().enumerate() {
-            networks.entry(s.source.network.as_str()).or_default().push(i);
-        }
-    }
+    let networks = if args.by_network { crate::eval::by_network(&scenarios) } else { BTreeMap::new() };
     let mut report = serde_json::Map::new();
     let mut by_network: BTreeMap<&str, serde_json::Map<String, serde_json::Value>> = BTreeMap::new();
     let mut t = Table::new([
