@@ -182,6 +182,8 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
             .map_err(prospect_train::ModelError::from)?)
     };
     let train_samples = features(&train_scenarios)?;
+    // Only the samples train; the validation metrics need the validation scenarios.
+    drop(train_scenarios);
     let val_samples = features(&val_scenarios)?;
     println!(
         "{} training pairs, {} validation pairs; features in {:.1} s",

@@ -25,6 +25,11 @@ pub enum InstallError {
         "{venv}: SUMO installed, but its package directory (lib/python3*/site-packages/sumo) is missing"
     )]
     NoSumoHome { venv: PathBuf },
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// Where the SUMO binaries and tools are.
@@ -73,17 +78,34 @@ impl Sumo {
     }
 
     /// The SUMO under `cache/sumo-<version>`, installing it first when missing.
-    /// `log` receives one line per installation step.
+    /// `log` receives one line per installation step. Simulations started side by side
+    /// on a fresh machine all call this: a lock file lets one of them install while the
+    /// others wait for it.
     pub fn ensure(cache: &Path, log: &dyn Fn(&str)) -> Result<Sumo, InstallError> {
         let venv = cache.join(format!("sumo-{SUMO_VERSION}"));
         if let Some(sumo) = Self::found(&venv) {
             return Ok(sumo);
         }
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| InstallError::Io { path, source }
+        };
+        std::fs::create_dir_all(cache).map_err(io(cache))?;
+        let lock_path = cache.join(format!("sumo-{SUMO_VERSION}.lock"));
+        let lock = std::fs::File::create(&lock_path).map_err(io(&lock_path))?;
+        lock.lock().map_err(io(&lock_path))?;
+        // Installed by whoever held the lock before.
+        if let Some(sumo) = Self::found(&venv) {
+            return Ok(sumo);
+        }
+        // What an interrupted installation left is started over.
+        if venv.exists() {
+            std::fs::remove_dir_all(&venv).map_err(io(&venv))?;
+        }
         log(&format!(
             "installing SUMO {SUMO_VERSION} into {} (once)",
             venv.display()
         ));
-        let _ = std::fs::create_dir_all(cache);
         run(
             "python3 -m venv",
             Command::new("python3").arg("-m").arg("venv").arg(&venv),
