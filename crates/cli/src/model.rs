@@ -126,8 +126,24 @@ fn marginal_differences(a: &ModelConfig, b: &ModelConfig) -> Vec<String> {
 /// The stages of a run, in order.
 const STAGES: [&str; 4] = ["marginal-stage1", "joint", "marginal", "joint-no-candidates"];
 
+/// A training step allocates and frees tensors of megabytes, which glibc's malloc maps
+/// and unmaps from the kernel one by one (its threshold for that starts at 128 KiB): a
+/// third of a step's wall time went to page faults. Served from the heap and kept there
+/// once freed, the same step runs about 1.5× faster (docs/training.md, "Speed").
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes malloc's tuning parameters; called before training
+    // starts its threads.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+        libc::mallopt(libc::M_TOP_PAD, 512 << 20);
+    }
+}
+
 pub fn train(args: TrainArgs) -> Result<(), CliError> {
     let started = Instant::now();
+    keep_freed_memory();
     if let Some(unknown) = args.stages.iter().find(|s| !STAGES.contains(&s.as_str())) {
         return Err(CliError::Usage(format!("--stage {unknown}: the stages are {}", STAGES.join(", "))));
     }
