@@ -129,7 +129,8 @@ const STAGES: [&str; 4] = ["marginal-stage1", "joint", "marginal", "joint-no-can
 /// A training step allocates and frees tensors of megabytes, which glibc's malloc maps
 /// and unmaps from the kernel one by one (its threshold for that starts at 128 KiB): a
 /// third of a step's wall time went to page faults. Served from the heap and kept there
-/// once freed, the same step runs about 1.5× faster (docs/training.md, "Speed").
+/// once freed, a marginal step runs 1.9× and a joint step 1.4× faster (docs/training.md,
+/// "Speed").
 fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only changes malloc's tuning parameters; called before training
