@@ -1,0 +1,78 @@
+#!/bin/bash
+# The place-diverse run (docs/training.md "Place diversity in training"): the shipped
+# run's stages, steps and seed on the training split plus 36 random layouts
+# (`cargo xtask dataset --plan places`), chosen on the held-out places
+# (`--plan heldout`), reported on the Berlin test split.
+#
+#   tools/places-run.sh train [STAGE…]   the stages (default: all four), one after another
+#   tools/places-run.sh keep             copies a stage cut off (its checkpoint) to
+#                                        experiments/places as well
+#   tools/places-run.sh eval SET         Table 1's rows and the scorers' diagnosis on
+#                                        SET = heldout | val | test, the shipped joint
+#                                        model beside them
+#
+# Resumable across machines: a missing dataset is built, a stage whose weights are in
+# runs/places or experiments/places is kept, a stage cut off resumes from its checkpoint
+# (runs/places/checkpoints). Each finished stage is copied to experiments/places, which
+# is tracked, so a run can go on from a fresh clone; so is a checkpoint after `keep`.
+set -e
+cd "$(dirname "$0")/.."
+OUT=runs/places
+KEEP=experiments/places
+cargo build --release --package prospect-cli
+P=target/release/prospect
+mkdir -p $OUT $KEEP
+for f in $KEEP/*.safetensors $KEEP/*.history.json; do
+  test -e "$f" && cp -n "$f" $OUT/
+done
+# A kept checkpoint goes on only where this machine has none of its own.
+for dir in $KEEP/checkpoints/*/; do
+  test -d "$dir" && ! test -d $OUT/checkpoints/$(basename "$dir") &&
+    mkdir -p $OUT/checkpoints && cp -r "$dir" $OUT/checkpoints/
+done
+
+case "$1" in
+train)
+  shift
+  for pair in full:sumo places:places heldout:heldout; do
+    test -f datasets/${pair#*:}/manifest.json || cargo xtask dataset --plan ${pair%%:*}
+  done
+  stages=${*:-marginal-stage1 joint marginal joint-no-candidates}
+  for stage in $stages; do
+    # One stage per process: each holds the whole training set (about 12.5 GB).
+    $P train --data datasets/sumo --data datasets/places --out $OUT \
+      --marginal-steps 8000 --joint-steps 8000 --eval-every 500 --seed 0 --stage $stage
+    cp $OUT/$stage.safetensors $OUT/$stage.history.json $OUT/$stage.curve.svg $KEEP/
+    rm -rf $KEEP/checkpoints/$stage
+  done
+  ;;
+keep)
+  for dir in $OUT/checkpoints/*/; do
+    stage=$(basename "$dir")
+    test -e $OUT/$stage.safetensors && continue
+    mkdir -p $KEEP/checkpoints && rm -rf $KEEP/checkpoints/$stage && cp -r "$dir" $KEEP/checkpoints/
+    echo "kept $stage's checkpoint at step $(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' $dir/history.json)"
+  done
+  ;;
+eval)
+  case "$2" in
+  heldout) data="--data datasets/heldout --split val" ;;
+  val) data="--data datasets/sumo --split val" ;;
+  test) data="--data datasets/sumo --split test" ;;
+  *) echo "usage: $0 eval heldout|val|test" >&2; exit 2 ;;
+  esac
+  w() { echo "$1=$OUT/$1.safetensors"; }
+  $P eval $data --model "$(w marginal)" --model "$(w joint)" --model "$(w joint-no-candidates)" \
+    --model kinematic --model "marginal-pool=$OUT/marginal.safetensors:marginal-pool" \
+    --model shipped=weights/joint.safetensors \
+    --ci joint-marginal --ci joint-marginal-pool --ci joint-joint-no-candidates \
+    --ci joint-kinematic --ci joint-constant_velocity --ci marginal-pool-marginal \
+    --ci joint-shipped --by-network
+  $P diagnose $data --by-network --model "$(w joint)" --model "ablation=$OUT/joint-no-candidates.safetensors" \
+    --model "$(w marginal)" --model shipped=weights/joint.safetensors
+  ;;
+*)
+  sed -n '2,18p' "$0" >&2
+  exit 2
+  ;;
+esac
