@@ -4,7 +4,8 @@
 # (`cargo xtask dataset --plan places`), chosen on the held-out places
 # (`--plan heldout`), reported on the Berlin test split.
 #
-#   tools/places-run.sh train [STAGE…]   the stages (default: all four), one after another
+#   tools/places-run.sh train [STAGE…]   the stages (default: all four): the marginal stage,
+#                                        then the others side by side
 #   tools/places-run.sh keep             copies a stage cut off (its checkpoint) to
 #                                        experiments/places as well
 #   tools/places-run.sh eval SET         Table 1's rows and the scorers' diagnosis on
@@ -38,13 +39,29 @@ train)
     test -f datasets/${pair#*:}/manifest.json || cargo xtask dataset --plan ${pair%%:*}
   done
   stages=${*:-marginal-stage1 joint marginal joint-no-candidates}
+  train=(train --data datasets/sumo --data datasets/places --out $OUT
+    --marginal-steps 8000 --joint-steps 8000 --eval-every 500 --seed 0)
+  keep() {
+    for stage in "$@"; do
+      cp $OUT/$stage.safetensors $OUT/$stage.history.json $OUT/$stage.curve.svg $KEEP/
+      rm -rf $KEEP/checkpoints/$stage
+    done
+  }
+  # The marginal stage first; the stages from it side by side in one process (a thread
+  # each, one copy of the training set: about 12.5 GB).
+  later=()
   for stage in $stages; do
-    # One stage per process: each holds the whole training set (about 12.5 GB).
-    $P train --data datasets/sumo --data datasets/places --out $OUT \
-      --marginal-steps 8000 --joint-steps 8000 --eval-every 500 --seed 0 --stage $stage
-    cp $OUT/$stage.safetensors $OUT/$stage.history.json $OUT/$stage.curve.svg $KEEP/
-    rm -rf $KEEP/checkpoints/$stage
+    if [ $stage = marginal-stage1 ]; then
+      $P "${train[@]}" --stage marginal-stage1
+      keep marginal-stage1
+    else
+      later+=($stage)
+    fi
   done
+  if [ ${#later[@]} -gt 0 ]; then
+    $P "${train[@]}" --side-by-side $(printf -- '--stage %s ' "${later[@]}")
+    keep "${later[@]}"
+  fi
   ;;
 keep)
   for dir in $OUT/checkpoints/*/; do
@@ -72,7 +89,7 @@ eval)
     --model "$(w marginal)" --model shipped=weights/joint.safetensors
   ;;
 *)
-  sed -n '2,18p' "$0" >&2
+  sed -n '2,19p' "$0" >&2
   exit 2
   ;;
 esac

@@ -95,6 +95,12 @@ pub struct TrainArgs {
     /// e.g. the three that start from the marginal stage in three processes at once.
     #[arg(long = "stage")]
     stages: Vec<String>,
+    /// Train the stages that start from the marginal stage at once, a thread each,
+    /// sharing one copy of the training samples (each stage holds the whole training
+    /// set; one stage alone keeps about one core busy). Each trains as it would alone
+    /// with `--stage`.
+    #[arg(long)]
+    side_by_side: bool,
     #[arg(long, value_enum, default_value_t = TrainBackend::Burn)]
     backend: TrainBackend,
 }
@@ -247,11 +253,12 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
         path: args.out.clone(),
         source,
     })?;
-    for stage in &plan {
+    // A stage's starting weights and options, or None where its weights exist.
+    let prepare = |stage: &StagePlan| -> Result<Option<(ProspectNet, TrainOptions)>, CliError> {
         let weights = args.out.join(format!("{}.safetensors", stage.name));
         if weights.exists() {
             println!("{}: {} exists, skipped", stage.name, weights.display());
-            continue;
+            return Ok(None);
         }
         println!("{}: {} steps ({} stage)", stage.name, stage.steps, stage.config.stage.name());
         let model = match stage.from {
@@ -283,19 +290,23 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
             eval_every: args.eval_every,
             score_weight: args.score_weight,
             pair_weight: args.pair_weight,
+            label: if args.side_by_side { stage.name.to_string() } else { String::new() },
             ..TrainOptions::default()
         };
-        let checkpoint = args.out.join("checkpoints").join(stage.name);
+        Ok(Some((model.initialized(), options)))
+    };
+    let run = |stage: &StagePlan, model: ProspectNet, options: &TrainOptions| -> Result<(), CliError> {
         let (model, history) = train_stage(
             model,
             &stage.config,
             &train_samples,
             // Without validation pairs a stage trains without validating.
             (!val_samples.is_empty()).then_some(&validation),
-            &options,
-            Some(&checkpoint),
+            options,
+            Some(&args.out.join("checkpoints").join(stage.name)),
             &device,
         )?;
+        let weights = args.out.join(format!("{}.safetensors", stage.name));
         export::save(&model, &stage.config, &weights)?;
         write_history(&args.out, stage.name, &history)?;
         println!(
@@ -304,7 +315,34 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
             weights.display(),
             history.seconds
         );
+        Ok(())
+    };
+    let (first, rest): (Vec<&StagePlan>, Vec<&StagePlan>) = plan.iter().partition(|p| p.from.is_none() || !args.side_by_side);
+    for stage in first {
+        if let Some((model, options)) = prepare(stage)? {
+            run(stage, model, &options)?;
+        }
     }
+    // Side by side, each stage starts as it would in a process of its own: the backend
+    // is seeded again before its new weights are drawn, and no step draws from it.
+    let mut prepared = Vec::new();
+    for stage in rest {
+        device.seed(args.seed);
+        if let Some((model, options)) = prepare(stage)? {
+            prepared.push((stage, model, options));
+        }
+    }
+    // A stage that fails does not stop the others; the first error is returned once
+    // all have ended.
+    std::thread::scope(|scope| {
+        let runs: Vec<_> = prepared
+            .into_iter()
+            .map(|(stage, model, options)| scope.spawn(move || run(stage, model, &options)))
+            .collect();
+        runs.into_iter()
+            .map(|r| r.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+            .collect::<Result<Vec<()>, CliError>>()
+    })?;
     println!("done in {:.0} s", started.elapsed().as_secs_f64());
     Ok(())
 }

@@ -642,3 +642,44 @@ fn train_takes_the_union_of_several_datasets() {
     assert!(log.contains("5 training pairs, 3 validation pairs"), "{log}");
     assert!(out.join("marginal-stage1.safetensors").exists());
 }
+
+/// The stages trained side by side (`--side-by-side`, a thread each) are the stages
+/// trained one per process with `--stage`: the same weights, bit for bit.
+#[cfg(feature = "model")]
+#[test]
+fn train_side_by_side_equals_each_stage_alone() {
+    use prospect_data::dataset::{Split, write_dataset};
+    let dir = tempfile::tempdir().unwrap();
+    let scenarios = prospect_data::read_scenarios(&demo_dir()).unwrap();
+    let data = dir.path().join("data");
+    write_dataset(&data, &[(Split::Train, &scenarios[..3]), (Split::Val, &scenarios[3..4])], 10, "test").unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let (alone, side) = (dir.path().join("alone"), dir.path().join("side"));
+    for out in [&alone, &side] {
+        std::fs::create_dir_all(out).unwrap();
+        std::fs::copy(root.join("weights/marginal-stage1.safetensors"), out.join("marginal-stage1.safetensors")).unwrap();
+    }
+    let train = |out: &Path, extra: &[&dyn AsRef<std::ffi::OsStr>]| {
+        let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
+            vec![&"train", &"--data", &data, &"--out", &out, &"--joint-steps", &"2", &"--batch", &"1", &"--eval-every", &"1"];
+        args.extend_from_slice(extra);
+        ok(&prospect(&args))
+    };
+    const FROM_MARGINAL: [&str; 3] = ["joint", "marginal", "joint-no-candidates"];
+    for stage in FROM_MARGINAL {
+        train(&alone, &[&"--stage", &stage]);
+    }
+    let log = train(&side, &[&"--side-by-side"]);
+    for stage in FROM_MARGINAL {
+        assert!(log.contains(&format!("{stage}: step      2  val 8 s")), "{stage}'s lines are named: {log}");
+        let weights = |out: &Path| std::fs::read(out.join(format!("{stage}.safetensors"))).unwrap();
+        assert!(weights(&alone) == weights(&side), "{stage}: side by side differs from alone");
+    }
+    // A joint block drawn from another seed is another model: the comparison can fail.
+    let reseeded = dir.path().join("reseeded");
+    std::fs::create_dir_all(&reseeded).unwrap();
+    std::fs::copy(root.join("weights/marginal-stage1.safetensors"), reseeded.join("marginal-stage1.safetensors")).unwrap();
+    train(&reseeded, &[&"--stage", &"joint", &"--seed", &"1"]);
+    let joint = |out: &Path| std::fs::read(out.join("joint.safetensors")).unwrap();
+    assert!(joint(&reseeded) != joint(&alone));
+}

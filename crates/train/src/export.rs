@@ -25,7 +25,29 @@ pub fn save(model: &ProspectNet, config: &ModelConfig, path: &Path) -> Result<()
         .overwrite(true)
         .metadata(VERSION_KEY, WEIGHTS_FORMAT_VERSION.to_string())
         .metadata(CONFIG_KEY, json);
-    model.save_into(&mut store).map_err(|e| store_error(e.to_string()))
+    model.save_into(&mut store).map_err(|e| store_error(e.to_string()))?;
+    sort_header(path).map_err(store_error)
+}
+
+/// burn writes the metadata in a hash map's order, so two saves of one model differed in
+/// their bytes. The header is written again with its keys sorted (serde_json's maps are
+/// ordered), padded with spaces to its old length; the tensors' offsets are relative to
+/// the data and do not move.
+fn sort_header(path: &Path) -> Result<(), String> {
+    let mut bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+    let size = bytes
+        .get(..8)
+        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")) as usize)
+        .filter(|&n| n <= bytes.len() - 8)
+        .ok_or("the written file has no safetensors header")?;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + size]).map_err(|e| e.to_string())?;
+    let mut sorted = serde_json::to_vec(&header).map_err(|e| e.to_string())?;
+    if sorted.len() > size {
+        return Err(format!("the sorted header ({} bytes) outgrew the written one ({size})", sorted.len()));
+    }
+    sorted.resize(size, b' ');
+    bytes[8..8 + size].copy_from_slice(&sorted);
+    std::fs::write(path, bytes).map_err(|e| e.to_string())
 }
 
 /// Loads a model and its config from a weights file.

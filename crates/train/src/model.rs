@@ -7,7 +7,7 @@
 //! polyline or target gets −1e9 added before every max-pool and softmax, and is
 //! multiplied by zero after every layer, so it never reaches a result.
 
-use burn::module::Module;
+use burn::module::{Module, ModuleVisitor, Param};
 use burn::nn::{Gru, GruConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Device, Tensor};
@@ -388,5 +388,20 @@ impl ProspectNet {
             joint: Some(JointBlock::new(config, device)),
             pair: Some(PairScorer::new(config, device)),
         }
+    }
+
+    /// The model with every parameter drawn now, in the modules' order. burn draws a
+    /// parameter's initial value when it is first used, so the draws would follow the
+    /// first forward pass and whichever thread runs it; drawn here, a stage's initial
+    /// weights depend on the seed alone, also where stages train side by side in threads.
+    pub fn initialized(self) -> ProspectNet {
+        struct Draw;
+        impl ModuleVisitor for Draw {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                let _ = param.val();
+            }
+        }
+        self.visit(&mut Draw);
+        self
     }
 }

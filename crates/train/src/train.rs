@@ -53,6 +53,10 @@ pub struct TrainOptions {
     /// Weight of the pair loss in the joint stage (histories without it: 1).
     #[serde(default = "unit_weight")]
     pub pair_weight: f32,
+    /// Names the stage in the progress lines (stages trained side by side print into one
+    /// output); not part of the history.
+    #[serde(skip)]
+    pub label: String,
 }
 
 fn unit_weight() -> f32 {
@@ -72,6 +76,7 @@ impl Default for TrainOptions {
             progress: true,
             score_weight: 1.0,
             pair_weight: 1.0,
+            label: String::new(),
         }
     }
 }
@@ -164,7 +169,8 @@ pub fn train(
         if let Some(bar) = &bar {
             bar.set_position(history.step as u64);
             bar.set_message(format!(
-                "loss {:.3} (target {:.3} offset {:.3} motion {:.3} score {:.3}{})",
+                "{}loss {:.3} (target {:.3} offset {:.3} motion {:.3} score {:.3}{})",
+                label_prefix(options),
                 terms.total,
                 terms.target,
                 terms.offset,
@@ -182,7 +188,8 @@ pub fn train(
             if let Some(v) = validation {
                 let result = validate(&model, config, v, history.step, device)?;
                 let line = format!(
-                    "step {:>6}  val 8 s: minADE {:.3} minFDE {:.3} MR {:.3} Overlap {:.3} mAP {:.3}",
+                    "{}step {:>6}  val 8 s: minADE {:.3} minFDE {:.3} MR {:.3} Overlap {:.3} mAP {:.3}",
+                    label_prefix(options),
                     result.step, result.min_ade, result.min_fde, result.miss_rate, result.overlap_rate, result.map
                 );
                 match &bar {
@@ -203,6 +210,10 @@ pub fn train(
     }
     history.seconds = seconds_before + started.elapsed().as_secs_f64();
     Ok((model, history))
+}
+
+fn label_prefix(options: &TrainOptions) -> String {
+    if options.label.is_empty() { String::new() } else { format!("{}: ", options.label) }
 }
 
 fn progress_bar(options: &TrainOptions, at: usize) -> Option<ProgressBar> {
