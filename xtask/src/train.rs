@@ -22,7 +22,9 @@ pub fn train(root: &Path, data: &Path, out: &Path, seed: u64) -> Result<()> {
         .arg("--out")
         .arg(out)
         .args(["--marginal-steps", MARGINAL_STEPS, "--joint-steps", JOINT_STEPS])
-        .args(["--eval-every", EVAL_EVERY, "--seed", &seed.to_string()]))?;
+        .args(["--eval-every", EVAL_EVERY, "--seed", &seed.to_string()])
+        // The three stages from the marginal stage at once, as the shipped ones were trained.
+        .arg("--side-by-side"))?;
     let weights = |name: &str| format!("{name}={}", out.join(format!("{name}.safetensors")).display());
     run(Command::new(&prospect)
         .arg("eval")
