@@ -495,6 +495,7 @@ fn shipped_weights_predict_evaluate_render_and_refuse_the_wrong_mode() {
     assert!(svg.contains("Marginal (6 pairs)") && svg.contains("Joint (6 pairs)"));
 }
 
+#[cfg(feature = "model")]
 #[test]
 fn diagnose_reports_each_scorers_fit_and_the_best_pairs_rank() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
@@ -542,6 +543,7 @@ fn diagnose_reports_each_scorers_fit_and_the_best_pairs_rank() {
     assert!(report["marginal"]["best_pair_rank_constant_velocity"].is_null());
 }
 
+#[cfg(feature = "model")]
 #[test]
 fn train_names_its_stages_when_asked_for_another() {
     let dir = tempfile::tempdir().unwrap();
@@ -566,6 +568,7 @@ fn soak_refuses_a_run_with_nothing_after_the_warm_up() {
     assert!(out.contains("3 calls on cpu"), "{out}");
 }
 
+#[cfg(feature = "model")]
 #[test]
 fn train_refuses_bad_loss_weights_and_temperatures_before_training() {
     let dir = tempfile::tempdir().unwrap();
@@ -582,21 +585,34 @@ fn train_refuses_bad_loss_weights_and_temperatures_before_training() {
     assert!(!dir.path().join("checkpoints").exists(), "nothing trained");
 }
 
+/// A dataset in `dir`/data of the first `train` demo scenarios and one validation scenario.
+#[cfg(feature = "model")]
+fn demo_dataset(dir: &Path, train: usize) -> PathBuf {
+    use prospect_data::dataset::{Split, write_dataset};
+    let scenarios = prospect_data::read_scenarios(&demo_dir()).unwrap();
+    let data = dir.join("data");
+    write_dataset(&data, &[(Split::Train, &scenarios[..train]), (Split::Val, &scenarios[train..train + 1])], 10, "test").unwrap();
+    data
+}
+
+/// A run directory holding the shipped marginal stage, for the stages that start from it.
+#[cfg(feature = "model")]
+fn run_from_shipped_marginal_stage(out: &Path) -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    std::fs::create_dir_all(out).unwrap();
+    std::fs::copy(root.join("weights/marginal-stage1.safetensors"), out.join("marginal-stage1.safetensors")).unwrap();
+    out.to_path_buf()
+}
+
 /// A stage that starts from the marginal stage refuses a marginal-stage file of
 /// another config (here: absolute sine terms for a `--motion-relative` run) and takes
 /// one of the same.
 #[cfg(feature = "model")]
 #[test]
 fn train_starts_only_from_a_marginal_stage_of_its_config() {
-    use prospect_data::dataset::{Split, write_dataset};
     let dir = tempfile::tempdir().unwrap();
-    let scenarios = prospect_data::read_scenarios(&demo_dir()).unwrap();
-    let data = dir.path().join("data");
-    write_dataset(&data, &[(Split::Train, &scenarios[..2]), (Split::Val, &scenarios[2..3])], 10, "test").unwrap();
-    let out = dir.path().join("run");
-    std::fs::create_dir_all(&out).unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    std::fs::copy(root.join("weights/marginal-stage1.safetensors"), out.join("marginal-stage1.safetensors")).unwrap();
+    let data = demo_dataset(dir.path(), 2);
+    let out = run_from_shipped_marginal_stage(&dir.path().join("run"));
     let run = |extra: &[&dyn AsRef<std::ffi::OsStr>]| {
         let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
             vec![&"train", &"--data", &data, &"--out", &out, &"--stage", &"joint", &"--joint-steps", &"1", &"--batch", &"1"];
@@ -648,17 +664,10 @@ fn train_takes_the_union_of_several_datasets() {
 #[cfg(feature = "model")]
 #[test]
 fn train_side_by_side_equals_each_stage_alone() {
-    use prospect_data::dataset::{Split, write_dataset};
     let dir = tempfile::tempdir().unwrap();
-    let scenarios = prospect_data::read_scenarios(&demo_dir()).unwrap();
-    let data = dir.path().join("data");
-    write_dataset(&data, &[(Split::Train, &scenarios[..3]), (Split::Val, &scenarios[3..4])], 10, "test").unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let (alone, side) = (dir.path().join("alone"), dir.path().join("side"));
-    for out in [&alone, &side] {
-        std::fs::create_dir_all(out).unwrap();
-        std::fs::copy(root.join("weights/marginal-stage1.safetensors"), out.join("marginal-stage1.safetensors")).unwrap();
-    }
+    let data = demo_dataset(dir.path(), 3);
+    let alone = run_from_shipped_marginal_stage(&dir.path().join("alone"));
+    let side = run_from_shipped_marginal_stage(&dir.path().join("side"));
     let train = |out: &Path, extra: &[&dyn AsRef<std::ffi::OsStr>]| {
         let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
             vec![&"train", &"--data", &data, &"--out", &out, &"--joint-steps", &"2", &"--batch", &"1", &"--eval-every", &"1"];
@@ -676,9 +685,7 @@ fn train_side_by_side_equals_each_stage_alone() {
         assert!(weights(&alone) == weights(&side), "{stage}: side by side differs from alone");
     }
     // A joint block drawn from another seed is another model: the comparison can fail.
-    let reseeded = dir.path().join("reseeded");
-    std::fs::create_dir_all(&reseeded).unwrap();
-    std::fs::copy(root.join("weights/marginal-stage1.safetensors"), reseeded.join("marginal-stage1.safetensors")).unwrap();
+    let reseeded = run_from_shipped_marginal_stage(&dir.path().join("reseeded"));
     train(&reseeded, &[&"--stage", &"joint", &"--seed", &"1"]);
     let joint = |out: &Path| std::fs::read(out.join("joint.safetensors")).unwrap();
     assert!(joint(&reseeded) != joint(&alone));
