@@ -92,7 +92,7 @@ pub struct TrainArgs {
     #[arg(long)]
     motion_relative: bool,
     /// Train only these stages (marginal-stage1, joint, marginal, joint-no-candidates),
-    /// e.g. the three that start from the marginal stage in three processes at once.
+    /// e.g. one stage per process.
     #[arg(long = "stage")]
     stages: Vec<String>,
     /// Train the stages that start from the marginal stage at once, a thread each,
