@@ -32,12 +32,16 @@ for dir in $KEEP/checkpoints/*/; do
     mkdir -p $OUT/checkpoints && cp -r "$dir" $OUT/checkpoints/
 done
 
+# dataset PLAN DIR: builds datasets/DIR with `--plan PLAN` unless it is there.
+dataset() {
+  test -f datasets/$2/manifest.json || cargo xtask dataset --plan $1
+}
+
 case "$1" in
 train)
   shift
-  for pair in full:sumo places:places heldout:heldout; do
-    test -f datasets/${pair#*:}/manifest.json || cargo xtask dataset --plan ${pair%%:*}
-  done
+  dataset full sumo
+  dataset places places
   stages=${*:-marginal-stage1 joint marginal joint-no-candidates}
   train=(train --data datasets/sumo --data datasets/places --out $OUT
     --marginal-steps 8000 --joint-steps 8000 --eval-every 500 --seed 0)
@@ -73,7 +77,7 @@ keep)
   ;;
 eval)
   case "$2" in
-  heldout) data="--data datasets/heldout --split val" ;;
+  heldout) dataset heldout heldout; data="--data datasets/heldout --split val" ;;
   val) data="--data datasets/sumo --split val" ;;
   test) data="--data datasets/sumo --split test" ;;
   *) echo "usage: $0 eval heldout|val|test" >&2; exit 2 ;;
