@@ -11,6 +11,12 @@
 #   tools/places-run.sh eval SET         Table 1's rows and the scorers' diagnosis on
 #                                        SET = heldout | val | test, the shipped joint
 #                                        model beside them
+#   tools/places-run.sh ship [DIR]       makes DIR's four stages (default: runs/places) the
+#                                        shipped weights: copies them to weights/, records
+#                                        their metrics on the shipped test shard
+#                                        (weights/shipped-metrics.json) and renders the
+#                                        five pictures of docs/img; the docs' tables are
+#                                        written by hand, from `eval`
 #
 # Resumable across machines: a missing dataset is built, a stage whose weights are in
 # runs/places or experiments/places is kept, a stage cut off resumes from its checkpoint
@@ -92,8 +98,29 @@ eval)
   $P diagnose $data --by-network --model "$(w joint)" --model "ablation=$OUT/joint-no-candidates.safetensors" \
     --model "$(w marginal)" --model shipped=weights/joint.safetensors
   ;;
+ship)
+  from=${2:-$OUT}
+  stages="marginal-stage1 joint marginal joint-no-candidates"
+  if [ "$(realpath "$from")" != "$(realpath weights)" ]; then
+    for stage in $stages; do
+      cp "$from/$stage.safetensors" "$from/$stage.history.json" "$from/$stage.curve.svg" weights/
+    done
+  fi
+  shard=data/test/sumo-berlin-test-200.shard
+  $P eval --data $shard --model marginal=weights/marginal.safetensors \
+    --model joint=weights/joint.safetensors --json > weights/shipped-metrics.json
+  tmp=$(mktemp -d)
+  for mode in marginal joint; do
+    $P predict $shard --model weights/$mode.safetensors --out $tmp/$mode.jsonl
+  done
+  for i in 0 1 2 3 4; do
+    $P render $shard --index $i -o docs/img/predictions-$i.png --scale 1 \
+      --predictions "Marginal=$tmp/marginal.jsonl" --predictions "ProspectNet (joint)=$tmp/joint.jsonl"
+  done
+  rm -r "$tmp"
+  ;;
 *)
-  sed -n '2,19p' "$0" >&2
+  sed -n '2,25p' "$0" >&2
   exit 2
   ;;
 esac
