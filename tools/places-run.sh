@@ -29,7 +29,7 @@ KEEP=experiments/places
 cargo build --release --package prospect-cli
 P=target/release/prospect
 mkdir -p $OUT $KEEP
-for f in $KEEP/*.safetensors $KEEP/*.history.json; do
+for f in $KEEP/*.safetensors $KEEP/*.history.json $KEEP/*.curve.svg; do
   test -e "$f" && cp -n "$f" $OUT/
 done
 # A kept checkpoint goes on only where this machine has none of its own.
