@@ -62,8 +62,10 @@ train)
   later=()
   for stage in $stages; do
     if [ $stage = marginal-stage1 ]; then
-      $P "${train[@]}" --stage marginal-stage1
-      keep marginal-stage1
+      if ! test -e $OUT/marginal-stage1.safetensors; then
+        $P "${train[@]}" --stage marginal-stage1
+        keep marginal-stage1
+      fi
     else
       later+=($stage)
     fi
