@@ -38,6 +38,16 @@ for dir in $KEEP/checkpoints/*/; do
     mkdir -p $OUT/checkpoints && cp -r "$dir" $OUT/checkpoints/
 done
 
+STAGES="marginal-stage1 joint marginal joint-no-candidates"
+# copy_stages FROM TO STAGE…: a finished stage's weights, history and curve.
+copy_stages() {
+  local from=$1 to=$2
+  shift 2
+  for stage in "$@"; do
+    cp "$from/$stage.safetensors" "$from/$stage.history.json" "$from/$stage.curve.svg" "$to/"
+  done
+}
+
 # dataset PLAN DIR: builds datasets/DIR with `--plan PLAN` unless it is there.
 dataset() {
   test -f datasets/$2/manifest.json || cargo xtask dataset --plan $1
@@ -48,14 +58,12 @@ train)
   shift
   dataset full sumo
   dataset places places
-  stages=${*:-marginal-stage1 joint marginal joint-no-candidates}
+  stages=${*:-$STAGES}
   train=(train --data datasets/sumo --data datasets/places --out $OUT
     --marginal-steps 8000 --joint-steps 8000 --eval-every 500 --seed 0)
   keep() {
-    for stage in "$@"; do
-      cp $OUT/$stage.safetensors $OUT/$stage.history.json $OUT/$stage.curve.svg $KEEP/
-      rm -rf $KEEP/checkpoints/$stage
-    done
+    copy_stages $OUT $KEEP "$@"
+    for stage in "$@"; do rm -rf $KEEP/checkpoints/$stage; done
   }
   # The marginal stage first; the stages from it side by side in one process (a thread
   # each, one copy of the training set: about 12.5 GB).
@@ -102,12 +110,7 @@ eval)
   ;;
 ship)
   from=${2:-$OUT}
-  stages="marginal-stage1 joint marginal joint-no-candidates"
-  if [ "$(realpath "$from")" != "$(realpath weights)" ]; then
-    for stage in $stages; do
-      cp "$from/$stage.safetensors" "$from/$stage.history.json" "$from/$stage.curve.svg" weights/
-    done
-  fi
+  [ "$(realpath "$from")" = "$(realpath weights)" ] || copy_stages "$from" weights $STAGES
   shard=data/test/sumo-berlin-test-200.shard
   $P eval --data $shard --model marginal=weights/marginal.safetensors \
     --model joint=weights/joint.safetensors --json > weights/shipped-metrics.json
