@@ -110,6 +110,12 @@ eval)
   ;;
 ship)
   from=${2:-$OUT}
+  # All four stages or none: a partial copy would ship a mix of two runs.
+  for stage in $STAGES; do
+    for f in $stage.safetensors $stage.history.json $stage.curve.svg; do
+      test -e "$from/$f" || { echo "$from/$f is missing: $from is not a finished run" >&2; exit 1; }
+    done
+  done
   [ "$(realpath "$from")" = "$(realpath weights)" ] || copy_stages "$from" weights $STAGES
   shard=data/test/sumo-berlin-test-200.shard
   $P eval --data $shard --model marginal=weights/marginal.safetensors \
