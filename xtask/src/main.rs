@@ -7,7 +7,7 @@
 //!   workspace's Rust tests (GPU kernels on lavapipe included) and the browser tests —
 //!   with `CI=true`, so a missing GPU adapter or browser fails instead of skipping.
 //! - `dataset`: simulates and mines the SUMO dataset.
-//! - `train`: trains the shipped weights from the dataset and prints Table 1.
+//! - `train`: trains the shipped weights from the datasets and prints Table 1.
 
 mod dataset;
 mod fuzz;
@@ -74,12 +74,17 @@ enum Task {
         #[arg(long)]
         ship: bool,
     },
-    /// Train the ProspectNet weights on the SUMO dataset (built first if missing), then
-    /// evaluate them on its test split: Table 1 (docs/training.md; five to six hours of
-    /// training on 2 cores).
+    /// Train the ProspectNet weights on the SUMO dataset and the place-diverse one (each
+    /// built first if missing), then evaluate them on the first one's test split:
+    /// Table 1 (docs/training.md; about four hours of training on 2 cores, after about
+    /// 75 minutes of simulation for the data).
     Train {
+        /// The project's dataset (`--plan full`): training, validation and test splits.
         #[arg(long, default_value = "datasets/sumo")]
         data: PathBuf,
+        /// The place-diverse training pairs (`--plan places`).
+        #[arg(long, default_value = "datasets/places")]
+        places: PathBuf,
         #[arg(long, default_value = "runs/train")]
         out: PathBuf,
         #[arg(long, default_value_t = 0)]
@@ -121,9 +126,9 @@ fn main() -> ExitCode {
                 dataset::build(&root(), &out, &plan.entries(), ship)
             }
         }
-        Task::Train { data, out, seed } => {
+        Task::Train { data, places, out, seed } => {
             let absolute = |p: PathBuf| if p.is_absolute() { p } else { root().join(p) };
-            train::train(&root(), &absolute(data), &absolute(out), seed)
+            train::train(&root(), &absolute(data), &absolute(places), &absolute(out), seed)
         }
     };
     match outcome {

@@ -1,6 +1,8 @@
 //! `cargo xtask train`: the shipped weights from scratch, then Table 1 on the test
-//! split. The steps are those of the shipped run (docs/training.md).
+//! split. The steps, seed and data are those of the shipped run (docs/training.md):
+//! the project's dataset plus the place-diverse one (36 random layouts).
 
+use crate::dataset::Plan;
 use crate::{Result, run};
 use std::path::Path;
 use std::process::Command;
@@ -9,16 +11,23 @@ pub const MARGINAL_STEPS: &str = "8000";
 pub const JOINT_STEPS: &str = "8000";
 pub const EVAL_EVERY: &str = "500";
 
-pub fn train(root: &Path, data: &Path, out: &Path, seed: u64) -> Result<()> {
-    if !data.join("manifest.json").exists() {
-        eprintln!("{} has no dataset: building it first", data.display());
-        crate::dataset::build(root, data, crate::dataset::PLAN, false)?;
+/// Trains on `data` (the full plan: training, validation and test splits) and `places`
+/// (the places plan: training pairs only), building either from its plan if it is
+/// missing, and reports Table 1 on `data`'s test split.
+pub fn train(root: &Path, data: &Path, places: &Path, out: &Path, seed: u64) -> Result<()> {
+    for (dir, plan, name) in [(data, Plan::Full, "full"), (places, Plan::Places, "places")] {
+        if !dir.join("manifest.json").exists() {
+            eprintln!("{} has no dataset: building it first (--plan {name})", dir.display());
+            crate::dataset::build(root, dir, &plan.entries(), false)?;
+        }
     }
     let prospect = crate::build_prospect(root)?;
     run(Command::new(&prospect)
         .arg("train")
         .arg("--data")
         .arg(data)
+        .arg("--data")
+        .arg(places)
         .arg("--out")
         .arg(out)
         .args(["--marginal-steps", MARGINAL_STEPS, "--joint-steps", JOINT_STEPS])
