@@ -9,8 +9,9 @@
 #   tools/places-run.sh keep             copies a stage cut off (its checkpoint) to
 #                                        experiments/places as well
 #   tools/places-run.sh eval SET         Table 1's rows and the scorers' diagnosis on
-#                                        SET = heldout | val | test, the shipped joint
-#                                        model beside them
+#                                        SET = heldout | val | test, the joint model of
+#                                        the run on the training split alone beside them
+#                                        (experiments/training-split)
 #   tools/places-run.sh ship [DIR]       makes DIR's four stages (default: runs/places) the
 #                                        shipped weights: copies them to weights/, records
 #                                        their metrics on the shipped test shard
@@ -26,6 +27,7 @@ set -e
 cd "$(dirname "$0")/.."
 OUT=runs/places
 KEEP=experiments/places
+PREVIOUS=experiments/training-split
 cargo build --release --package prospect-cli
 P=target/release/prospect
 mkdir -p $OUT $KEEP
@@ -101,12 +103,12 @@ eval)
   w() { echo "$1=$OUT/$1.safetensors"; }
   $P eval $data --model "$(w marginal)" --model "$(w joint)" --model "$(w joint-no-candidates)" \
     --model kinematic --model "marginal-pool=$OUT/marginal.safetensors:marginal-pool" \
-    --model shipped=weights/joint.safetensors \
+    --model previous=$PREVIOUS/joint.safetensors \
     --ci joint-marginal --ci joint-marginal-pool --ci joint-joint-no-candidates \
     --ci joint-kinematic --ci joint-constant_velocity --ci marginal-pool-marginal \
-    --ci joint-shipped --by-network
+    --ci joint-previous --by-network
   $P diagnose $data --by-network --model "$(w joint)" --model "ablation=$OUT/joint-no-candidates.safetensors" \
-    --model "$(w marginal)" --model shipped=weights/joint.safetensors
+    --model "$(w marginal)" --model previous=$PREVIOUS/joint.safetensors
   ;;
 ship)
   from=${2:-$OUT}
