@@ -41,12 +41,16 @@ for dir in $KEEP/checkpoints/*/; do
 done
 
 STAGES="marginal-stage1 joint marginal joint-no-candidates"
-# copy_stages FROM TO STAGE…: a finished stage's weights, history and curve.
+# stage_files DIR STAGE: the files of a finished stage: its weights, history and curve.
+stage_files() {
+  echo "$1/$2.safetensors $1/$2.history.json $1/$2.curve.svg"
+}
+# copy_stages FROM TO STAGE…
 copy_stages() {
   local from=$1 to=$2
   shift 2
   for stage in "$@"; do
-    cp "$from/$stage.safetensors" "$from/$stage.history.json" "$from/$stage.curve.svg" "$to/"
+    cp $(stage_files "$from" $stage) "$to/"
   done
 }
 
@@ -114,8 +118,8 @@ ship)
   from=${2:-$OUT}
   # All four stages or none: a partial copy would ship a mix of two runs.
   for stage in $STAGES; do
-    for f in $stage.safetensors $stage.history.json $stage.curve.svg; do
-      test -e "$from/$f" || { echo "$from/$f is missing: $from is not a finished run" >&2; exit 1; }
+    for f in $(stage_files "$from" $stage); do
+      test -e "$f" || { echo "$f is missing: $from is not a finished run" >&2; exit 1; }
     done
   done
   [ "$(realpath "$from")" = "$(realpath weights)" ] || copy_stages "$from" weights $STAGES
