@@ -8,10 +8,11 @@
 #                                        then the others side by side
 #   tools/places-run.sh keep             copies a stage cut off (its checkpoint) to
 #                                        experiments/places as well
-#   tools/places-run.sh eval SET         Table 1's rows and the scorers' diagnosis on
+#   tools/places-run.sh eval SET [ARG…]  Table 1's rows and the scorers' diagnosis on
 #                                        SET = heldout | val | test, the joint model of
 #                                        the run on the training split alone beside them
-#                                        (experiments/training-split)
+#                                        (experiments/training-split); ARGs go to `eval`
+#                                        (`--avoid-overlap off`: the score-only selection)
 #   tools/places-run.sh ship [DIR]       makes DIR's four stages (default: runs/places) the
 #                                        shipped weights: copies them to weights/, records
 #                                        their metrics on the shipped test shard
@@ -110,7 +111,7 @@ eval)
     --model previous=$PREVIOUS/joint.safetensors \
     --ci joint-marginal --ci joint-marginal-pool --ci joint-joint-no-candidates \
     --ci joint-kinematic --ci joint-constant_velocity --ci marginal-pool-marginal \
-    --ci joint-previous --by-network
+    --ci joint-previous --by-network "${@:3}"
   $P diagnose $data --by-network --model "$(w joint)" --model "ablation=$OUT/joint-no-candidates.safetensors" \
     --model "$(w marginal)" --model previous=$PREVIOUS/joint.safetensors
   ;;

@@ -427,7 +427,8 @@ pub fn predict_file(
         crate::run::Backend::BurnWgpu => TrainBackend::BurnWgpu.device()?,
         _ => TrainBackend::Burn.device()?,
     };
-    let predictor = Predictor::load(path, &device)?;
+    let mut predictor = Predictor::load(path, &device)?;
+    run.configure(&mut predictor.config);
     let mode = run.mode_for(&predictor.config);
     let spinner = crate::table::spinner(format!(
         "{} ({} mode, {}): {} scenario(s)",

@@ -58,6 +58,25 @@ pub struct RunArgs {
     /// Threads for the cpu backend (default: every core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// With a weights file: the final selection takes pairs whose boxes overlap by more
+    /// than this many metres only after all others, or `off` (default: the file's
+    /// `selection.avoid_overlap_m`).
+    #[arg(long, value_name = "METRES|off", value_parser = parse_overlap)]
+    pub avoid_overlap: Option<OverlapRule>,
+}
+
+/// `--avoid-overlap`: a depth in metres, or `off`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OverlapRule(pub Option<f32>);
+
+fn parse_overlap(s: &str) -> Result<OverlapRule, String> {
+    if s == "off" {
+        return Ok(OverlapRule(None));
+    }
+    match s.parse::<f32>() {
+        Ok(d) if d.is_finite() && d >= 0.0 => Ok(OverlapRule(Some(d))),
+        _ => Err(format!("`{s}`: a depth in metres (0 or more) or `off`")),
+    }
 }
 
 impl RunArgs {
@@ -68,6 +87,13 @@ impl RunArgs {
             Some(ModeArg::Marginal) => Mode::Marginal,
             Some(ModeArg::MarginalPool) => Mode::MarginalPool,
             None => Mode::of_stage(config.stage),
+        }
+    }
+
+    /// The file's config with this run's overrides.
+    pub fn configure(&self, config: &mut ModelConfig) {
+        if let Some(OverlapRule(rule)) = self.avoid_overlap {
+            config.selection.avoid_overlap_m = rule;
         }
     }
 
@@ -87,11 +113,16 @@ pub fn read_weights(path: &Path) -> Result<Vec<u8>, CliError> {
 }
 
 /// A weights file through core's loader, with the file named in any error.
-pub fn load_model(path: &Path) -> Result<Model, CliError> {
-    Model::from_safetensors(&read_weights(path)?).map_err(|source| CliError::Weights {
+pub fn load_weights(path: &Path) -> Result<prospect_core::model::Weights, CliError> {
+    prospect_core::model::Weights::from_safetensors(&read_weights(path)?).map_err(|source| CliError::Weights {
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// A weights file on the CPU backend.
+pub fn load_model(path: &Path) -> Result<Model, CliError> {
+    Ok(Model::on_cpu(&load_weights(path)?))
 }
 
 /// The predictors built into the CLI, by the name `--model` takes.
@@ -131,7 +162,9 @@ fn split_mode(spec: &str) -> (&str, Option<ModeArg>) {
 pub fn predict_file(path: &Path, run: RunArgs, scenarios: &[Scenario]) -> Result<Vec<PredictionRecord>, CliError> {
     match run.backend {
         Backend::Cpu => {
-            let model = load_model(path)?;
+            let mut weights = load_weights(path)?;
+            run.configure(&mut weights.config);
+            let model = Model::on_cpu(&weights);
             let mode = run.mode_for(model.config());
             let spinner = crate::table::spinner(format!(
                 "{} ({} mode, cpu, {} thread(s)): {} scenario(s)",
@@ -150,7 +183,9 @@ pub fn predict_file(path: &Path, run: RunArgs, scenarios: &[Scenario]) -> Result
             Ok(records)
         }
         Backend::Gpu => {
-            let model = gpu_model(path)?;
+            let mut weights = load_weights(path)?;
+            run.configure(&mut weights.config);
+            let model = gpu_model_of(&weights)?;
             let mode = run.mode_for(model.config());
             let spinner = crate::table::spinner(format!(
                 "{} ({} mode, gpu: {}): {} scenario(s)",
@@ -173,12 +208,12 @@ pub fn predict_file(path: &Path, run: RunArgs, scenarios: &[Scenario]) -> Result
 
 /// A weights file on the GPU backend (the system's default adapter).
 pub fn gpu_model(path: &Path) -> Result<Model<prospect_wgsl_kernels::GpuBackend>, CliError> {
-    let weights = prospect_core::model::Weights::from_safetensors(&read_weights(path)?).map_err(|source| CliError::Weights {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    gpu_model_of(&load_weights(path)?)
+}
+
+fn gpu_model_of(weights: &prospect_core::model::Weights) -> Result<Model<prospect_wgsl_kernels::GpuBackend>, CliError> {
     let backend = prospect_core::model::block_on(prospect_wgsl_kernels::GpuBackend::create())?;
-    Ok(Model::new(backend, &weights)?)
+    Ok(Model::new(backend, weights)?)
 }
 
 #[cfg(feature = "model")]

@@ -80,6 +80,33 @@ pub fn box_corners(center: Point, heading: f64, length: f64, width: f64) -> [Poi
     ]
 }
 
+/// The signed clearance between two convex polygons (corner lists, as
+/// [`box_corners`]): the widest gap between their projections on any edge normal of
+/// either, metres. Positive: separated by at least that much; zero or below: they touch
+/// or overlap (then by how much the shallowest axis would have to move them apart).
+pub fn polygon_clearance(a: &[Point], b: &[Point]) -> f64 {
+    let mut clearance = f64::NEG_INFINITY;
+    for poly in [a, b] {
+        for i in 0..poly.len() {
+            let (p, q) = (poly[i], poly[(i + 1) % poly.len()]);
+            let length = (q[0] - p[0]).hypot(q[1] - p[1]);
+            if !(length > 0.0) {
+                continue;
+            }
+            let axis = [-(q[1] - p[1]) / length, (q[0] - p[0]) / length];
+            let project = |corners: &[Point]| {
+                corners
+                    .iter()
+                    .map(|c| c[0] * axis[0] + c[1] * axis[1])
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
+            };
+            let ((a0, a1), (b0, b1)) = (project(a), project(b));
+            clearance = clearance.max((b0 - a1).max(a0 - b1));
+        }
+    }
+    clearance
+}
+
 /// Euclidean distance.
 pub fn distance(a: Point, b: Point) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
@@ -151,6 +178,22 @@ pub fn resample(points: &[Point], spacing: f64) -> Vec<Point> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn polygon_clearance_is_the_gap_or_minus_the_overlap() {
+        // 4 × 2 m boxes along x.
+        let at = |x: f64, y: f64, heading: f64| box_corners([x, y], heading, 4.0, 2.0);
+        assert!((polygon_clearance(&at(0.0, 0.0, 0.0), &at(7.0, 0.0, 0.0)) - 3.0).abs() < 1e-12);
+        assert!((polygon_clearance(&at(0.0, 0.0, 0.0), &at(3.5, 0.0, 0.0)) + 0.5).abs() < 1e-12);
+        assert!((polygon_clearance(&at(0.0, 0.0, 0.0), &at(0.0, 2.5, 0.0)) - 0.5).abs() < 1e-12);
+        // Touching is zero; the order of the two does not matter.
+        assert_eq!(polygon_clearance(&at(0.0, 0.0, 0.0), &at(4.0, 0.0, 0.0)), 0.0);
+        let (a, b) = (at(1.0, -2.0, 0.3), at(2.5, 1.0, 2.0));
+        assert_eq!(polygon_clearance(&a, &b), polygon_clearance(&b, &a));
+        // A box turned 90° beside another: the gap between the long side and the end.
+        assert!((polygon_clearance(&at(0.0, 0.0, 0.0), &at(4.0, 0.0, std::f64::consts::FRAC_PI_2)) - 1.0).abs() < 1e-9);
+    }
+
 
     #[test]
     fn local_and_world_are_inverse_far_from_origin() {

@@ -100,12 +100,7 @@ impl Predictor {
             .iter()
             .enumerate()
             .map(|(i, pair)| {
-                let view = PairCandidates {
-                    scenario_id: &pair.scenario_id,
-                    track_ids: [pair.agents[0].track_id, pair.agents[1].track_id],
-                    frames: [pair.agents[0].frame, pair.agents[1].frame],
-                    candidates: [&candidates[0][i], &candidates[1][i]],
-                };
+                let view = PairCandidates::new(pair, [&candidates[0][i], &candidates[1][i]]);
                 let (mut record, selection) = match (&logits, mode) {
                     (Some(l), _) => joint_selection(&view, &l[i * nn..(i + 1) * nn], config),
                     (None, Mode::MarginalPool) => marginal_pool_selection(&view, config),

@@ -231,3 +231,31 @@ pub fn average_precision(samples: &[(f64, bool)], positives: usize) -> f64 {
     }
     ap
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::polygon_clearance;
+
+    /// The metric's overlap test and the selection's clearance (`model::candidates`)
+    /// decide alike wherever the clearance is not a touch.
+    #[test]
+    fn boxes_overlap_exactly_when_their_clearance_is_negative() {
+        let mut state = 7u64;
+        let mut unit = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut overlapping, mut separated) = (0, 0);
+        for _ in 0..20_000 {
+            let mut one = || box_corners([8.0 * unit(), 8.0 * unit()], 7.0 * unit(), 1.0 + 5.0 * unit(), 0.5 + 2.0 * unit());
+            let (a, b) = (one(), one());
+            let clearance = polygon_clearance(&a, &b);
+            if clearance.abs() > 1e-9 {
+                assert_eq!(boxes_overlap(&a, &b), clearance < 0.0, "{a:?} {b:?}: clearance {clearance}");
+                if clearance < 0.0 { overlapping += 1 } else { separated += 1 }
+            }
+        }
+        assert!(overlapping > 1000 && separated > 1000, "{overlapping} / {separated}");
+    }
+}

@@ -4,11 +4,13 @@
 //! pairs (joint scores, or the marginal product) as a world-frame `PredictionRecord`.
 
 use crate::cpu::ops::softmax;
-use crate::geometry::Frame;
+use crate::geometry::{Frame, box_corners, polygon_clearance};
 use crate::metrics::eval::{AgentCandidates, PredictionRecord, ScoredPair};
 use crate::model::config::ModelConfig;
 use crate::model::selection::SelectionConfig;
-use crate::model::selection::{Margins, Selected, select_distinct, select_pairs, top_k, trajectory_distance};
+use crate::model::input::PairInput;
+use crate::model::selection::{Demotion, Margins, Selected, select_distinct, select_pairs, top_k, trajectory_distance};
+use crate::scenario::Point;
 
 /// One agent's N candidates after duplicate rejection.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,12 +83,70 @@ pub fn select_candidates(trajectories: &[f32], score_logits: &[f32], config: &Mo
     (candidates, margins)
 }
 
-/// One scenario's pair as the selection sees it: both agents' frames and candidates.
+/// One scenario's pair as the selection sees it: both agents' frames, box sizes and
+/// candidates.
 pub struct PairCandidates<'a> {
     pub scenario_id: &'a str,
     pub track_ids: [i64; 2],
     pub frames: [Frame; 2],
+    /// Length and width of each agent's box, metres.
+    pub sizes: [[f32; 2]; 2],
     pub candidates: [&'a Candidates; 2],
+}
+
+impl<'a> PairCandidates<'a> {
+    /// The view of `pair` with its agents' candidates.
+    pub fn new(pair: &'a PairInput, candidates: [&'a Candidates; 2]) -> PairCandidates<'a> {
+        let [a, b] = &pair.agents;
+        PairCandidates {
+            scenario_id: &pair.scenario_id,
+            track_ids: [a.track_id, b.track_id],
+            frames: [a.frame, b.frame],
+            sizes: [a.size, b.size],
+            candidates,
+        }
+    }
+}
+
+/// Points between the steps the overlap of two boxes is tested at: the 2 Hz steps the
+/// metrics evaluate (0.5 s, 1 s, … 8 s).
+const OVERLAP_STRIDE: usize = 5;
+
+/// A box's heading follows its motion, blended with the agent's current heading by a
+/// displacement of this many metres: the heading is then a smooth function of the
+/// points (an agent that barely moves keeps its heading instead of pointing wherever
+/// its last centimetre went, which no two backends would agree on).
+const HEADING_BLEND_M: f64 = 2.0;
+
+/// An agent's box along a trajectory at the 2 Hz steps. `heading` is its current
+/// heading in the trajectory's frame; each box's heading is that of the displacement
+/// between the neighbouring 2 Hz points (as the metrics' mean of the adjacent segments),
+/// blended by [`HEADING_BLEND_M`].
+pub fn boxes_along(trajectory: &[[f32; 2]], heading: f64, size: [f32; 2]) -> Vec<[Point; 4]> {
+    let points: Vec<Point> = trajectory
+        .iter()
+        .skip(OVERLAP_STRIDE - 1)
+        .step_by(OVERLAP_STRIDE)
+        .map(|p| [f64::from(p[0]), f64::from(p[1])])
+        .collect();
+    let (length, width) = (f64::from(size[0]), f64::from(size[1]));
+    (0..points.len())
+        .map(|k| {
+            let (before, after) = (points[k.saturating_sub(1)], points[(k + 1).min(points.len() - 1)]);
+            let (dx, dy) = (after[0] - before[0], after[1] - before[1]);
+            let blended = (dy + HEADING_BLEND_M * heading.sin()).atan2(dx + HEADING_BLEND_M * heading.cos());
+            box_corners(points[k], blended, length, width)
+        })
+        .collect()
+}
+
+/// The clearance of two agents along two trajectories: the smallest over the steps of
+/// their boxes' [`polygon_clearance`], metres (≤ 0: they overlap at some step).
+pub fn pair_clearance(a: &[[Point; 4]], b: &[[Point; 4]]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| polygon_clearance(p, q))
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// K pairs from the N × N joint scores: `logits` `[N·N]`, pair (i, j) at i·N + j.
@@ -137,17 +197,52 @@ fn select_and_record(
         .iter()
         .map(|&(i, j)| [a.trajectories[i].as_slice(), b_in_a.trajectories[j].as_slice()])
         .collect();
-    let selected = select_pairs(rank, &trajectories, config);
+    let demoted = if let Some(allowed) = config.avoid_overlap_m {
+        // Each candidate's boxes once, B's in A's frame.
+        let along = |c: &Candidates, heading: f64, size: [f32; 2]| -> Vec<Vec<[Point; 4]>> {
+            c.trajectories.iter().map(|t| boxes_along(t, heading, size)).collect()
+        };
+        let boxes_a = along(a, 0.0, pair.sizes[0]);
+        let boxes_b = along(&b_in_a, fa.local_heading(fb.heading), pair.sizes[1]);
+        // How far each pair is from the overlap that demotes it.
+        let room: Vec<f64> = pairs
+            .iter()
+            .map(|&(i, j)| pair_clearance(&boxes_a[i], &boxes_b[j]) + f64::from(allowed))
+            .collect();
+        Demotion {
+            demoted: room.iter().map(|&r| r < 0.0).collect(),
+            margin: room.iter().map(|&r| r.abs() as f32).collect(),
+        }
+    } else {
+        Demotion::default()
+    };
+    let selected = select_pairs(rank, &trajectories, &demoted, config);
+    // A demoted pair kept (too few others were separated) is no more confident than
+    // the pairs chosen before it: the metrics' overlap takes the most confident pair.
+    let mut clear_floor = f32::INFINITY;
+    let confidence: Vec<f32> = selected
+        .kept
+        .iter()
+        .map(|&k| {
+            if demoted.of(k) {
+                scores[k].min(clear_floor)
+            } else {
+                clear_floor = clear_floor.min(scores[k]);
+                scores[k]
+            }
+        })
+        .collect();
     let record = PredictionRecord {
         scenario_id: pair.scenario_id.to_string(),
         agent_ids: pair.track_ids,
         pairs: selected
             .kept
             .iter()
-            .map(|&k| {
+            .zip(&confidence)
+            .map(|(&k, &score)| {
                 let (i, j) = pairs[k];
                 ScoredPair {
-                    score: f64::from(scores[k]),
+                    score: f64::from(score),
                     trajectories: [world(fa, &a.trajectories[i]), world(fb, &b.trajectories[j])],
                 }
             })
@@ -173,6 +268,7 @@ pub fn world(frame: &Frame, t: &[[f32; 2]]) -> Vec<[f64; 2]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::pairs::product_prior;
     use crate::scenario::FUTURE_STEPS;
 
     /// N = 8 straight candidates; the six most likely all end at the same point.
@@ -212,9 +308,12 @@ mod tests {
             scenario_id: "s",
             track_ids: [1, 2],
             frames: [Frame::world(), Frame::world()],
+            sizes: [[4.5, 1.8]; 2],
             candidates: [&a, &b],
         };
-        let config = ModelConfig::default();
+        // Both start at the origin and every pair's boxes overlap there: no demotion.
+        let mut config = ModelConfig::default();
+        config.selection.avoid_overlap_m = None;
         let (product, _) = marginal_selection(&pair, &config);
         let (pool, _) = marginal_pool_selection(&pair, &config);
         assert_eq!(product.pairs.len(), config.selection.k);
@@ -223,5 +322,52 @@ mod tests {
         // The top 6 × 6 are one joint future; the pool finds distinct ones.
         assert_eq!(distinct_ends(&product), 1);
         assert!(distinct_ends(&pool) >= 4, "{}", distinct_ends(&pool));
+    }
+
+    /// Straight candidates at constant speeds, along the frame's x axis.
+    fn straight(ends: &[f32], probs: &[f32]) -> Candidates {
+        Candidates {
+            trajectories: ends
+                .iter()
+                .map(|&end| (1..=FUTURE_STEPS).map(|k| [end * k as f32 / FUTURE_STEPS as f32, 0.0]).collect())
+                .collect(),
+            probs: probs.to_vec(),
+        }
+    }
+
+    #[test]
+    fn a_pair_whose_boxes_meet_at_the_crossing_is_chosen_last() {
+        // A drives east from the origin, B north from 20 m south of A's path; at their
+        // fastest candidates (40 m in 8 s) both reach the crossing (20, 0) at 4 s.
+        let ends = [40.0, 20.0, 10.0];
+        let (a, b) = (straight(&ends, &[0.5, 0.3, 0.2]), straight(&ends, &[0.5, 0.3, 0.2]));
+        let pair = PairCandidates {
+            scenario_id: "s",
+            track_ids: [1, 2],
+            frames: [Frame::world(), Frame::new([20.0, -20.0], std::f64::consts::FRAC_PI_2)],
+            sizes: [[4.5, 1.8]; 2],
+            candidates: [&a, &b],
+        };
+        let boxes = |c: &Candidates, heading: f64| -> Vec<Vec<[Point; 4]>> {
+            c.trajectories.iter().map(|t| boxes_along(t, heading, [4.5, 1.8])).collect()
+        };
+        let b_in_a = b.in_frame(&pair.frames[1], &pair.frames[0]);
+        let (boxes_a, boxes_b) = (boxes(&a, 0.0), boxes(&b_in_a, std::f64::consts::FRAC_PI_2));
+        assert!(pair_clearance(&boxes_a[0], &boxes_b[0]) < 0.0, "they meet at 4 s");
+        assert!(pair_clearance(&boxes_a[0], &boxes_b[1]) > 2.0, "B is 10 m short of the crossing then");
+
+        let logits: Vec<f32> = product_prior(&a.probs, &b.probs);
+        let mut config = ModelConfig::default();
+        let (avoiding, margins) = joint_selection(&pair, &logits, &config);
+        let end_of = |p: &ScoredPair, x: usize| p.trajectories[x][FUTURE_STEPS - 1];
+        // The best clear pair: A's fastest with B's second (0.15, before (1, 0) by index).
+        let first = &avoiding.pairs[0];
+        assert!((end_of(first, 0)[0] - 40.0).abs() < 1e-3 && (end_of(first, 1)[1] - 0.0).abs() < 1e-3, "{first:?}");
+        assert!(avoiding.pairs.iter().all(|p| p.score <= first.score + 1e-12));
+        assert!(margins.distance.is_finite() && margins.distance > 0.0);
+        config.selection.avoid_overlap_m = None;
+        let (plain, _) = joint_selection(&pair, &logits, &config);
+        let first = &plain.pairs[0];
+        assert!((end_of(first, 0)[0] - 40.0).abs() < 1e-3 && (end_of(first, 1)[1] - 20.0).abs() < 1e-3, "{first:?}");
     }
 }

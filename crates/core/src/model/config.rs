@@ -231,6 +231,17 @@ impl ModelConfig {
                 return Err(ConfigError::NotPositive { field, got });
             }
         }
+        // An overlap deeper than 100 m is none: the rule would demote nothing.
+        if let Some(got) = self.selection.avoid_overlap_m
+            && !(got.is_finite() && (0.0..=100.0).contains(&got))
+        {
+            return Err(ConfigError::OutOfRange {
+                field: "selection.avoid_overlap_m",
+                min: 0.0,
+                max: 100.0,
+                got: f64::from(got),
+            });
+        }
         Ok(())
     }
 
@@ -240,6 +251,7 @@ impl ModelConfig {
             k: self.n,
             threshold_m: self.duplicate.threshold_m,
             decay: self.duplicate.decay,
+            avoid_overlap_m: None,
         }
     }
 
@@ -338,8 +350,17 @@ mod tests {
             ..config.clone()
         };
         assert!(matches!(bad.validate(), Err(ConfigError::TooLarge { field: "hidden", .. })));
-        let mut bad = config;
+        let mut bad = config.clone();
         bad.features.lane_spacing_m = 1e-9;
         assert!(matches!(bad.validate(), Err(ConfigError::OutOfRange { .. })));
+        let mut bad = config;
+        bad.selection.avoid_overlap_m = Some(-0.5);
+        assert!(matches!(bad.validate(), Err(ConfigError::OutOfRange { field: "selection.avoid_overlap_m", .. })));
+        // A file written before the rule gets it; `null` turns it off.
+        let old = json.replace(r#","avoid_overlap_m":0.5"#, "");
+        assert_ne!(old, json);
+        assert_eq!(serde_json::from_str::<ModelConfig>(&old).unwrap(), ModelConfig::default());
+        let off = json.replace(r#""avoid_overlap_m":0.5"#, r#""avoid_overlap_m":null"#);
+        assert_eq!(serde_json::from_str::<ModelConfig>(&off).unwrap().selection.avoid_overlap_m, None);
     }
 }

@@ -258,12 +258,7 @@ impl<B: Backend> Forward<'_, B> {
                     .chain(earlier)
                     .map(row)
                     .fold(Margins::NONE, Margins::min);
-                let view = PairCandidates {
-                    scenario_id: &pair.scenario_id,
-                    track_ids: [pair.agents[0].track_id, pair.agents[1].track_id],
-                    frames: [pair.agents[0].frame, pair.agents[1].frame],
-                    candidates: [&a, &b],
-                };
+                let view = PairCandidates::new(pair, [&a, &b]);
                 let (mut record, selection) = match (mode, logits) {
                     (Mode::Joint, Some(l)) => {
                         let mut l = l[i * n * n..(i + 1) * n * n].to_vec();

@@ -54,6 +54,8 @@ pub struct AgentInput {
     pub constant_velocity_end: [f32; 2],
     /// [`agent_state`].
     pub state: [f32; STATE_FEATURES],
+    /// Length and width of the agent's box at the current step, metres.
+    pub size: [f32; 2],
     /// Ground truth, when the scenario has a future.
     pub truth: Option<Truth>,
 }
@@ -170,6 +172,7 @@ impl AgentInput {
         Ok(AgentInput {
             track_id: agent,
             state: agent_state(track, &frame),
+            size: [track.length[CURRENT_STEP], track.width[CURRENT_STEP]],
             frame,
             vectors,
             vector_mask: polylines.vector_mask,

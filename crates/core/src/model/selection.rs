@@ -15,6 +15,18 @@ pub struct SelectionConfig {
     pub threshold_m: f32,
     /// The threshold is multiplied by this after a pass that kept too few pairs.
     pub decay: f32,
+    /// `Some(d)`: a pair whose two agents' boxes overlap by more than `d` metres
+    /// (`candidates::pair_clearance` below −d) at one of the 2 Hz steps is chosen only
+    /// after every pair that does not; `None` (`null`): every pair by its score alone.
+    /// Nothing is trained with it, so files written before it get the default rule.
+    #[serde(default = "default_avoid_overlap_m")]
+    pub avoid_overlap_m: Option<f32>,
+}
+
+/// Chosen on the validation split and the held-out places (docs/training.md,
+/// "Overlap-aware selection").
+fn default_avoid_overlap_m() -> Option<f32> {
+    Some(0.5)
 }
 
 impl Default for SelectionConfig {
@@ -23,6 +35,7 @@ impl Default for SelectionConfig {
             k: 6,
             threshold_m: 8.0,
             decay: 0.5,
+            avoid_overlap_m: default_avoid_overlap_m(),
         }
     }
 }
@@ -94,15 +107,32 @@ pub struct Selected {
 /// Indices of the selected pairs, best first: min(K, number of pairs) distinct ones.
 /// `rank[p]` orders the pairs (higher first; a log-score), `trajectories[p]` holds
 /// pair p's two trajectories.
+/// `demoted`: the pairs to choose only after all others ([`Demotion`]; empty: none).
 pub fn select_pairs(
     rank: &[f32],
     trajectories: &[[&[[f32; 2]]; 2]],
+    demoted: &Demotion,
     config: &SelectionConfig,
 ) -> Selected {
     debug_assert_eq!(rank.len(), trajectories.len(), "one rank per pair");
-    select_distinct(rank, config, |p, q| {
+    select_distinct_demoting(rank, demoted, config, |p, q| {
         pair_distance(trajectories[p], trajectories[q])
     })
+}
+
+/// Items a selection takes only after every other one (pairs whose boxes overlap), and
+/// for each item how far that call was from going the other way (metres of clearance).
+/// Empty: no item is demoted.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Demotion {
+    pub demoted: Vec<bool>,
+    pub margin: Vec<f32>,
+}
+
+impl Demotion {
+    pub fn of(&self, item: usize) -> bool {
+        self.demoted.get(item).copied().unwrap_or(false)
+    }
 }
 
 /// The max-over-time distance between two trajectories (the largest squared distance,
@@ -121,8 +151,19 @@ pub fn trajectory_distance(a: &[[f32; 2]], b: &[[f32; 2]]) -> f32 {
 /// Indices ordered by `scores` descending, ties by index ascending: the tie-break
 /// every selection of every backend uses.
 pub fn rank_order(scores: &[f32]) -> Vec<usize> {
+    rank_order_demoting(scores, &Demotion::default())
+}
+
+/// [`rank_order`] with the demoted items after all others (each part by score).
+fn rank_order_demoting(scores: &[f32], demoted: &Demotion) -> Vec<usize> {
     let mut order: Vec<usize> = (0..scores.len()).collect();
-    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+    order.sort_by(|&a, &b| {
+        demoted
+            .of(a)
+            .cmp(&demoted.of(b))
+            .then(scores[b].total_cmp(&scores[a]))
+            .then(a.cmp(&b))
+    });
     order
 }
 
@@ -151,8 +192,20 @@ pub fn select_distinct(
     config: &SelectionConfig,
     distance: impl Fn(usize, usize) -> f32,
 ) -> Selected {
+    select_distinct_demoting(scores, &Demotion::default(), config, distance)
+}
+
+/// [`select_distinct`] over the order of [`Demotion`]: the demoted items after all
+/// others. Its margins add each demotion call that could change the outcome — of every
+/// item reached, and of every demoted item that, not demoted, would have been reached.
+pub fn select_distinct_demoting(
+    scores: &[f32],
+    demoted: &Demotion,
+    config: &SelectionConfig,
+    distance: impl Fn(usize, usize) -> f32,
+) -> Selected {
     let want = config.k.min(scores.len());
-    let order = rank_order(scores);
+    let order = rank_order_demoting(scores, demoted);
     let mut kept: Vec<usize> = Vec::with_capacity(want);
     let mut reached = 0;
     let mut margins = Margins::NONE;
@@ -192,9 +245,24 @@ pub fn select_distinct(
             kept.push(p);
         }
     }
-    // The order decided among the items reached, and which items were reached.
+    // The order decided among the items reached, and which items were reached (across
+    // the boundary of the demoted ones the demotion decides, not the scores).
     for pair in order[..(reached + 1).min(order.len())].windows(2) {
-        margins = margins.with_score_gap(scores[pair[0]], scores[pair[1]]);
+        if demoted.of(pair[0]) == demoted.of(pair[1]) {
+            margins = margins.with_score_gap(scores[pair[0]], scores[pair[1]]);
+        }
+    }
+    if !demoted.demoted.is_empty() {
+        // A demoted item not reached would have been, undemoted, if it outranks the
+        // first item that was not reached among the others.
+        let first_unreached = order[reached.min(order.len())..].iter().find(|&&p| !demoted.of(p));
+        for (position, &p) in order.iter().enumerate() {
+            let decides = position < reached
+                || (demoted.of(p) && first_unreached.is_none_or(|&q| scores[p] >= scores[q]));
+            if decides {
+                margins.distance = nan_low_min(margins.distance, demoted.margin[p]);
+            }
+        }
     }
     Selected { kept, margins }
 }
@@ -216,7 +284,7 @@ mod tests {
                 .map(|_| [same.as_slice(), same.as_slice()])
                 .collect();
             let scores: Vec<f32> = (0..n * n).map(|i| i as f32).collect();
-            let picked = select_pairs(&scores, &trajectories, &SelectionConfig::default()).kept;
+            let picked = select_pairs(&scores, &trajectories, &Demotion::default(), &SelectionConfig::default()).kept;
             assert_eq!(picked.len(), 6.min(n * n));
             let mut unique = picked.clone();
             unique.sort();
@@ -250,10 +318,12 @@ mod tests {
         let picked = select_pairs(
             &[0.9, 0.8, 0.1],
             &trajectories,
+            &Demotion::default(),
             &SelectionConfig {
                 k: 2,
                 threshold_m: 2.0,
                 decay: 0.5,
+                avoid_overlap_m: None,
             },
         );
         assert_eq!(picked.kept, vec![0, 2]);
@@ -264,13 +334,45 @@ mod tests {
         let picked = select_pairs(
             &[0.9, 0.8, 0.1],
             &trajectories,
+            &Demotion::default(),
             &SelectionConfig {
                 k: 3,
                 threshold_m: 2.0,
                 decay: 0.5,
+                avoid_overlap_m: None,
             },
         )
         .kept;
         assert_eq!(picked, vec![0, 2, 1]);
+    }
+
+    #[test]
+    fn demoted_pairs_come_after_every_other_one() {
+        // Four well separated pairs; the best (0) and the third (2) are demoted.
+        let lines: Vec<Vec<[f32; 2]>> = (0..4).map(|i| line(20.0 * i as f32)).collect();
+        let trajectories: Vec<[&[[f32; 2]]; 2]> = lines.iter().map(|l| [l.as_slice(), l.as_slice()]).collect();
+        let scores = [0.9, 0.8, 0.7, 0.1];
+        let demoted = Demotion {
+            demoted: vec![true, false, true, false],
+            margin: vec![0.25, 3.0, 0.5, 2.0],
+        };
+        let config = |k| SelectionConfig {
+            k,
+            threshold_m: 2.0,
+            decay: 0.5,
+            avoid_overlap_m: Some(0.0),
+        };
+        let picked = select_pairs(&scores, &trajectories, &demoted, &config(2));
+        assert_eq!(picked.kept, vec![1, 3]);
+        // Every demotion call that decides: pairs 1 and 3 (reached), 0 and 2 (they
+        // outrank pair 3 and would have been reached undemoted); the narrowest is 0.25 m.
+        assert_eq!(picked.margins.distance, 0.25);
+        // The scores decided 0.8 > 0.1 only (across the demotion boundary they do not).
+        assert!((picked.margins.score - 0.7).abs() < 1e-6, "{:?}", picked.margins);
+        // Room for three: the best demoted pair comes after the others.
+        assert_eq!(select_pairs(&scores, &trajectories, &demoted, &config(3)).kept, vec![1, 3, 0]);
+        // Without a demotion, the scores alone.
+        let plain = select_pairs(&scores, &trajectories, &Demotion::default(), &config(2));
+        assert_eq!(plain.kept, vec![0, 1]);
     }
 }
