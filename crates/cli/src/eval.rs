@@ -9,6 +9,7 @@ use prospect_core::metrics::eval::{
     MethodScores, PredictionRecord, constant_velocity, group_of, paired_bootstrap,
     parse_predictions,
 };
+use prospect_core::metrics::group::top_prediction_overlaps_itself;
 use prospect_core::metrics::{Bucketing, Group, MetricsConfig, smoothness};
 use prospect_data::dataset::{Dataset, Split};
 use prospect_data::files::{InputKind, read_scenarios};
@@ -179,10 +180,20 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
     progress.finish_and_clear();
 
     let truth_jerk = smoothness::truth_p95(&scenarios);
+    // How often the most confident pair's two predictions overlap each other.
+    let self_overlap: BTreeMap<&str, f64> = methods
+        .iter()
+        .map(|(name, g)| {
+            let flags: Vec<bool> = g.iter().filter_map(|g| top_prediction_overlaps_itself(g, &config)).collect();
+            let share = flags.iter().filter(|&&f| f).count() as f64 / flags.len().max(1) as f64;
+            (name.as_str(), share)
+        })
+        .collect();
     let mut report = serde_json::Map::new();
     for (name, scores) in &scored {
         let mut value = serde_json::to_value(scores.report(&config)).expect("serialisable");
         value["jerk_p95"] = jerk[name].into();
+        value["self_overlap_rate"] = self_overlap[name.as_str()].into();
         report.insert(name.clone(), value);
     }
     report.insert("truth_jerk_p95".into(), truth_jerk.into());
@@ -290,6 +301,11 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
     println!(
         "\n|jerk| p95, m/s³ (0.5 s differences, all K pairs): ground truth {truth_jerk:.2}; {}",
         smooth.join("; ")
+    );
+    let apart: Vec<String> = self_overlap.iter().map(|(name, r)| format!("{name} {r:.3}")).collect();
+    println!(
+        "\nthe top pair's two predictions overlap each other (0.5–8 s): {}",
+        apart.join("; ")
     );
     for (spec, ci) in &intervals {
         println!(

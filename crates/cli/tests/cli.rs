@@ -221,6 +221,8 @@ fn predict_then_eval_with_intervals_as_json() {
     // Straight lines at constant speed have no jerk; SUMO's drivers do.
     assert!(report["constant_velocity"]["jerk_p95"].as_f64().unwrap() < 1e-6);
     assert!(report["truth_jerk_p95"].as_f64().unwrap() > 0.5, "{}", report["truth_jerk_p95"]);
+    let apart = report["constant_velocity"]["self_overlap_rate"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&apart), "{apart}");
     // Identical methods: the paired interval is exactly zero.
     assert_eq!(
         report["ci"]["cv-copy-constant_velocity"]["8"]["minFDE"],

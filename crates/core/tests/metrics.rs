@@ -2,9 +2,9 @@
 
 use proptest::prelude::*;
 use prospect_core::metrics::eval::{EvalError, MethodScores, constant_velocity, group_of};
-use prospect_core::metrics::group::average_precision;
+use prospect_core::metrics::group::{average_precision, top_prediction_overlaps_itself};
 use prospect_core::metrics::{
-    Bucketing, Group, MetricsConfig, TrajectoryType, TruthTrack, classify_track,
+    Bucketing, Group, JointPrediction, MetricsConfig, TrajectoryType, TruthTrack, classify_track,
 };
 use prospect_core::scenario::{CURRENT_STEP, ObjectType};
 use prospect_core::synthetic::{SyntheticConfig, junction_scenario};
@@ -150,6 +150,27 @@ fn straight_track(dx: f64, dy: f64, dh: f64, speed: f64) -> TruthTrack {
     t.y[90] = dy;
     t.heading[90] = dh;
     t
+}
+
+#[test]
+fn the_top_prediction_overlapping_itself() {
+    // Both agents drive east, B 3 m or 1 m beside A (2 m wide boxes); the top prediction decides.
+    let along = |y: f64| (0..16).map(|t| [2.0 * t as f64, y]).collect::<Vec<_>>();
+    let prediction = |score: f64, gap: f64| JointPrediction {
+        score,
+        trajectories: vec![along(0.0), along(gap)],
+    };
+    let group = |predictions| Group {
+        agents: vec![straight_track(0.0, 0.0, 0.0, 0.0), straight_track(0.0, 0.0, 0.0, 0.0)],
+        others: vec![],
+        predictions,
+    };
+    let config = MetricsConfig::default();
+    let overlapping = group(vec![prediction(0.2, 3.0), prediction(0.7, 1.0)]);
+    assert_eq!(top_prediction_overlaps_itself(&overlapping, &config), Some(true));
+    let clear = group(vec![prediction(0.7, 3.0), prediction(0.2, 1.0)]);
+    assert_eq!(top_prediction_overlaps_itself(&clear, &config), Some(false));
+    assert_eq!(top_prediction_overlaps_itself(&group(vec![]), &config), None);
 }
 
 #[test]

@@ -96,11 +96,8 @@ pub fn score_group(group: &Group, config: &MetricsConfig) -> GroupScore {
     let bucket = group_bucket(agents, config.bucketing);
     let gt = |a: &TruthTrack, t: usize| [a.x[track_index(t)], a.y[track_index(t)]];
     let valid = |a: &TruthTrack, t: usize| a.valid.get(track_index(t)).copied().unwrap_or(false);
-    // The highest-confidence prediction (the first of equals) for the overlap.
-    let top = (0..k).fold(None, |best: Option<usize>, i| match best {
-        Some(b) if predictions[b].score >= predictions[i].score => Some(b),
-        _ => Some(i),
-    });
+    // The highest-confidence prediction for the overlap.
+    let top = most_confident(predictions);
 
     let steps = config
         .steps
@@ -199,6 +196,33 @@ pub fn score_group(group: &Group, config: &MetricsConfig) -> GroupScore {
         })
         .collect();
     GroupScore { steps }
+}
+
+/// The most confident of `predictions` (the first of equals), as the official op.
+fn most_confident(predictions: &[super::JointPrediction]) -> Option<usize> {
+    (0..predictions.len()).fold(None, |best: Option<usize>, i| match best {
+        Some(b) if predictions[b].score >= predictions[i].score => Some(b),
+        _ => Some(i),
+    })
+}
+
+/// Whether the most confident prediction of a two-agent group has its agents' predicted
+/// boxes overlap each other at any 2 Hz step up to 8 s (the boxes as the overlap
+/// metric draws them: heading along the prediction, size from the ground truth). A
+/// joint prediction should not: the two agents cannot both be there. `None`: no
+/// prediction, or not two agents.
+pub fn top_prediction_overlaps_itself(group: &Group, config: &MetricsConfig) -> Option<bool> {
+    let k = group.predictions.len().min(config.max_predictions);
+    let predictions = &group.predictions[..k];
+    let top = most_confident(predictions)?;
+    let [a, b] = group.agents.as_slice() else { return None };
+    let trajectories: Vec<Vec<Point>> = predictions[top].trajectories.iter().map(|t| at_2hz(t)).collect();
+    let [ta, tb] = trajectories.as_slice() else { return None };
+    let box_of = |track: &TruthTrack, traj: &[Point], t: usize| {
+        let i = track_index(t);
+        box_corners(traj[t], predicted_heading(traj, t), track.length[i], track.width[i])
+    };
+    Some((0..ta.len().min(tb.len())).any(|t| boxes_overlap(&box_of(a, ta, t), &box_of(b, tb, t))))
 }
 
 /// PASCAL all-points average precision of `samples` with `positives` possible positives:
