@@ -218,7 +218,8 @@ fn select_and_record(
     };
     let selected = select_pairs(rank, &trajectories, &demoted, config);
     // A demoted pair kept (too few others were separated) is no more confident than
-    // the pairs chosen before it: the metrics' overlap takes the most confident pair.
+    // the undemoted pairs chosen before it: the metrics' overlap takes the most
+    // confident pair.
     let mut clear_floor = f32::INFINITY;
     let confidence: Vec<f32> = selected
         .kept
