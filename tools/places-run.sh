@@ -30,7 +30,7 @@ OUT=runs/places
 KEEP=experiments/places
 PREVIOUS=experiments/training-split
 cargo build --release --package prospect-cli
-P=target/release/prospect
+P=${CARGO_TARGET_DIR:-target}/release/prospect
 mkdir -p $OUT $KEEP
 for f in $KEEP/*.safetensors $KEEP/*.history.json $KEEP/*.curve.svg; do
   test -e "$f" && cp -n "$f" $OUT/

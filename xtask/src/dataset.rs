@@ -204,7 +204,7 @@ pub fn demo_set(root: &Path, prospect: &Path) -> Result<()> {
         .iter()
         .find(|p| p.3 == "test")
         .ok_or("the plan has no test network")?;
-    let export = root.join("target/demo-export");
+    let export = crate::target_dir(&root).join("demo-export");
     if export.is_dir() {
         std::fs::remove_dir_all(&export).map_err(|e| e.to_string())?;
     }

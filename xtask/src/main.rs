@@ -148,6 +148,15 @@ pub fn root() -> PathBuf {
         .to_path_buf()
 }
 
+/// Cargo's target directory: `CARGO_TARGET_DIR` (relative to the workspace root) when
+/// set, else `target/` in the workspace.
+pub fn target_dir(root: &Path) -> PathBuf {
+    match std::env::var_os("CARGO_TARGET_DIR") {
+        Some(dir) if !dir.is_empty() => root.join(dir),
+        _ => root.join("target"),
+    }
+}
+
 /// Builds the release `prospect` binary and returns its path.
 pub fn build_prospect(root: &Path) -> Result<PathBuf> {
     run(Command::new(env!("CARGO")).current_dir(root).args([
@@ -156,7 +165,7 @@ pub fn build_prospect(root: &Path) -> Result<PathBuf> {
         "--package",
         "prospect-cli",
     ]))?;
-    Ok(root.join("target/release/prospect"))
+    Ok(target_dir(&root).join("release/prospect"))
 }
 
 /// Runs a command, failing with its name if it fails.
@@ -226,11 +235,11 @@ fn demo(port: u16) -> Result<()> {
 /// burn, by burn, and by the gpu backend (lavapipe here), agrees by the parity rules
 /// (`prospect compare`).
 fn parity(root: &Path) -> Result<()> {
-    let out = root.join("target/parity");
+    let out = target_dir(&root).join("parity");
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     let shard = root.join("data/test/sumo-berlin-test-200.shard");
     let weights = root.join("weights/joint.safetensors");
-    let prospect = root.join("target/debug/prospect");
+    let prospect = target_dir(&root).join("debug/prospect");
     let predict = |backend: &str, file: &str| {
         let mut cmd = Command::new(&prospect);
         cmd.arg("predict")
@@ -294,7 +303,7 @@ fn bench_web() -> Result<()> {
         .current_dir(root.join("web"))
         .arg("bench/latency.mjs")
         .env("DEMO_URL", format!("http://{addr}/"))
-        .env("PROSPECT_BIN", root.join("target/debug/prospect")))
+        .env("PROSPECT_BIN", target_dir(&root).join("debug/prospect")))
 }
 
 fn test() -> Result<()> {
@@ -334,10 +343,10 @@ fn test() -> Result<()> {
             wasm::build(&root)
         })?;
         phases.run("fuzz, short: 60 s per target", || {
-            fuzz::fuzz(&root, &root.join("target/debug/prospect"), fuzz::Budget::Seconds(60))
+            fuzz::fuzz(&root, &target_dir(&root).join("debug/prospect"), fuzz::Budget::Seconds(60))
         })?;
         phases.run("soak, short: 200 predictions on the CPU, the GPU and in the browser", || {
-            soak(&root, &root.join("target/debug/prospect"), 200, 200, "cpu")
+            soak(&root, &target_dir(&root).join("debug/prospect"), 200, 200, "cpu")
         })?;
         phases.run("browser tests (headless Chromium, WebGPU)", || {
             let server = serve::Server::bind(&root, 0)?;
@@ -347,8 +356,8 @@ fn test() -> Result<()> {
             cmd.current_dir(root.join("web"))
                 .args(["--test", "--test-concurrency=1", "tests/"])
                 .env("DEMO_URL", format!("http://{addr}/"))
-                .env("PROSPECT_BIN", root.join("target/debug/prospect"))
-                .env("BROWSER_ARTIFACTS", root.join("target/browser-artifacts"));
+                .env("PROSPECT_BIN", target_dir(&root).join("debug/prospect"))
+                .env("BROWSER_ARTIFACTS", target_dir(&root).join("browser-artifacts"));
             setup::test_env(&mut cmd);
             let result = run(&mut cmd);
             drop(handle); // the server thread ends with the process

@@ -54,7 +54,7 @@ impl Server {
         Ok(Server {
             listener,
             web: root.join("web"),
-            pkg: root.join("target/web/pkg"),
+            pkg: crate::target_dir(&root).join("web/pkg"),
             scenarios: root.join("data/demo"),
             weights: root.join("weights"),
         })

@@ -16,8 +16,8 @@ pub fn build(root: &Path) -> Result<()> {
         "--target",
         "wasm32-unknown-unknown",
     ]))?;
-    let module = root.join("target/wasm32-unknown-unknown/release/prospect_wasm.wasm");
-    let out = root.join("target/web/pkg");
+    let module = crate::target_dir(&root).join("wasm32-unknown-unknown/release/prospect_wasm.wasm");
+    let out = crate::target_dir(&root).join("web/pkg");
     run(Command::new("wasm-bindgen")
         .arg("--target")
         .arg("web")
