@@ -133,6 +133,11 @@ impl Demotion {
     pub fn of(&self, item: usize) -> bool {
         self.demoted.get(item).copied().unwrap_or(false)
     }
+
+    /// How far item's call was from going the other way (no call: infinitely far).
+    fn margin_of(&self, item: usize) -> f32 {
+        self.margin.get(item).copied().unwrap_or(f32::INFINITY)
+    }
 }
 
 /// The max-over-time distance between two trajectories (the largest squared distance,
@@ -260,7 +265,7 @@ pub fn select_distinct_demoting(
             let decides = position < reached
                 || (demoted.of(p) && first_unreached.is_none_or(|&q| scores[p] >= scores[q]));
             if decides {
-                margins.distance = nan_low_min(margins.distance, demoted.margin[p]);
+                margins.distance = nan_low_min(margins.distance, demoted.margin_of(p));
             }
         }
     }
