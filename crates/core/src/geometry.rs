@@ -80,20 +80,14 @@ pub fn box_corners(center: Point, heading: f64, length: f64, width: f64) -> [Poi
     ]
 }
 
-/// The signed clearance between two convex polygons (corner lists, as
-/// [`box_corners`]): the widest gap between their projections on any edge normal of
-/// either, metres. Positive: separated by at least that much; zero or below: they touch
-/// or overlap (then by how much the shallowest axis would have to move them apart).
-pub fn polygon_clearance(a: &[Point], b: &[Point]) -> f64 {
-    let mut clearance = f64::NEG_INFINITY;
-    for poly in [a, b] {
-        for i in 0..poly.len() {
+/// Per edge normal of either convex polygon (corner lists, as [`box_corners`]): the gap
+/// between the two polygons' projections on it (positive: apart on that axis, zero or
+/// below: they touch or overlap there), in units of the normal's length, and that length.
+fn projection_gaps<'a>(a: &'a [Point], b: &'a [Point]) -> impl Iterator<Item = (f64, f64)> + 'a {
+    [a, b].into_iter().flat_map(move |poly| {
+        (0..poly.len()).map(move |i| {
             let (p, q) = (poly[i], poly[(i + 1) % poly.len()]);
-            let length = (q[0] - p[0]).hypot(q[1] - p[1]);
-            if !(length > 0.0) {
-                continue;
-            }
-            let axis = [-(q[1] - p[1]) / length, (q[0] - p[0]) / length];
+            let axis = [-(q[1] - p[1]), q[0] - p[0]];
             let project = |corners: &[Point]| {
                 corners
                     .iter()
@@ -101,10 +95,26 @@ pub fn polygon_clearance(a: &[Point], b: &[Point]) -> f64 {
                     .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
             };
             let ((a0, a1), (b0, b1)) = (project(a), project(b));
-            clearance = clearance.max((b0 - a1).max(a0 - b1));
-        }
-    }
-    clearance
+            ((b0 - a1).max(a0 - b1), axis[0].hypot(axis[1]))
+        })
+    })
+}
+
+/// Whether two convex polygons overlap with positive area (separating-axis test on
+/// their edge normals; touching does not count).
+pub fn polygons_overlap(a: &[Point], b: &[Point]) -> bool {
+    !projection_gaps(a, b).any(|(gap, _)| gap >= 0.0)
+}
+
+/// The signed clearance between two convex polygons: the widest gap between their
+/// projections on any edge normal of either, metres. Positive: separated by at least
+/// that much; zero or below: they touch or overlap (then by how much the shallowest
+/// axis would have to move them apart).
+pub fn polygon_clearance(a: &[Point], b: &[Point]) -> f64 {
+    projection_gaps(a, b)
+        .filter(|&(_, length)| length > 0.0)
+        .map(|(gap, length)| gap / length)
+        .fold(f64::NEG_INFINITY, f64::max)
 }
 
 /// Euclidean distance.
@@ -194,6 +204,27 @@ mod tests {
         assert!((polygon_clearance(&at(0.0, 0.0, 0.0), &at(4.0, 0.0, std::f64::consts::FRAC_PI_2)) - 1.0).abs() < 1e-9);
     }
 
+    /// The overlap test and the clearance decide alike wherever the clearance is not a
+    /// touch.
+    #[test]
+    fn polygons_overlap_exactly_when_their_clearance_is_negative() {
+        let mut state = 7u64;
+        let mut unit = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut overlapping, mut separated) = (0, 0);
+        for _ in 0..20_000 {
+            let mut one = || box_corners([8.0 * unit(), 8.0 * unit()], 7.0 * unit(), 1.0 + 5.0 * unit(), 0.5 + 2.0 * unit());
+            let (a, b) = (one(), one());
+            let clearance = polygon_clearance(&a, &b);
+            if clearance.abs() > 1e-9 {
+                assert_eq!(polygons_overlap(&a, &b), clearance < 0.0, "{a:?} {b:?}: clearance {clearance}");
+                if clearance < 0.0 { overlapping += 1 } else { separated += 1 }
+            }
+        }
+        assert!(overlapping > 1000 && separated > 1000, "{overlapping} / {separated}");
+    }
 
     #[test]
     fn local_and_world_are_inverse_far_from_origin() {

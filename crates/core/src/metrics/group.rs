@@ -3,7 +3,7 @@
 
 use super::buckets::group_bucket;
 use super::{Group, MetricsConfig, TruthTrack, at_2hz, track_index};
-use crate::geometry::box_corners;
+use crate::geometry::{box_corners, polygons_overlap};
 use crate::scenario::{CURRENT_STEP, Point};
 
 /// One group at one measurement step. `None`: not measurable there.
@@ -42,29 +42,6 @@ fn speed_scale(track: &TruthTrack, config: &MetricsConfig) -> f64 {
         config.speed_scale_lower
             + (config.speed_scale_upper - config.speed_scale_lower) * (v - lo) / (hi - lo)
     }
-}
-
-/// Whether two oriented boxes (corner lists) overlap with positive area (separating
-/// axis test on the boxes' edge normals; touching does not count).
-fn boxes_overlap(a: &[Point; 4], b: &[Point; 4]) -> bool {
-    for poly in [a, b] {
-        for i in 0..4 {
-            let (p, q) = (poly[i], poly[(i + 1) % 4]);
-            let axis = [-(q[1] - p[1]), q[0] - p[0]];
-            let project = |box_: &[Point; 4]| {
-                box_.iter()
-                    .map(|c| c[0] * axis[0] + c[1] * axis[1])
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                        (lo.min(v), hi.max(v))
-                    })
-            };
-            let ((a0, a1), (b0, b1)) = (project(a), project(b));
-            if a1 <= b0 || b1 <= a0 {
-                return false;
-            }
-        }
-    }
-    true
 }
 
 /// Heading of a predicted trajectory at point `t`: the mean of the adjacent segments'
@@ -186,7 +163,7 @@ pub fn score_group(group: &Group, config: &MetricsConfig) -> GroupScore {
                                 other.length[i],
                                 other.width[i],
                             );
-                            any |= boxes_overlap(&mine, &theirs);
+                            any |= polygons_overlap(&mine, &theirs);
                         }
                     }
                 }
@@ -222,7 +199,7 @@ pub fn top_prediction_overlaps_itself(group: &Group, config: &MetricsConfig) -> 
         let i = track_index(t);
         box_corners(traj[t], predicted_heading(traj, t), track.length[i], track.width[i])
     };
-    Some((0..ta.len().min(tb.len())).any(|t| boxes_overlap(&box_of(a, ta, t), &box_of(b, tb, t))))
+    Some((0..ta.len().min(tb.len())).any(|t| polygons_overlap(&box_of(a, ta, t), &box_of(b, tb, t))))
 }
 
 /// PASCAL all-points average precision of `samples` with `positives` possible positives:
@@ -254,32 +231,4 @@ pub fn average_precision(samples: &[(f64, bool)], positives: usize) -> f64 {
         last_recall = recall;
     }
     ap
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::geometry::polygon_clearance;
-
-    /// The metric's overlap test and the selection's clearance (`model::candidates`)
-    /// decide alike wherever the clearance is not a touch.
-    #[test]
-    fn boxes_overlap_exactly_when_their_clearance_is_negative() {
-        let mut state = 7u64;
-        let mut unit = move || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let (mut overlapping, mut separated) = (0, 0);
-        for _ in 0..20_000 {
-            let mut one = || box_corners([8.0 * unit(), 8.0 * unit()], 7.0 * unit(), 1.0 + 5.0 * unit(), 0.5 + 2.0 * unit());
-            let (a, b) = (one(), one());
-            let clearance = polygon_clearance(&a, &b);
-            if clearance.abs() > 1e-9 {
-                assert_eq!(boxes_overlap(&a, &b), clearance < 0.0, "{a:?} {b:?}: clearance {clearance}");
-                if clearance < 0.0 { overlapping += 1 } else { separated += 1 }
-            }
-        }
-        assert!(overlapping > 1000 && separated > 1000, "{overlapping} / {separated}");
-    }
 }

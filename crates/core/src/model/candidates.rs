@@ -5,6 +5,7 @@
 
 use crate::cpu::ops::softmax;
 use crate::geometry::{Frame, box_corners, polygon_clearance};
+use crate::metrics::at_2hz;
 use crate::metrics::eval::{AgentCandidates, PredictionRecord, ScoredPair};
 use crate::model::config::ModelConfig;
 use crate::model::selection::SelectionConfig;
@@ -108,27 +109,20 @@ impl<'a> PairCandidates<'a> {
     }
 }
 
-/// Points between the steps the overlap of two boxes is tested at: the 2 Hz steps the
-/// metrics evaluate (0.5 s, 1 s, … 8 s).
-const OVERLAP_STRIDE: usize = 5;
-
 /// A box's heading follows its motion, blended with the agent's current heading by a
 /// displacement of this many metres: the heading is then a smooth function of the
 /// points (an agent that barely moves keeps its heading instead of pointing wherever
 /// its last centimetre went, which no two backends would agree on).
 const HEADING_BLEND_M: f64 = 2.0;
 
-/// An agent's box along a trajectory at the 2 Hz steps. `heading` is its current
+/// An agent's box along a trajectory at the 2 Hz steps the metrics evaluate (0.5 s,
+/// 1 s, … 8 s). `heading` is its current
 /// heading in the trajectory's frame; each box's heading is that of the displacement
 /// between the neighbouring 2 Hz points (as the metrics' mean of the adjacent segments),
 /// blended by [`HEADING_BLEND_M`].
 pub fn boxes_along(trajectory: &[[f32; 2]], heading: f64, size: [f32; 2]) -> Vec<[Point; 4]> {
-    let points: Vec<Point> = trajectory
-        .iter()
-        .skip(OVERLAP_STRIDE - 1)
-        .step_by(OVERLAP_STRIDE)
-        .map(|p| [f64::from(p[0]), f64::from(p[1])])
-        .collect();
+    let wide: Vec<Point> = trajectory.iter().map(|p| [f64::from(p[0]), f64::from(p[1])]).collect();
+    let points = at_2hz(&wide);
     let (length, width) = (f64::from(size[0]), f64::from(size[1]));
     (0..points.len())
         .map(|k| {
