@@ -1,7 +1,7 @@
 //! Every GPU op against the CPU backend's same op, given the same inputs (the CPU's
 //! values of the step before, uploaded), on configs of awkward sizes: hidden widths
-//! 1, 5, 64, 67 and 128, one polyline of one vector, prime target counts, N = 1 and
-//! N = 64 (4,096 pairs), Q = 2, the ablation; and the kernels' own edge cases (no rows,
+//! 1, 5, 64, 67 and 128, one polyline of one vector and 131 polylines, prime target
+//! counts, N = 1 and N = 64 (4,096 pairs), Q = 2, the ablation; and the kernels' own edge cases (no rows,
 //! every key masked, more rows than one dispatch dimension holds).
 //!
 //! Runs on any wgpu adapter; `cargo xtask test` runs it on lavapipe (software Vulkan).
@@ -209,6 +209,14 @@ fn every_op_agrees_at_the_largest_sizes() {
     };
     ops_agree("ablation", &ablation, &demo()[9..11]);
     ops_agree("marginal", &ModelConfig { stage: Stage::Marginal, ..small(16, 9, 4, 101, 7, 3) }, &demo()[11..12]);
+    // 131 polylines (prime, past the 128 of the larger cap): the global graph's keys
+    // and the joint layer's N + P rows span three workgroup widths.
+    let config = small(32, 131, 10, 200, 23, 9);
+    let scene = &demo()[12..13];
+    let agent = &PairInput::new(&scene[0], &config).unwrap().agents[0];
+    let used = agent.vector_mask.chunks(10).filter(|vectors| vectors.contains(&true)).count();
+    assert!(used > 128, "the scene fills {used} of the 131 polylines");
+    ops_agree("P131", &config, scene);
 }
 
 #[test]

@@ -24,11 +24,21 @@
 # runs/places or experiments/places is kept, a stage cut off resumes from its checkpoint
 # (runs/places/checkpoints). Each finished stage is copied to experiments/places, which
 # is tracked, so a run can go on from a fresh clone; so is a checkpoint after `keep`.
+#
+# RUN=polylines128 runs the same recipe with 128 polylines per agent instead of 64
+# (docs/model.md, "Target candidates": the share of endpoints the cap keeps) into
+# runs/polylines128 and experiments/polylines128; its `eval` puts the shipped
+# place-diverse run (experiments/places) beside it.
 set -e
 cd "$(dirname "$0")/.."
-OUT=runs/places
-KEEP=experiments/places
-PREVIOUS=experiments/training-split
+RUN=${RUN:-places}
+case $RUN in
+places) RECIPE=() PREVIOUS=experiments/training-split ;;
+polylines128) RECIPE=(--max-polylines 128) PREVIOUS=experiments/places ;;
+*) echo "RUN=$RUN: the runs are places and polylines128" >&2; exit 2 ;;
+esac
+OUT=runs/$RUN
+KEEP=experiments/$RUN
 cargo build --release --package prospect-cli
 P=${CARGO_TARGET_DIR:-target}/release/prospect
 mkdir -p $OUT $KEEP
@@ -67,7 +77,7 @@ train)
   dataset places places
   stages=${*:-$STAGES}
   train=(train --data datasets/sumo --data datasets/places --out $OUT
-    --marginal-steps 8000 --joint-steps 8000 --eval-every 500 --seed 0)
+    --marginal-steps 8000 --joint-steps 8000 --eval-every 500 --seed 0 "${RECIPE[@]}")
   keep() {
     copy_stages $OUT $KEEP "$@"
     for stage in "$@"; do rm -rf $KEEP/checkpoints/$stage; done

@@ -91,6 +91,10 @@ pub struct TrainArgs {
     /// (`ModelConfig::motion_relative`; the shipped weights' are absolute).
     #[arg(long)]
     motion_relative: bool,
+    /// Polylines each agent's encoder sees (`FeatureConfig::max_polylines`; the shipped
+    /// weights' default: 64). More keep more of the road ahead and cost encoder time.
+    #[arg(long)]
+    max_polylines: Option<usize>,
     /// Train only these stages (marginal-stage1, joint, marginal, joint-no-candidates),
     /// e.g. one stage per process.
     #[arg(long = "stage")]
@@ -160,11 +164,14 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
         }
     }
     let defaults = ModelConfig::default();
-    let joint = ModelConfig {
+    let mut joint = ModelConfig {
         motion_relative: args.motion_relative,
         pair_alpha: args.pair_alpha.unwrap_or(defaults.pair_alpha),
         ..defaults
     };
+    if let Some(p) = args.max_polylines {
+        joint.features.max_polylines = p;
+    }
     // A bad flag fails before any data is read or any stage trains, not when the joint stage starts.
     joint.validate().map_err(|e| CliError::Usage(e.to_string()))?;
     let device = args.backend.device()?.autodiff();

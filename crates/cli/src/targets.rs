@@ -20,6 +20,10 @@ pub struct TargetsArgs {
     data: PathBuf,
     #[arg(long, default_value = "val", value_parser = ["train", "val", "test"])]
     split: String,
+    /// The polyline cap whose coverage of the road ahead is measured (default: the
+    /// default config's).
+    #[arg(long)]
+    max_polylines: Option<usize>,
 }
 
 /// The parameter sets compared: (targets, [x_min, x_max, y_min, y_max], lane radius).
@@ -42,6 +46,11 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 pub fn run(args: TargetsArgs) -> Result<(), CliError> {
+    let max_polylines = match args.max_polylines {
+        Some(0) => return Err(CliError::Usage("--max-polylines 0: the cap keeps at least one polyline".into())),
+        Some(p) => p,
+        None => prospect_core::model::config::ModelConfig::default().features.max_polylines,
+    };
     let scenarios = if InputKind::detect(&args.data)? == InputKind::Dataset {
         Dataset::open(&args.data)?
             .load(Split::parse(&args.split).expect("clap checked the value"))?
@@ -113,7 +122,10 @@ pub fn run(args: TargetsArgs) -> Result<(), CliError> {
     );
     print!("{}", table.render());
     // What the map cap of the model's polylines leaves of the road ahead.
-    let default = prospect_core::model::config::ModelConfig::default().features;
+    let default = FeatureConfig {
+        max_polylines,
+        ..prospect_core::model::config::ModelConfig::default().features
+    };
     let variants = [
         (PolylineSelection::Nearest, default.lane_spacing_m),
         (PolylineSelection::RouteFirst, default.lane_spacing_m),

@@ -449,6 +449,19 @@ fn targets_prints_the_bmd_table() {
         assert_eq!(numbers.len(), 8, "{row}");
         assert!(numbers.iter().all(|v| v.is_finite() && *v >= 0.0), "{row}");
     }
+    // The coverage of the road ahead under the default cap and under a larger one: a
+    // larger cap keeps every polyline the smaller one keeps, so it covers no fewer.
+    let route_first = |text: &str| -> f64 {
+        let line = text.lines().find(|l| l.contains("RouteFirst, lanes every 2 m")).expect("the route-first line");
+        line.split(": ").nth(1).and_then(|rest| rest.split('%').next()).and_then(|v| v.parse().ok()).expect(line)
+    };
+    let larger = ok(&prospect(&[&"targets", &"--data", &test_shard(), &"--max-polylines", &"128"]));
+    assert!(larger.contains("(128 polylines, RouteFirst"), "{larger}");
+    assert!(text.contains("(64 polylines, RouteFirst"), "{text}");
+    assert!(route_first(&larger) >= route_first(&text), "{text}\n{larger}");
+    let refused = prospect(&[&"targets", &"--data", &test_shard(), &"--max-polylines", &"0"]);
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--max-polylines 0"));
 }
 
 #[cfg(feature = "model")]
@@ -578,6 +591,7 @@ fn train_refuses_bad_loss_weights_and_temperatures_before_training() {
         ("--score-weight", "-1", "--score-weight -1"),
         ("--pair-weight", "NaN", "--pair-weight NaN"),
         ("--pair-alpha", "0", "pair_alpha"),
+        ("--max-polylines", "0", "max_polylines"),
     ] {
         let out = prospect(&[&"train", &"--data", &demo_dir(), &"--out", &dir.path(), &flag, &value]);
         assert!(!out.status.success(), "{flag} {value} was accepted");
