@@ -1,8 +1,8 @@
 //! Every GPU op against the CPU backend's same op, given the same inputs (the CPU's
 //! values of the step before, uploaded), on configs of awkward sizes: hidden widths
 //! 1, 5, 64, 67 and 128, one polyline of one vector and 131 polylines, prime target
-//! counts, N = 1 and N = 64 (4,096 pairs), Q = 2, the ablation; and the kernels' own edge cases (no rows,
-//! every key masked, more rows than one dispatch dimension holds).
+//! counts, N = 1 and N = 64 (4,096 pairs), Q = 2, the ablation; and the kernels' own
+//! edge cases (no rows, every key masked, more rows than one dispatch dimension holds).
 //!
 //! Runs on any wgpu adapter; `cargo xtask test` runs it on lavapipe (software Vulkan).
 //! Under `CI=true` a missing adapter fails the test instead of skipping it.
@@ -214,7 +214,7 @@ fn every_op_agrees_at_the_largest_sizes() {
     let config = small(32, 131, 10, 200, 23, 9);
     let scene = &demo()[12..13];
     let agent = &PairInput::new(&scene[0], &config).unwrap().agents[0];
-    let used = agent.vector_mask.chunks(10).filter(|vectors| vectors.contains(&true)).count();
+    let used = agent.vector_mask.chunks(config.features.max_vectors).filter(|vectors| vectors.contains(&true)).count();
     assert!(used > 128, "the scene fills {used} of the 131 polylines");
     ops_agree("P131", &config, scene);
 }

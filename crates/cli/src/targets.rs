@@ -46,11 +46,13 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 pub fn run(args: TargetsArgs) -> Result<(), CliError> {
-    let max_polylines = match args.max_polylines {
+    // The features whose cap of polylines is measured: the default config's, at the given cap.
+    let mut default = prospect_core::model::config::ModelConfig::default().features;
+    match args.max_polylines {
         Some(0) => return Err(CliError::Usage("--max-polylines 0: the cap keeps at least one polyline".into())),
-        Some(p) => p,
-        None => prospect_core::model::config::ModelConfig::default().features.max_polylines,
-    };
+        Some(p) => default.max_polylines = p,
+        None => {}
+    }
     let scenarios = if InputKind::detect(&args.data)? == InputKind::Dataset {
         Dataset::open(&args.data)?
             .load(Split::parse(&args.split).expect("clap checked the value"))?
@@ -122,10 +124,6 @@ pub fn run(args: TargetsArgs) -> Result<(), CliError> {
     );
     print!("{}", table.render());
     // What the map cap of the model's polylines leaves of the road ahead.
-    let default = FeatureConfig {
-        max_polylines,
-        ..prospect_core::model::config::ModelConfig::default().features
-    };
     let variants = [
         (PolylineSelection::Nearest, default.lane_spacing_m),
         (PolylineSelection::RouteFirst, default.lane_spacing_m),
