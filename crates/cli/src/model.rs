@@ -75,6 +75,10 @@ pub struct TrainArgs {
     /// Temperature α of the pair target D = softmax(−l∞ / 2α), metres (`ModelConfig::pair_alpha`).
     #[arg(long, allow_negative_numbers = true)]
     pair_alpha: Option<f32>,
+    /// Nats taken off the pair target's logit of each candidate pair whose boxes overlap
+    /// (`ModelConfig::pair_overlap_penalty`; 0, the shipped weights': the paper's target).
+    #[arg(long, allow_negative_numbers = true)]
+    pair_overlap_penalty: Option<f32>,
     /// Validation every this many steps.
     #[arg(long, default_value_t = 250)]
     eval_every: usize,
@@ -120,7 +124,16 @@ struct StagePlan {
 /// The config fields in which two marginal stages differ, leaving out those only the
 /// joint stages read (a marginal stage written before one of them was added is as good).
 fn marginal_differences(a: &ModelConfig, b: &ModelConfig) -> Vec<String> {
-    const JOINT_ONLY: [&str; 7] = ["stage", "joint_layers", "gru_stride", "attend_other_candidates", "pair_alpha", "pair_prior", "selection"];
+    const JOINT_ONLY: [&str; 8] = [
+        "stage",
+        "joint_layers",
+        "gru_stride",
+        "attend_other_candidates",
+        "pair_alpha",
+        "pair_overlap_penalty",
+        "pair_prior",
+        "selection",
+    ];
     let fields = |c: &ModelConfig| match serde_json::to_value(c) {
         Ok(serde_json::Value::Object(map)) => map,
         _ => serde_json::Map::new(),
@@ -167,6 +180,7 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
     let mut joint = ModelConfig {
         motion_relative: args.motion_relative,
         pair_alpha: args.pair_alpha.unwrap_or(defaults.pair_alpha),
+        pair_overlap_penalty: args.pair_overlap_penalty.unwrap_or(defaults.pair_overlap_penalty),
         ..defaults
     };
     if let Some(p) = args.max_polylines {

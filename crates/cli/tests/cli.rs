@@ -592,6 +592,7 @@ fn train_refuses_bad_loss_weights_and_temperatures_before_training() {
         ("--pair-weight", "NaN", "--pair-weight NaN"),
         ("--pair-alpha", "0", "pair_alpha"),
         ("--max-polylines", "0", "max_polylines"),
+        ("--pair-overlap-penalty", "-1", "pair_overlap_penalty"),
     ] {
         let out = prospect(&[&"train", &"--data", &demo_dir(), &"--out", &dir.path(), &flag, &value]);
         assert!(!out.status.success(), "{flag} {value} was accepted");
@@ -640,7 +641,8 @@ fn train_starts_only_from_a_marginal_stage_of_its_config() {
     let err = String::from_utf8_lossy(&refused.stderr);
     assert!(err.contains("marginal-stage1.safetensors was trained with another config"), "{err}");
     assert!(!out.join("joint.safetensors").exists());
-    ok(&run(&[]));
+    // A joint-only setting (the pair target's overlap penalty) is no other config.
+    ok(&run(&[&"--pair-overlap-penalty", &"2"]));
     assert!(out.join("joint.safetensors").exists());
 }
 

@@ -9,7 +9,7 @@
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 pub use prospect_core::model::candidates::Candidates;
-use prospect_core::model::candidates::select_candidates;
+use prospect_core::model::candidates::{PairCandidates, colliding_pairs, select_candidates};
 use prospect_core::model::config::ModelConfig;
 use prospect_core::model::input::{PairInput, point_features};
 use prospect_core::model::pairs::{l_inf, pair_target, product_prior};
@@ -411,10 +411,13 @@ pub fn pair_target_of(output: &JointOutput, i: usize, pair: &PairInput, config: 
             .map(|t| l_inf(t, &future, &truth.valid))
             .collect::<Vec<f32>>()
     });
-    pair_target(&per_agent[0], &per_agent[1], config.pair_alpha)
+    let colliding = (config.pair_overlap_penalty > 0.0)
+        .then(|| colliding_pairs(&PairCandidates::new(pair, [&output.candidates[0][i], &output.candidates[1][i]])));
+    pair_target(&per_agent[0], &per_agent[1], colliding.as_deref(), config.pair_alpha, config.pair_overlap_penalty)
 }
 
-/// The pair-scoring loss: cross-entropy of softmax(logits) against D = softmax(−l∞/2α).
+/// The pair-scoring loss: cross-entropy of softmax(logits) against D = softmax(−l∞/2α)
+/// (less the overlap penalty on colliding pairs).
 pub fn pair_loss(
     output: &JointOutput,
     pairs: &[&PairInput],

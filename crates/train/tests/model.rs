@@ -324,3 +324,34 @@ fn training_resumes_from_its_checkpoint() {
     assert_eq!(resumed.losses.len(), 5);
     assert_eq!(resumed.losses[..3], first.losses[..]);
 }
+
+/// The overlap penalty of the pair target lowers exactly the colliding pairs' weight,
+/// by e^−penalty against the others, on the candidates of the shipped joint model.
+#[test]
+fn the_pair_target_penalizes_exactly_the_colliding_pairs() {
+    use prospect_core::model::candidates::{PairCandidates, colliding_pairs};
+    let device = device();
+    // The shipped joint weights: trained candidates, some of whose pairs collide.
+    let weights = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../weights/joint.safetensors");
+    let (model, paper) = export::load(&weights, &device).unwrap();
+    let penalized = ModelConfig { pair_overlap_penalty: 3.0, ..paper.clone() };
+    let samples: Vec<PairInput> = demo_scenarios(8).iter().map(|s| PairInput::new(s, &paper).unwrap()).collect();
+    let pairs: Vec<&PairInput> = samples.iter().collect();
+    let batches = [0, 1].map(|x| AgentBatch::new(&pairs.iter().map(|p| &p.agents[x]).collect::<Vec<_>>(), &paper, &device));
+    let output = forward::joint(&model, &pairs, &batches, &paper, false, &device);
+    let (mut colliding_seen, mut clear_seen) = (0, 0);
+    for (i, pair) in pairs.iter().enumerate() {
+        let d = forward::pair_target_of(&output, i, pair, &paper);
+        let e = forward::pair_target_of(&output, i, pair, &penalized);
+        let colliding = colliding_pairs(&PairCandidates::new(pair, [&output.candidates[0][i], &output.candidates[1][i]]));
+        let Some(clear) = colliding.iter().position(|c| !c) else { continue };
+        for (k, &collides) in colliding.iter().enumerate() {
+            // Each pair's weight relative to a clear pair's.
+            let (before, after) = (d[k] / d[clear], e[k] / e[clear]);
+            let want = if collides { before * (-3f32).exp() } else { before };
+            assert!((after - want).abs() <= 1e-4 * want.max(1e-30), "pair {k} of scenario {i}: {after} vs {want}");
+            if collides { colliding_seen += 1 } else { clear_seen += 1 }
+        }
+    }
+    assert!(colliding_seen > 0 && clear_seen > 0, "the demo candidates hold both kinds: {colliding_seen} colliding, {clear_seen} clear");
+}

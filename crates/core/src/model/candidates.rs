@@ -143,6 +143,32 @@ pub fn pair_clearance(a: &[[Point; 4]], b: &[[Point; 4]]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// Each candidate's boxes along its trajectory ([`boxes_along`]), both agents in A's
+/// frame; `b_in_a` is B's candidates moved there.
+fn candidate_boxes(pair: &PairCandidates, b_in_a: &Candidates) -> [Vec<Vec<[Point; 4]>>; 2] {
+    let [fa, fb] = &pair.frames;
+    let along = |c: &Candidates, heading: f64, size: [f32; 2]| -> Vec<Vec<[Point; 4]>> {
+        c.trajectories.iter().map(|t| boxes_along(t, heading, size)).collect()
+    };
+    [
+        along(pair.candidates[0], 0.0, pair.sizes[0]),
+        along(b_in_a, fa.local_heading(fb.heading), pair.sizes[1]),
+    ]
+}
+
+/// Which of the N_A × N_B candidate pairs (row-major, i · N_B + j) drive into each
+/// other: their boxes overlap at some 2 Hz step ([`pair_clearance`] < 0). The pair
+/// target's overlap penalty reads it (`pairs::pair_target`).
+pub fn colliding_pairs(pair: &PairCandidates) -> Vec<bool> {
+    let [fa, fb] = &pair.frames;
+    let b_in_a = pair.candidates[1].in_frame(fb, fa);
+    let [boxes_a, boxes_b] = candidate_boxes(pair, &b_in_a);
+    boxes_a
+        .iter()
+        .flat_map(|a| boxes_b.iter().map(move |b| pair_clearance(a, b) < 0.0))
+        .collect()
+}
+
 /// K pairs from the N × N joint scores: `logits` `[N·N]`, pair (i, j) at i·N + j.
 pub fn joint_selection(pair: &PairCandidates, logits: &[f32], config: &ModelConfig) -> (PredictionRecord, Margins) {
     let n = pair.candidates[0].probs.len();
@@ -192,12 +218,7 @@ fn select_and_record(
         .map(|&(i, j)| [a.trajectories[i].as_slice(), b_in_a.trajectories[j].as_slice()])
         .collect();
     let demoted = if let Some(allowed) = config.avoid_overlap_m {
-        // Each candidate's boxes once, B's in A's frame.
-        let along = |c: &Candidates, heading: f64, size: [f32; 2]| -> Vec<Vec<[Point; 4]>> {
-            c.trajectories.iter().map(|t| boxes_along(t, heading, size)).collect()
-        };
-        let boxes_a = along(a, 0.0, pair.sizes[0]);
-        let boxes_b = along(&b_in_a, fa.local_heading(fb.heading), pair.sizes[1]);
+        let [boxes_a, boxes_b] = candidate_boxes(pair, &b_in_a);
         // How far each pair is from the overlap that demotes it.
         let room: Vec<f64> = pairs
             .iter()
@@ -294,6 +315,28 @@ mod tests {
             }
         }
         ends.len()
+    }
+
+    #[test]
+    fn only_the_pair_that_meets_at_the_crossing_collides() {
+        // Two candidates each: drive 40 m ahead in 8 s, or stand. A starts at the
+        // origin heading east, B 20 m east and 20 m south of it heading north: driving,
+        // both reach (20, 0) at 4 s.
+        let straight = |metres: f32| -> Vec<[f32; 2]> {
+            (1..=FUTURE_STEPS).map(|k| [metres * k as f32 / FUTURE_STEPS as f32, 0.0]).collect()
+        };
+        let two = Candidates { trajectories: vec![straight(40.0), straight(0.0)], probs: vec![0.5, 0.5] };
+        let pair = PairCandidates {
+            scenario_id: "s",
+            track_ids: [1, 2],
+            frames: [Frame::world(), Frame::new([20.0, -20.0], std::f64::consts::FRAC_PI_2)],
+            sizes: [[4.5, 1.8]; 2],
+            candidates: [&two, &two],
+        };
+        assert_eq!(colliding_pairs(&pair), [true, false, false, false]);
+        // B two seconds behind: A has cleared the crossing when B gets there.
+        let late = PairCandidates { frames: [Frame::world(), Frame::new([20.0, -30.0], std::f64::consts::FRAC_PI_2)], ..pair };
+        assert_eq!(colliding_pairs(&late), [false; 4]);
     }
 
     #[test]

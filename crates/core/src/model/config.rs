@@ -65,6 +65,11 @@ pub struct ModelConfig {
     pub attend_other_candidates: bool,
     /// Temperature α of the pair target D = softmax(−l∞/(2α)), metres.
     pub pair_alpha: f32,
+    /// Nats taken off the pair target's logit of every candidate pair whose boxes
+    /// overlap (`pairs::pair_target`; training only). 0 (the shipped weights; files
+    /// without the field): the paper's D, which is separable.
+    #[serde(default)]
+    pub pair_overlap_penalty: f32,
     /// true: the pair logits are ψ plus the marginal product's log p_A,i + log p_B,j
     /// (`pairs::product_prior`), so ψ learns the correction to the product (files
     /// without the field: false, ψ alone).
@@ -96,6 +101,7 @@ impl Default for ModelConfig {
             gru_stride: 5,
             attend_other_candidates: true,
             pair_alpha: 0.5,
+            pair_overlap_penalty: 0.0,
             pair_prior: true,
             selection: SelectionConfig::default(),
             coordinate_scale: 50.0,
@@ -231,6 +237,16 @@ impl ModelConfig {
                 return Err(ConfigError::NotPositive { field, got });
             }
         }
+        // Beyond 100 nats a colliding pair's weight is below f32's smallest number.
+        let penalty = self.pair_overlap_penalty;
+        if !(penalty.is_finite() && (0.0..=100.0).contains(&penalty)) {
+            return Err(ConfigError::OutOfRange {
+                field: "pair_overlap_penalty",
+                min: 0.0,
+                max: 100.0,
+                got: f64::from(penalty),
+            });
+        }
         // An overlap deeper than 100 m is none: the rule would demote nothing.
         if let Some(got) = self.selection.avoid_overlap_m
             && !(got.is_finite() && (0.0..=100.0).contains(&got))
@@ -353,6 +369,14 @@ mod tests {
         let mut bad = config.clone();
         bad.features.lane_spacing_m = 1e-9;
         assert!(matches!(bad.validate(), Err(ConfigError::OutOfRange { .. })));
+        for penalty in [-1.0, f32::NAN, 101.0] {
+            let bad = ModelConfig { pair_overlap_penalty: penalty, ..config.clone() };
+            assert!(matches!(bad.validate(), Err(ConfigError::OutOfRange { field: "pair_overlap_penalty", .. })));
+        }
+        // A file written before the penalty trains with the paper's D.
+        let old = json.replace(r#","pair_overlap_penalty":0.0"#, "");
+        assert_ne!(old, json);
+        assert_eq!(serde_json::from_str::<ModelConfig>(&old).unwrap(), ModelConfig::default());
         let mut bad = config;
         bad.selection.avoid_overlap_m = Some(-0.5);
         assert!(matches!(bad.validate(), Err(ConfigError::OutOfRange { field: "selection.avoid_overlap_m", .. })));

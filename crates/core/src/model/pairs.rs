@@ -4,6 +4,12 @@
 //! max-over-time distance to the ground truth; the target distribution over all N²
 //! pairs is D = softmax(−l∞ / (2α)), and the loss is the cross-entropy of the predicted
 //! pair distribution (softmax of the logits) against D.
+//!
+//! That D is separable: exp(−(l∞_A,i + l∞_B,j)/(4α)) is the product of one factor per
+//! agent, so alone it asks the pair scorer for nothing the two marginal scores cannot
+//! say. The pairs whose two boxes overlap (`candidates::colliding_pairs`) can have
+//! their logit lowered by `ModelConfig::pair_overlap_penalty` nats: real pairs never
+//! overlap, and which pairs collide depends on both agents' candidates at once.
 
 use crate::cpu::ops::softmax;
 
@@ -20,12 +26,20 @@ pub fn l_inf(trajectory: &[[f32; 2]], truth: &[[f32; 2]], valid: &[bool]) -> f32
 }
 
 /// D over the N_A × N_B pairs (row-major: index i · N_B + j), from each agent's
-/// per-candidate l∞.
-pub fn pair_target(l_inf_a: &[f32], l_inf_b: &[f32], alpha: f32) -> Vec<f32> {
-    let logits: Vec<f32> = l_inf_a
+/// per-candidate l∞. `colliding` (the same order, when given) marks the pairs whose
+/// logit is lowered by `overlap_penalty` nats: D gives such a pair e^−penalty of the
+/// weight its l∞ alone would.
+pub fn pair_target(l_inf_a: &[f32], l_inf_b: &[f32], colliding: Option<&[bool]>, alpha: f32, overlap_penalty: f32) -> Vec<f32> {
+    let mut logits: Vec<f32> = l_inf_a
         .iter()
         .flat_map(|&a| l_inf_b.iter().map(move |&b| -0.5 * (a + b) / (2.0 * alpha)))
         .collect();
+    if let Some(colliding) = colliding {
+        assert_eq!(colliding.len(), logits.len(), "one collision flag per pair");
+        for (logit, _) in logits.iter_mut().zip(colliding).filter(|(_, c)| **c) {
+            *logit -= overlap_penalty;
+        }
+    }
     softmax(&logits)
 }
 
@@ -59,7 +73,7 @@ mod tests {
         // Agent A's candidates miss by 1 and 3 m, B's by 2 and 4 m; α = 1.
         // l∞ of the pairs: (1+2)/2 = 1.5, (1+4)/2 = 2.5, (3+2)/2 = 2.5, (3+4)/2 = 3.5;
         // D ∝ exp(−l∞/2) = e^-0.75, e^-1.25, e^-1.25, e^-1.75.
-        let d = pair_target(&[1.0, 3.0], &[2.0, 4.0], 1.0);
+        let d = pair_target(&[1.0, 3.0], &[2.0, 4.0], None, 1.0, 0.0);
         let w = [
             (-0.75f32).exp(),
             (-1.25f32).exp(),
@@ -80,6 +94,23 @@ mod tests {
         // The loss is smallest when the logits equal log D.
         let best: Vec<f32> = d.iter().map(|x| x.ln()).collect();
         assert!(pair_loss(&best, &d) < pair_loss(&logits, &d));
+    }
+
+    #[test]
+    fn a_colliding_pair_keeps_e_to_the_minus_penalty_of_its_weight() {
+        let paper = pair_target(&[1.0, 3.0], &[2.0, 4.0], None, 1.0, 0.0);
+        // Nothing marked, or a penalty of zero: the paper's D.
+        assert_eq!(pair_target(&[1.0, 3.0], &[2.0, 4.0], Some(&[false; 4]), 1.0, 2.0), paper);
+        assert_eq!(pair_target(&[1.0, 3.0], &[2.0, 4.0], Some(&[true, false, false, true]), 1.0, 0.0), paper);
+        // The best pair (0, 0) collides: its weight falls by e^−2 against every other
+        // pair's, and the others keep their ratios.
+        let d = pair_target(&[1.0, 3.0], &[2.0, 4.0], Some(&[true, false, false, false]), 1.0, 2.0);
+        assert!((d.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+        let ratio = |v: &[f32], x: usize, y: usize| v[x] / v[y];
+        assert!((ratio(&d, 0, 1) - ratio(&paper, 0, 1) * (-2f32).exp()).abs() < 1e-5);
+        assert!((ratio(&d, 3, 1) - ratio(&paper, 3, 1)).abs() < 1e-5);
+        // Now (0, 1) and (1, 0) outweigh it: the target is no longer separable.
+        assert!(d[1] > d[0] && d[2] > d[0]);
     }
 
     #[test]
