@@ -517,6 +517,18 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
         "entropy of p",
         "uniform (ln N)",
     ]);
+    let mut collisions = Table::new([
+        "model",
+        "network",
+        "pairs",
+        "colliding of N²",
+        "mass: target D",
+        "pair scores",
+        "product",
+        "first collides: best pair",
+        "pair scores",
+        "product",
+    ]);
     for spec in &args.models {
         let (name, file) = match spec.split_once('=') {
             Some((n, f)) if !n.is_empty() => (n.to_string(), f),
@@ -529,12 +541,12 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
             .collect::<Result<Vec<_>, _>>()
             .map_err(prospect_train::ModelError::from)?;
         let d = prospect_train::diagnose::diagnose(&predictor, &samples);
-        diagnosis_rows(&mut t, &mut per_agent, [&name, "all"], &d);
+        diagnosis_rows([&mut t, &mut per_agent, &mut collisions], [&name, "all"], &d);
         report.insert(name.clone(), serde_json::to_value(&d).expect("serialisable"));
         for (network, indices) in &networks {
             let subset: Vec<PairInput> = indices.iter().map(|&i| samples[i].clone()).collect();
             let d = prospect_train::diagnose::diagnose(&predictor, &subset);
-            diagnosis_rows(&mut t, &mut per_agent, [&name, network], &d);
+            diagnosis_rows([&mut t, &mut per_agent, &mut collisions], [&name, network], &d);
             by_network.entry(network).or_default().insert(name.clone(), serde_json::to_value(&d).expect("serialisable"));
         }
     }
@@ -550,15 +562,17 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
         print!("{}", t.render());
         println!("\nEach agent's N final candidates:");
         print!("{}", per_agent.render());
+        println!("\nThe final candidate pairs whose boxes overlap (joint models; firsts before the selection's overlap rule):");
+        print!("{}", collisions.render());
     }
     Ok(())
 }
 
 /// One diagnosis as rows: the scorers and the pair rankings in `t`, the per-agent
-/// candidate rankings in `per_agent`; `label` is the model and the network.
+/// candidate rankings in `per_agent`, the colliding pairs in `collisions`; `label` is
+/// the model and the network.
 fn diagnosis_rows(
-    t: &mut crate::table::Table,
-    per_agent: &mut crate::table::Table,
+    [t, per_agent, collisions]: [&mut crate::table::Table; 3],
     label: [&str; 2],
     d: &prospect_train::diagnose::Diagnosis,
 ) {
@@ -599,6 +613,14 @@ fn diagnosis_rows(
         if let Some(rank) = rank {
             row(ranking, None, Some(rank));
         }
+    }
+    if let Some(c) = &d.collisions {
+        let share = |x: f64| format!("{:.1}%", 100.0 * x);
+        let mut row = vec![model.clone(), network.clone(), c.pairs.to_string()];
+        row.extend(
+            [c.colliding, c.target_mass, c.joint_mass, c.product_mass, c.best_pair, c.top_joint, c.top_product].map(share),
+        );
+        collisions.row(row);
     }
     for (ranking, c) in [("probabilities", &d.best_candidate_rank), ("nearest constant velocity", &d.best_candidate_rank_constant_velocity)] {
         per_agent.row([

@@ -540,6 +540,15 @@ fn diagnose_reports_each_scorers_fit_and_the_best_pairs_rank() {
     assert!(excess >= -1e-4 && uniform > 0.0, "{fit}");
     let median = joint["best_pair_rank_joint"]["median"].as_f64().unwrap();
     assert!((1.0..=256.0).contains(&median), "{median}");
+    // The colliding pairs: shares, and the shipped demo candidates hold some.
+    let collisions = &joint["collisions"];
+    assert_eq!(collisions["pairs"], 20);
+    for field in ["colliding", "target_mass", "joint_mass", "product_mass", "best_pair", "top_joint", "top_product"] {
+        let share = collisions[field].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&share), "{field}: {collisions}");
+    }
+    assert!(collisions["colliding"].as_f64().unwrap() > 0.0, "{collisions}");
+    assert!(report["marginal"]["collisions"].is_null(), "a marginal file scores no pairs");
     assert_eq!(report["joint"]["trajectory_scorer"]["samples"], 40);
     assert_eq!(report["joint"]["trajectory_scorer_first_pass"]["samples"], 40);
     assert!(report["marginal"]["trajectory_scorer_first_pass"].is_null(), "a marginal file has one pass");

@@ -12,7 +12,8 @@
 //! the scorer from the target: 0 for a perfect scorer, ln N − H for the uniform one.
 
 use burn::tensor::activation::log_softmax;
-use prospect_core::model::candidates::Candidates;
+use prospect_core::cpu::ops::softmax;
+use prospect_core::model::candidates::{Candidates, PairCandidates, colliding_pairs};
 use prospect_core::model::config::{ModelConfig, Stage};
 use prospect_core::model::input::{AgentInput, PairInput, Truth};
 use prospect_core::model::pairs::{l_inf, pair_loss};
@@ -75,6 +76,67 @@ pub struct CandidateRank {
     pub entropy: Option<f64>,
 }
 
+/// How the N² candidate pairs that drive into each other (their boxes overlap at a
+/// 2 Hz step: `candidates::colliding_pairs`) weigh in the targets and the scores; the
+/// tops are the score-only ones, before the selection's overlap rule.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairCollisions {
+    pub pairs: usize,
+    /// Mean share of the N² pairs that collide.
+    pub colliding: f64,
+    /// Mean mass on them of the paper's target D (no overlap penalty).
+    pub target_mass: f64,
+    /// Of softmax(pair logits).
+    pub joint_mass: f64,
+    /// Of the marginal product p_A · p_B of the same candidates.
+    pub product_mass: f64,
+    /// The share of samples whose best pair (the first under the paper's D) collides.
+    pub best_pair: f64,
+    /// Whose first pair under the pair scores collides.
+    pub top_joint: f64,
+    /// Whose first pair under the product collides.
+    pub top_product: f64,
+}
+
+#[derive(Default)]
+struct CollisionSum {
+    pairs: usize,
+    colliding: f64,
+    masses: [f64; 3],
+    firsts: [usize; 3],
+}
+
+impl CollisionSum {
+    /// One sample: its collision flags, and the target, pair-score and product
+    /// distributions over the same pairs; `best` is the target's first pair.
+    fn add(&mut self, colliding: &[bool], [target, joint, product]: [&[f32]; 3]) {
+        let mass = |p: &[f32]| p.iter().zip(colliding).filter(|(_, c)| **c).map(|(&x, _)| f64::from(x)).sum::<f64>();
+        let first_collides = |p: &[f32]| usize::from(rank_order(p).first().is_some_and(|&k| colliding[k]));
+        self.pairs += 1;
+        self.colliding += colliding.iter().filter(|&&c| c).count() as f64 / colliding.len().max(1) as f64;
+        for (sum, p) in self.masses.iter_mut().zip([target, joint, product]) {
+            *sum += mass(p);
+        }
+        for (sum, p) in self.firsts.iter_mut().zip([target, joint, product]) {
+            *sum += first_collides(p);
+        }
+    }
+
+    fn summary(&self) -> PairCollisions {
+        let n = self.pairs.max(1) as f64;
+        PairCollisions {
+            pairs: self.pairs,
+            colliding: self.colliding / n,
+            target_mass: self.masses[0] / n,
+            joint_mass: self.masses[1] / n,
+            product_mass: self.masses[2] / n,
+            best_pair: self.firsts[0] as f64 / n,
+            top_joint: self.firsts[1] as f64 / n,
+            top_product: self.firsts[2] as f64 / n,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Diagnosis {
     /// The trajectory scorer over the M trajectories, both agents of every pair, where
@@ -93,6 +155,8 @@ pub struct Diagnosis {
     /// Its rank when the pairs are ordered by the sum of the agents' squared distances
     /// from their candidate's endpoint to constant velocity's (joint models).
     pub best_pair_rank_constant_velocity: Option<BestPairRank>,
+    /// The candidate pairs that collide (joint models).
+    pub collisions: Option<PairCollisions>,
     /// Each agent's final candidates: the joint block's for joint models, duplicate
     /// rejection's of the marginal heads for marginal ones.
     pub best_candidate_rank: CandidateRank,
@@ -144,7 +208,7 @@ impl FitSum {
                     l_inf(&traj, &future, &truth.valid)
                 })
                 .collect();
-            let target = prospect_core::cpu::ops::softmax(&distances.iter().map(|d| -d / config.score_alpha).collect::<Vec<_>>());
+            let target = softmax(&distances.iter().map(|d| -d / config.score_alpha).collect::<Vec<_>>());
             self.add(&logits[i * m..(i + 1) * m], &target);
         }
     }
@@ -248,6 +312,9 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
     let mut pair = FitSum::default();
     let (mut joint_ranks, mut product_ranks, mut constant_velocity_ranks) = (Vec::new(), Vec::new(), Vec::new());
     let mut candidates = CandidateSum::default();
+    let mut collisions = CollisionSum::default();
+    // The paper's D, whatever penalty the model was trained with.
+    let paper = ModelConfig { pair_overlap_penalty: 0.0, ..config.clone() };
     let usable: Vec<&PairInput> = samples.iter().filter(|p| p.has_truth()).collect();
     for chunk in usable.chunks(INFERENCE_BATCH) {
         let batches = [0, 1].map(|x| {
@@ -287,6 +354,9 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
             let [na, nb] = [0, 1].map(|x| nearness_to(&output.candidates[x][i], sample.agents[x].constant_velocity_end));
             let nearness: Vec<f32> = na.iter().flat_map(|&a| nb.iter().map(move |&b| a + b)).collect();
             constant_velocity_ranks.push(rank_of(&nearness, best));
+            let colliding = colliding_pairs(&PairCandidates::new(sample, [&output.candidates[0][i], &output.candidates[1][i]]));
+            let paper_target = forward::pair_target_of(&output, i, sample, &paper);
+            collisions.add(&colliding, [&paper_target, &softmax(logits), &softmax(&product)]);
             for x in 0..2 {
                 candidates.add(&output.candidates[x][i], &sample.agents[x]);
             }
@@ -302,6 +372,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
         best_pair_rank_joint: joint.then(|| ranks(joint_ranks, n2)),
         best_pair_rank_product: joint.then(|| ranks(product_ranks, n2)),
         best_pair_rank_constant_velocity: joint.then(|| ranks(constant_velocity_ranks, n2)),
+        collisions: joint.then(|| collisions.summary()),
         best_candidate_rank: by_probability,
         best_candidate_rank_constant_velocity: by_constant_velocity,
     }
