@@ -25,15 +25,16 @@
 # (runs/places/checkpoints). Each finished stage is copied to experiments/places, which
 # is tracked, so a run can go on from a fresh clone; so is a checkpoint after `keep`.
 #
-# RUN=polylines128 runs the same recipe with 128 polylines per agent instead of 64
-# (docs/model.md, "Target candidates": the share of endpoints the cap keeps) into
-# runs/polylines128 and experiments/polylines128; its `eval` puts the shipped
-# place-diverse run (experiments/places) beside it.
+# RUN=places is the recipe at 64 polylines per agent (shipped until the run at 128
+# replaced it); RUN=polylines128 runs the same recipe with 128 polylines, the default
+# config's (docs/model.md, "Target candidates": the share of endpoints the cap keeps),
+# into runs/polylines128 and experiments/polylines128, the shipped weights; its
+# `eval` puts the run at 64 (experiments/places) beside it as `previous`.
 set -e
 cd "$(dirname "$0")/.."
 RUN=${RUN:-places}
 case $RUN in
-places) RECIPE=() PREVIOUS=experiments/training-split ;;
+places) RECIPE=(--max-polylines 64) PREVIOUS=experiments/training-split ;;
 polylines128) RECIPE=(--max-polylines 128) PREVIOUS=experiments/places ;;
 *) echo "RUN=$RUN: the runs are places and polylines128" >&2; exit 2 ;;
 esac

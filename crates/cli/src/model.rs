@@ -96,7 +96,7 @@ pub struct TrainArgs {
     #[arg(long)]
     motion_relative: bool,
     /// Polylines each agent's encoder sees (`FeatureConfig::max_polylines`; the shipped
-    /// weights' default: 64). More keep more of the road ahead and cost encoder time.
+    /// weights' default: 128). More keep more of the road ahead and cost encoder time.
     #[arg(long)]
     max_polylines: Option<usize>,
     /// Train only these stages (marginal-stage1, joint, marginal, joint-no-candidates),

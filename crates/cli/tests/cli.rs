@@ -449,16 +449,16 @@ fn targets_prints_the_bmd_table() {
         assert_eq!(numbers.len(), 8, "{row}");
         assert!(numbers.iter().all(|v| v.is_finite() && *v >= 0.0), "{row}");
     }
-    // The coverage of the road ahead under the default cap and under a larger one: a
+    // The coverage of the road ahead under the default cap and under a smaller one: the
     // larger cap keeps every polyline the smaller one keeps, so it covers no fewer.
     let route_first = |text: &str| -> f64 {
         let line = text.lines().find(|l| l.contains("RouteFirst, lanes every 2 m")).expect("the route-first line");
         line.split(": ").nth(1).and_then(|rest| rest.split('%').next()).and_then(|v| v.parse().ok()).expect(line)
     };
-    let larger = ok(&prospect(&[&"targets", &"--data", &test_shard(), &"--max-polylines", &"128"]));
-    assert!(larger.contains("(128 polylines, RouteFirst"), "{larger}");
-    assert!(text.contains("(64 polylines, RouteFirst"), "{text}");
-    assert!(route_first(&larger) >= route_first(&text), "{text}\n{larger}");
+    let smaller = ok(&prospect(&[&"targets", &"--data", &test_shard(), &"--max-polylines", &"64"]));
+    assert!(smaller.contains("(64 polylines, RouteFirst"), "{smaller}");
+    assert!(text.contains("(128 polylines, RouteFirst"), "{text}");
+    assert!(route_first(&text) >= route_first(&smaller), "{text}\n{smaller}");
     let refused = prospect(&[&"targets", &"--data", &test_shard(), &"--max-polylines", &"0"]);
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("--max-polylines 0"));

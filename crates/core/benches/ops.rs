@@ -52,15 +52,15 @@ fn ops(c: &mut Criterion) {
         config: config.clone(),
     };
     let backend = CpuBackend::new();
-    let (p, v, h, n) = (64, 10, 64, config.n);
+    let (p, v, h, n) = (config.features.max_polylines, config.features.max_vectors, config.hidden, config.n);
     let vectors = CpuTensor::new(values(p * v * VECTOR_FEATURES, 4), &[1, p, v, VECTOR_FEATURES]);
     let mask = CpuTensor::new(vec![1.0; p * v], &[1, p, v]);
     let first = backend.subgraph_layer(&params, 0, SubgraphInput::Vectors(&vectors), &mask).unwrap();
-    c.bench_function("subgraph layer 1 (64 polylines × 10 vectors)", |b| {
+    c.bench_function(&format!("subgraph layer 1 ({p} polylines × {v} vectors)"), |b| {
         b.iter(|| backend.subgraph_layer(&params, 1, SubgraphInput::Previous(&first), &mask).unwrap())
     });
     let pmask = CpuTensor::new(vec![1.0; p], &[1, p]);
-    c.bench_function("global graph (64 polylines)", |b| b.iter(|| backend.self_attention(&params, &first.pool, &pmask).unwrap()));
+    c.bench_function(&format!("global graph ({p} polylines)"), |b| b.iter(|| backend.self_attention(&params, &first.pool, &pmask).unwrap()));
     let set = |seed| CandidateSet {
         trajectories: CpuTensor::new(values(n * FUTURE_STEPS * 2, seed).iter().map(|v| v * 80.0).collect(), &[1, n, FUTURE_STEPS, 2]),
         probs: CpuTensor::new(vec![1.0 / n as f32; n], &[1, n]),

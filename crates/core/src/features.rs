@@ -116,7 +116,7 @@ pub enum PolylineSelection {
 impl Default for FeatureConfig {
     fn default() -> Self {
         FeatureConfig {
-            max_polylines: 64,
+            max_polylines: 128,
             max_vectors: 10,
             lane_spacing_m: 2.0,
             lane_radius_m: 80.0,
