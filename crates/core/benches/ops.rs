@@ -70,7 +70,7 @@ fn ops(c: &mut Criterion) {
     c.bench_function("candidate GRU (16 candidates × 16 steps)", |b| b.iter(|| backend.candidate_gru(&params, &a).unwrap()));
     let agent = CpuTensor::new(values(h, 7), &[1, h]);
     let embedded = backend.candidate_gru(&params, &a).unwrap();
-    c.bench_function("weighted attention (16 candidates + 64 rows)", |b| {
+    c.bench_function(&format!("weighted attention ({n} candidates + {p} rows)"), |b| {
         b.iter(|| backend.weighted_attention(&params, 0, &agent, Some((&embedded, &a.probs)), &first.pool, &pmask).unwrap())
     });
     let agents = [&agent, &agent];
