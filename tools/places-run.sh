@@ -1,6 +1,6 @@
 #!/bin/bash
 # The place-diverse run (docs/training.md "Place diversity in training"): the shipped
-# run's stages, steps and seed on the training split plus 36 random layouts
+# recipe's stages, steps and seed on the training split plus 36 random layouts
 # (`cargo xtask dataset --plan places`), chosen on the held-out places
 # (`--plan heldout`), reported on the Berlin test split.
 #
