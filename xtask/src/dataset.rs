@@ -76,6 +76,38 @@ pub fn places_plan() -> Vec<(&'static str, u64, f64, &'static str)> {
     (1001..=1036).map(|seed| ("generated:random", seed, 0.15, "train")).collect()
 }
 
+/// Signalised places for training (`cargo xtask dataset --plan signals`): the places
+/// plan's layouts are unsignalised, the test network is not (40 % of its scenes have a
+/// signal state). 24 random layouts whose busier junctions are signalised (netgenerate
+/// seeds 2001–2024), and the signalised designs SUMO ships — five game networks and three
+/// RiLSA intersections, two demand seeds each (the fourth RiLSA design is held out).
+pub fn signals_plan() -> Vec<(&'static str, u64, f64, &'static str)> {
+    let designs = [
+        "shipped:cross",
+        "shipped:corridor",
+        "shipped:square",
+        "shipped:grid6",
+        "shipped:ramp",
+        "shipped:rilsa-1",
+        "shipped:rilsa-2",
+        "shipped:rilsa-3",
+    ];
+    let layouts = (2001..=2024).map(|seed| ("generated:random-tls", seed, 0.15, "train"));
+    layouts
+        .chain(designs.into_iter().flat_map(|net| [1, 2].map(|seed| (net, seed, 0.5, "train"))))
+        .collect()
+}
+
+/// Signalised places no training plan holds, to choose by (`cargo xtask dataset --plan
+/// heldout-signals`): two more random-tls layouts (seeds 2101, 2102), a signalised
+/// spider (a family no plan trains on) and the held-out RiLSA design.
+pub const HELDOUT_SIGNALS_PLAN: &[(&str, u64, f64, &str)] = &[
+    ("generated:random-tls", 2101, 0.15, "val"),
+    ("generated:random-tls", 2102, 0.15, "val"),
+    ("generated:spider-tls", 101, 0.5, "val"),
+    ("shipped:rilsa-4", 101, 0.5, "val"),
+];
+
 /// Which plan `cargo xtask dataset` builds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Plan {
@@ -85,6 +117,10 @@ pub enum Plan {
     Heldout,
     /// `places_plan`: many random layouts for training.
     Places,
+    /// `signals_plan`: signalised layouts and designs for training.
+    Signals,
+    /// `HELDOUT_SIGNALS_PLAN`: signalised places no training run saw, to choose by.
+    HeldoutSignals,
 }
 
 impl Plan {
@@ -93,6 +129,8 @@ impl Plan {
             Plan::Full => PLAN.to_vec(),
             Plan::Heldout => HELDOUT_PLAN.to_vec(),
             Plan::Places => places_plan(),
+            Plan::Signals => signals_plan(),
+            Plan::HeldoutSignals => HELDOUT_SIGNALS_PLAN.to_vec(),
         }
     }
 
@@ -101,6 +139,8 @@ impl Plan {
             Plan::Full => "datasets/sumo",
             Plan::Heldout => "datasets/heldout",
             Plan::Places => "datasets/places",
+            Plan::Signals => "datasets/signals",
+            Plan::HeldoutSignals => "datasets/heldout-signals",
         }
     }
 }

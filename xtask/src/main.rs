@@ -66,7 +66,8 @@ enum Task {
     Dataset {
         #[arg(long, value_enum, default_value = "full")]
         plan: dataset::Plan,
-        /// Default: datasets/sumo, datasets/heldout or datasets/places, by plan.
+        /// Default: datasets/sumo, datasets/heldout, datasets/places, datasets/signals or
+        /// datasets/heldout-signals, by plan.
         #[arg(long)]
         out: Option<PathBuf>,
         /// Also rewrite the shipped sets (data/test, data/demo) from the full plan's

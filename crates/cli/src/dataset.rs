@@ -40,10 +40,11 @@ pub enum DatasetCommand {
     },
     /// Simulate traffic on a road network with SUMO and mine interactive pairs.
     ///
-    /// NET is a `.net.xml[.gz]` file, `shipped:NAME` (a real network inside the SUMO
-    /// package: berlin, braunschweig, ingolstadt, berlin-a10, braunschweig-fokr) or
+    /// NET is a `.net.xml[.gz]` file, `shipped:NAME` (a network inside the SUMO package:
+    /// the real berlin, braunschweig, ingolstadt, berlin-a10, braunschweig-fokr; the
+    /// signalised designs cross, corridor, square, grid6, ramp, rilsa-1 … rilsa-4) or
     /// `generated:NAME` (netgenerate: grid-priority, grid-rbl, grid-tls, grid-stop, spider,
-    /// random, grid-3x3).
+    /// spider-tls, random, random-tls, grid-3x3).
     /// SUMO 1.28.0 is installed into the cache directory on first use.
     Sumo {
         #[arg(long)]

@@ -30,6 +30,17 @@ pub const SHIPPED_NETS: &[(&str, &str)] = &[
         "braunschweig-fokr",
         "tools/game/fokr_bs_demo/fokr_bs.net.xml.gz",
     ),
+    // Signalised designs shipped with SUMO's game and scenario tools: small, but each a
+    // different layout and signal program (the signals plan, docs/data.md).
+    ("cross", "tools/game/cross/cross.net.xml"),
+    ("corridor", "tools/game/corridor/corridor.net.xml"),
+    ("square", "tools/game/square/square.net.xml"),
+    ("grid6", "tools/game/grid6/grid6.net.xml"),
+    ("ramp", "tools/game/ramp/ramp.net.xml"),
+    ("rilsa-1", "tools/sumolib/scenario/scenarios/RealWorld/RiLSA_example1/net.net.xml"),
+    ("rilsa-2", "tools/sumolib/scenario/scenarios/RealWorld/RiLSA_example2/net.net.xml"),
+    ("rilsa-3", "tools/sumolib/scenario/scenarios/RealWorld/RiLSA_example3/net.net.xml"),
+    ("rilsa-4", "tools/sumolib/scenario/scenarios/RealWorld/RiLSA_example4/net.net.xml"),
 ];
 
 /// Synthetic layouts: (name, netgenerate arguments).
@@ -109,6 +120,35 @@ pub const GENERATED_NETS: &[(&str, &[&str])] = &[
             "90",
             "--rand.max-distance",
             "220",
+        ],
+    ),
+    // Random layouts whose busier junctions are signalised (netgenerate's guess: about
+    // 85 % of them), with 1 or 2 lanes per road.
+    (
+        "random-tls",
+        &[
+            "--rand",
+            "--rand.iterations",
+            "120",
+            "--rand.min-distance",
+            "90",
+            "--rand.max-distance",
+            "220",
+            "--random-lanenumber",
+            "--tls.guess",
+        ],
+    ),
+    (
+        "spider-tls",
+        &[
+            "--spider",
+            "--spider.arm-number",
+            "5",
+            "--spider.circle-number",
+            "3",
+            "--spider.space-radius",
+            "110",
+            "--tls.guess",
         ],
     ),
     (
