@@ -1,12 +1,21 @@
 #!/bin/bash
 # Signalised places in training, arm against arm (docs/training.md, "Signalised places
 # in training"): joint stages of STEPS steps from the shipped marginal stage
-# (weights/marginal-stage1.safetensors, 128 polylines), seed 0, alike but for the data —
-# `control` on the shipped run's training pairs (datasets/sumo and datasets/places),
-# `signals` on those and datasets/signals (`cargo xtask dataset --plan signals`). One
-# after the other: each holds its training set in memory (13–17 GB). Then the held-out
+# (weights/marginal-stage1.safetensors, 128 polylines), seed 0, alike but for the data,
+# 40,991 training pairs each — `control` on the shipped run's (datasets/sumo and
+# datasets/places), `signals` on datasets/sumo, all of datasets/signals (`cargo xtask
+# dataset --plan signals`, 16,448 pairs) and the first 3,532 pairs of datasets/places:
+# signalised places in place of most of the unsignalised ones. (A stage holds its
+# training set in memory, 0.39 MB a pair at 128 polylines: the 57,439 pairs of all three
+# would not fit this machine's 24 GB.) One after the other, then the held-out
 # signalised places (`--plan heldout-signals`), the held-out places and the validation
 # split score them beside each other (`eval` and `diagnose`). The test split is not used.
+#
+# The rule, set before either arm was scored: the signalised places pay if, on the
+# held-out signalised places, the signals arm beats control on minFDE (mean over 3/5/8 s)
+# or on mAP (mean) with its paired-bootstrap interval excluding zero, and on the held-out
+# places neither interval excludes zero against it. Then the next full run trains on
+# them; an arm this short is not shipped.
 #
 #   tools/signals-arms.sh data                 the three datasets it needs
 #   tools/signals-arms.sh train [STEPS]        (default 1500) into runs/signals-arms/<arm>
@@ -29,7 +38,9 @@ train)
   steps=${2:-1500}
   for arm in control signals; do
     data=(--data datasets/sumo --data datasets/places)
-    [ $arm = signals ] && data+=(--data datasets/signals)
+    # The training pairs in --data order, cut at the control arm's count.
+    [ $arm = signals ] && data=(--data datasets/sumo --data datasets/signals --data datasets/places
+      --train-limit 40991)
     mkdir -p $OUT/$arm
     test -e $OUT/$arm/joint.safetensors && continue
     cp -n weights/marginal-stage1.safetensors $OUT/$arm/
@@ -49,7 +60,7 @@ eval)
   $P diagnose $data "${models[@]}" --by-network
   ;;
 *)
-  sed -n '2,13p' "$0" >&2
+  sed -n '2,22p' "$0" >&2
   exit 2
   ;;
 esac
