@@ -221,32 +221,41 @@ pub fn mine(tracks: &[SimTrack], config: &MiningConfig) -> Vec<MinedPair> {
         }
         start += config.stride;
     }
-    // One window per pair and interaction: the one whose closest approach is nearest
-    // the target step; windows overlapping a chosen one are dropped.
     let mut chosen = Vec::new();
     let mut keys: Vec<[i64; 2]> = by_pair.keys().copied().collect();
     keys.sort();
     for key in keys {
-        let mut candidates = by_pair.remove(&key).unwrap();
-        while !candidates.is_empty() {
-            let best = candidates
-                .iter()
-                .enumerate()
-                .min_by_key(|(_, c)| {
-                    (
-                        c.closest_step.abs_diff(config.target_closest_step),
-                        c.window_start,
-                    )
-                })
-                .map(|(i, _)| i)
-                .unwrap();
-            let pick = candidates.swap_remove(best);
-            candidates.retain(|c| c.window_start.abs_diff(pick.window_start) >= window);
-            chosen.push(pick);
-        }
+        chosen.extend(pick_windows(by_pair.remove(&key).unwrap(), config));
     }
     chosen.sort_by_key(|p| (p.window_start, p.agents));
     cap_following(chosen, config.max_following_share)
+}
+
+/// The windows kept of one pair's candidates: conflicts (crossing, merge, oncoming)
+/// before following — after a merge the two share a lane, and a following window of
+/// theirs, which the cap may then drop, must not push the merge out — then the one whose
+/// closest approach is nearest the target step; windows overlapping a kept one are
+/// dropped.
+fn pick_windows(mut candidates: Vec<MinedPair>, config: &MiningConfig) -> Vec<MinedPair> {
+    let window = NUM_STEPS as u32;
+    let mut kept = Vec::new();
+    while let Some(best) = candidates
+        .iter()
+        .enumerate()
+        .min_by_key(|(_, c)| {
+            (
+                c.kind == InteractionKind::Following,
+                c.closest_step.abs_diff(config.target_closest_step),
+                c.window_start,
+            )
+        })
+        .map(|(i, _)| i)
+    {
+        let pick = candidates.swap_remove(best);
+        candidates.retain(|c| c.window_start.abs_diff(pick.window_start) >= window);
+        kept.push(pick);
+    }
+    kept
 }
 
 /// Keeps every non-following pair and the earliest following ones up to `share` of the
@@ -383,6 +392,35 @@ mod tests {
                 .any(|p| p.kind == InteractionKind::TurnVsOncoming),
             "{pairs:?}"
         );
+    }
+
+    #[test]
+    fn a_following_window_does_not_push_out_the_merge_before_it() {
+        let config = MiningConfig::default();
+        let window = |start: u32, kind, closest_step| MinedPair {
+            window_start: start,
+            agents: [3, 4],
+            kind,
+            closest_m: 2.0,
+            closest_step,
+            path_gap_m: 0.0,
+            yielded: false,
+        };
+        // The merge's closest approach is far from the target step, the following
+        // window's (the two in one lane after it) on it; they overlap.
+        let merge = window(100, InteractionKind::Merge, config.target_closest_step + 40);
+        let following = window(110, InteractionKind::Following, config.target_closest_step);
+        let kept = pick_windows(vec![following.clone(), merge.clone()], &config);
+        assert_eq!(kept.len(), 1, "{kept:?}");
+        assert_eq!(kept[0].kind, InteractionKind::Merge);
+        // A following window that overlaps no conflict is still kept beside it.
+        let later = window(100 + NUM_STEPS as u32, InteractionKind::Following, config.target_closest_step);
+        let kept = pick_windows(vec![following, merge, later], &config);
+        assert_eq!(kept.iter().map(|p| p.kind).collect::<Vec<_>>(), [InteractionKind::Merge, InteractionKind::Following]);
+        // Of two overlapping conflicts the nearer the target step wins, as before.
+        let near = window(105, InteractionKind::Crossing, config.target_closest_step + 1);
+        let kept = pick_windows(vec![window(100, InteractionKind::Merge, config.target_closest_step + 40), near], &config);
+        assert_eq!((kept.len(), kept[0].kind), (1, InteractionKind::Crossing));
     }
 
     #[test]
