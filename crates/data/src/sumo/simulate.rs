@@ -43,11 +43,22 @@ pub const SHIPPED_NETS: &[(&str, &str)] = &[
     ("rilsa-4", "tools/sumolib/scenario/scenarios/RealWorld/RiLSA_example4/net.net.xml"),
 ];
 
-/// Synthetic layouts: (name, netgenerate arguments).
-pub const GENERATED_NETS: &[(&str, &[&str])] = &[
+/// netgenerate's random planar layout (the seed picks the layout).
+const RANDOM_LAYOUT: &[&str] = &[
+    "--rand",
+    "--rand.iterations",
+    "120",
+    "--rand.min-distance",
+    "90",
+    "--rand.max-distance",
+    "220",
+];
+
+/// Synthetic layouts: (name, netgenerate arguments in groups, joined in order).
+pub const GENERATED_NETS: &[(&str, &[&[&str]])] = &[
     (
         "grid-priority",
-        &[
+        &[&[
             "--grid",
             "--grid.number",
             "4",
@@ -56,11 +67,11 @@ pub const GENERATED_NETS: &[(&str, &[&str])] = &[
             "-j",
             "priority",
             "--random-priority",
-        ],
+        ]],
     ),
     (
         "grid-rbl",
-        &[
+        &[&[
             "--grid",
             "--grid.number",
             "4",
@@ -70,11 +81,11 @@ pub const GENERATED_NETS: &[(&str, &[&str])] = &[
             "right_before_left",
             "-L",
             "1",
-        ],
+        ]],
     ),
     (
         "grid-tls",
-        &[
+        &[&[
             "--grid",
             "--grid.number",
             "4",
@@ -83,11 +94,11 @@ pub const GENERATED_NETS: &[(&str, &[&str])] = &[
             "-j",
             "traffic_light",
             "--tls.guess",
-        ],
+        ]],
     ),
     (
         "grid-stop",
-        &[
+        &[&[
             "--grid",
             "--grid.number",
             "4",
@@ -96,11 +107,11 @@ pub const GENERATED_NETS: &[(&str, &[&str])] = &[
             "-j",
             "priority_stop",
             "--random-priority",
-        ],
+        ]],
     ),
     (
         "spider",
-        &[
+        &[&[
             "--spider",
             "--spider.arm-number",
             "6",
@@ -108,39 +119,18 @@ pub const GENERATED_NETS: &[(&str, &[&str])] = &[
             "4",
             "--spider.space-radius",
             "90",
-        ],
+        ]],
     ),
-    (
-        "random",
-        &[
-            "--rand",
-            "--rand.iterations",
-            "120",
-            "--rand.min-distance",
-            "90",
-            "--rand.max-distance",
-            "220",
-        ],
-    ),
+    ("random", &[RANDOM_LAYOUT]),
     // Random layouts whose busier junctions are signalised (netgenerate's guess: about
     // 85 % of them), with 1 or 2 lanes per road.
     (
         "random-tls",
-        &[
-            "--rand",
-            "--rand.iterations",
-            "120",
-            "--rand.min-distance",
-            "90",
-            "--rand.max-distance",
-            "220",
-            "--random-lanenumber",
-            "--tls.guess",
-        ],
+        &[RANDOM_LAYOUT, &["--random-lanenumber", "--tls.guess"]],
     ),
     (
         "spider-tls",
-        &[
+        &[&[
             "--spider",
             "--spider.arm-number",
             "5",
@@ -149,11 +139,11 @@ pub const GENERATED_NETS: &[(&str, &[&str])] = &[
             "--spider.space-radius",
             "110",
             "--tls.guess",
-        ],
+        ]],
     ),
     (
         "grid-3x3",
-        &[
+        &[&[
             "--grid",
             "--grid.number",
             "3",
@@ -161,7 +151,7 @@ pub const GENERATED_NETS: &[(&str, &[&str])] = &[
             "150",
             "-j",
             "priority",
-        ],
+        ]],
     ),
 ];
 
@@ -234,6 +224,7 @@ impl NetSource {
                     .find(|(n, _)| n == name)
                     .expect("parsed name")
                     .1;
+                let args: Vec<&str> = args.concat();
                 let out = workdir.join(format!("{name}.net.xml"));
                 let mut cmd = sumo.command("netgenerate");
                 cmd.args(args.iter())
