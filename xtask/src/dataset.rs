@@ -80,7 +80,8 @@ pub fn places_plan() -> Vec<(&'static str, u64, f64, &'static str)> {
 /// plan's layouts are unsignalised, the test network is not (40 % of its scenes have a
 /// signal state). 24 random layouts whose busier junctions are signalised (netgenerate
 /// seeds 2001–2024), and the signalised designs SUMO ships — five game networks and three
-/// RiLSA intersections, two demand seeds each (the fourth RiLSA design is held out).
+/// RiLSA intersections, two demand seeds each (the fourth RiLSA design is held out;
+/// grid6's lights never let two meeting movements go together, so it gives no pairs).
 pub fn signals_plan() -> Vec<(&'static str, u64, f64, &'static str)> {
     let designs = [
         "shipped:cross",
