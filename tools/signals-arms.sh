@@ -1,21 +1,25 @@
 #!/bin/bash
 # Signalised places in training, arm against arm (docs/training.md, "Signalised places
 # in training"): joint stages of STEPS steps from the shipped marginal stage
-# (weights/marginal-stage1.safetensors, 128 polylines), seed 0, alike but for the data,
-# 40,991 training pairs each — `control` on the shipped run's (datasets/sumo and
-# datasets/places), `signals` on datasets/sumo, all of datasets/signals (`cargo xtask
-# dataset --plan signals`, 16,448 pairs) and the first 3,532 pairs of datasets/places:
-# signalised places in place of most of the unsignalised ones. (A stage holds its
-# training set in memory, 0.39 MB a pair at 128 polylines: the 57,439 pairs of all three
-# would not fit this machine's 24 GB.) One after the other, then the held-out
-# signalised places (`--plan heldout-signals`), the held-out places and the validation
-# split score them beside each other (`eval` and `diagnose`). The test split is not used.
+# (weights/marginal-stage1.safetensors, 128 polylines), seed 0, alike but for the data:
+# - `control` on the shipped run's (datasets/sumo and datasets/places), 40,991 pairs;
+# - `signals` on datasets/sumo, all of datasets/signals (`cargo xtask dataset --plan
+#   signals`, 16,448 pairs) and the first 3,532 pairs of datasets/places, cut at the
+#   control arm's count: signalised places in place of most of the unsignalised ones
+#   (its features held, 0.39 MB a pair at 128 polylines: the 57,439 pairs of all three
+#   would not fit this machine's 24 GB);
+# - `added` on all three, 57,439 pairs, their features computed batch by batch
+#   (`--train-features per-batch`): signalised places beside the unsignalised ones.
+# One after the other, then the held-out signalised places (`--plan heldout-signals`),
+# the held-out places and the validation split score them beside each other (`eval`
+# and `diagnose`). The test split is not used.
 #
-# The rule, set before either arm was scored: the signalised places pay if, on the
-# held-out signalised places, the signals arm beats control on minFDE (mean over 3/5/8 s)
-# or on mAP (mean) with its paired-bootstrap interval excluding zero, and on the held-out
-# places neither interval excludes zero against it. Then the next full run trains on
-# them; an arm this short is not shipped.
+# The rule, set before the arm it judges was scored (for `signals` in 9694ea3, for
+# `added` before its training): the signalised places pay if, on the held-out
+# signalised places, the arm beats control on minFDE (mean over 3/5/8 s) or on mAP
+# (mean) with its paired-bootstrap interval excluding zero, and on the held-out places
+# neither interval excludes zero against it. Then the next full run trains on them; an
+# arm this short is not shipped.
 #
 #   tools/signals-arms.sh data                 the three datasets it needs
 #   tools/signals-arms.sh train [STEPS]        (default 1500) into runs/signals-arms/<arm>
@@ -36,11 +40,13 @@ data)
   ;;
 train)
   steps=${2:-1500}
-  for arm in control signals; do
+  for arm in control signals added; do
     data=(--data datasets/sumo --data datasets/places)
     # The training pairs in --data order, cut at the control arm's count.
     [ $arm = signals ] && data=(--data datasets/sumo --data datasets/signals --data datasets/places
       --train-limit 40991)
+    [ $arm = added ] && data=(--data datasets/sumo --data datasets/places --data datasets/signals
+      --train-features per-batch)
     mkdir -p $OUT/$arm
     test -e $OUT/$arm/joint.safetensors && continue
     cp -n weights/marginal-stage1.safetensors $OUT/$arm/
@@ -55,12 +61,15 @@ eval)
   val) data="--data datasets/sumo --split val" ;;
   *) echo "usage: $0 eval heldout-signals|heldout|val" >&2; exit 2 ;;
   esac
-  models=(--model control=$OUT/control/joint.safetensors --model signals=$OUT/signals/joint.safetensors)
-  $P eval $data "${models[@]}" --model kinematic --ci signals-control --by-network
+  models=()
+  for arm in control signals added; do
+    models+=(--model $arm=$OUT/$arm/joint.safetensors)
+  done
+  $P eval $data "${models[@]}" --model kinematic --ci signals-control --ci added-control --by-network
   $P diagnose $data "${models[@]}" --by-network
   ;;
 *)
-  sed -n '2,22p' "$0" >&2
+  sed -n '2,26p' "$0" >&2
   exit 2
   ;;
 esac

@@ -13,7 +13,7 @@ use prospect_data::dataset::{Dataset, Split};
 use prospect_train::ProspectNet;
 use prospect_train::export;
 use prospect_core::model::input::PairInput;
-use prospect_train::train::{History, TrainOptions, ValidationSet, train as train_stage};
+use prospect_train::train::{History, TrainOptions, TrainSet, ValidationSet, train as train_stage};
 use rayon::prelude::*;
 
 use crate::CliError;
@@ -111,6 +111,20 @@ pub struct TrainArgs {
     side_by_side: bool,
     #[arg(long, value_enum, default_value_t = TrainBackend::Burn)]
     backend: TrainBackend,
+    /// Where each step's features come from. Both train the same weights, bit for bit.
+    #[arg(long, value_enum, default_value_t = TrainFeatures::Held)]
+    train_features: TrainFeatures,
+}
+
+/// How a run holds its training pairs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum TrainFeatures {
+    /// Every pair's features computed once, before the first step, and held: 0.39 MB a
+    /// pair at 128 polylines.
+    Held,
+    /// The scenarios held (about 72 kB each); a step's features are computed on another
+    /// thread while the step before trains.
+    PerBatch,
 }
 
 /// One training stage of the run, its output file and what it starts from.
@@ -225,13 +239,21 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
             .collect::<Result<Vec<_>, _>>()
             .map_err(prospect_train::ModelError::from)?)
     };
-    let train_samples = features(&train_scenarios)?;
-    // Only the samples train; the validation metrics need the validation scenarios.
-    drop(train_scenarios);
+    // Held, only the samples train and the scenarios go; the validation metrics need
+    // the validation scenarios.
+    let (held, train_scenarios) = match args.train_features {
+        TrainFeatures::Held => (features(&train_scenarios)?, Vec::new()),
+        TrainFeatures::PerBatch => (Vec::new(), train_scenarios),
+    };
+    let train_set = match args.train_features {
+        TrainFeatures::Held => TrainSet::features(&held),
+        TrainFeatures::PerBatch => TrainSet::scenarios(&train_scenarios, &joint)?,
+    };
     let val_samples = features(&val_scenarios)?;
     println!(
-        "{} training pairs, {} validation pairs; features in {:.1} s",
-        train_samples.len(),
+        "{} training pairs ({} with a future), {} validation pairs; features in {:.1} s",
+        train_set.len(),
+        train_set.usable(),
         val_samples.len(),
         started.elapsed().as_secs_f64()
     );
@@ -320,7 +342,7 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
         let (model, history) = train_stage(
             model,
             &stage.config,
-            &train_samples,
+            &train_set,
             // Without validation pairs a stage trains without validating.
             (!val_samples.is_empty()).then_some(&validation),
             options,

@@ -6,7 +6,12 @@
 //! The marginal stage trains on single agents: each step takes `2 · batch` agents (both
 //! agents of `batch` pairs' worth), so a marginal step and a joint step see as many
 //! agents. The joint stage takes `batch` pairs.
+//!
+//! A [`TrainSet`] holds either every pair's features or only the scenarios, whose
+//! features are then computed batch by batch (the next step's while this one trains);
+//! both draw the same batches and train the same weights, bit for bit.
 
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -122,20 +127,137 @@ pub struct ValidationSet<'a> {
     pub samples: &'a [PairInput],
 }
 
+/// The pairs a stage trains on, in order; only those with a future are drawn.
+pub struct TrainSet<'a> {
+    source: Source<'a>,
+    /// Indices of the pairs with a future, in order.
+    usable: Vec<usize>,
+}
+
+enum Source<'a> {
+    /// Features computed beforehand: 0.39 MB a pair at 128 polylines.
+    Features(&'a [PairInput]),
+    /// Scenarios (about 72 kB each) and the config their features are computed with.
+    Scenarios { scenarios: &'a [Scenario], config: ModelConfig },
+}
+
+/// One step's samples: pairs for the joint stage, agents for the marginal stage.
+enum Drawn<'a> {
+    Pairs(Vec<Cow<'a, PairInput>>),
+    Agents(Vec<Cow<'a, AgentInput>>),
+}
+
+impl<'a> TrainSet<'a> {
+    /// A set of features computed beforehand.
+    pub fn features(pairs: &'a [PairInput]) -> TrainSet<'a> {
+        let usable = (0..pairs.len()).filter(|&i| pairs[i].has_truth()).collect();
+        TrainSet {
+            source: Source::Features(pairs),
+            usable,
+        }
+    }
+
+    /// A set of scenarios whose features (by `config`) are computed when a batch
+    /// draws them. Every scenario's features are computed once here, on every core,
+    /// and dropped: a scenario they fail on fails now, not hours into a run, and the
+    /// pairs without a future are known.
+    pub fn scenarios(scenarios: &'a [Scenario], config: &ModelConfig) -> Result<TrainSet<'a>, ModelError> {
+        let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let chunk = scenarios.len().div_ceil(workers).max(1);
+        let has_truth = std::thread::scope(|scope| {
+            let parts: Vec<_> = scenarios
+                .chunks(chunk)
+                .map(|part| {
+                    scope.spawn(move || {
+                        part.iter()
+                            .map(|s| Ok(PairInput::new(s, config)?.has_truth()))
+                            .collect::<Result<Vec<bool>, ModelError>>()
+                    })
+                })
+                .collect();
+            parts
+                .into_iter()
+                .map(|p| p.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+                .collect::<Result<Vec<Vec<bool>>, ModelError>>()
+        })?;
+        let usable = has_truth.concat().iter().enumerate().filter(|(_, t)| **t).map(|(i, _)| i).collect();
+        Ok(TrainSet {
+            source: Source::Scenarios {
+                scenarios,
+                config: config.clone(),
+            },
+            usable,
+        })
+    }
+
+    /// Pairs in the set, with a future or not.
+    pub fn len(&self) -> usize {
+        match &self.source {
+            Source::Features(pairs) => pairs.len(),
+            Source::Scenarios { scenarios, .. } => scenarios.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Pairs with a future: the ones training draws.
+    pub fn usable(&self) -> usize {
+        self.usable.len()
+    }
+
+    fn pair(&self, i: usize) -> Result<Cow<'a, PairInput>, ModelError> {
+        match &self.source {
+            Source::Features(pairs) => Ok(Cow::Borrowed(&pairs[i])),
+            Source::Scenarios { scenarios, config } => Ok(Cow::Owned(PairInput::new(&scenarios[i], config)?)),
+        }
+    }
+
+    fn agent(&self, i: usize, which: usize) -> Result<Cow<'a, AgentInput>, ModelError> {
+        match &self.source {
+            Source::Features(pairs) => Ok(Cow::Borrowed(&pairs[i].agents[which])),
+            Source::Scenarios { scenarios, config } => {
+                let s = &scenarios[i];
+                Ok(Cow::Owned(AgentInput::new(s, s.interactive_pair[which], config)?))
+            }
+        }
+    }
+
+    /// The samples of step `step` of `stage` (see [`batch_of`]).
+    fn draw(&self, stage: Stage, options: &TrainOptions, step: usize) -> Result<Drawn<'a>, ModelError> {
+        Ok(match stage {
+            Stage::Marginal => {
+                let agents: Vec<(usize, usize)> = self.usable.iter().flat_map(|&i| [(i, 0), (i, 1)]).collect();
+                let chosen = batch_of(&agents, 2 * options.batch, options.seed, step);
+                Drawn::Agents(chosen.into_iter().map(|(i, x)| self.agent(i, x)).collect::<Result<_, _>>()?)
+            }
+            Stage::Joint => {
+                let chosen = batch_of(&self.usable, options.batch, options.seed, step);
+                Drawn::Pairs(chosen.into_iter().map(|i| self.pair(i)).collect::<Result<_, _>>()?)
+            }
+        })
+    }
+
+    /// Whether drawing costs more than borrowing, so is worth doing on another thread.
+    fn computes(&self) -> bool {
+        matches!(self.source, Source::Scenarios { .. })
+    }
+}
+
 /// Trains `model` for `options.steps` steps of `config.stage`, checkpointing into
 /// `checkpoint` (a directory); an existing checkpoint there is resumed.
 pub fn train(
     mut model: ProspectNet,
     config: &ModelConfig,
-    train_set: &[PairInput],
+    train_set: &TrainSet,
     validation: Option<&ValidationSet>,
     options: &TrainOptions,
     checkpoint: Option<&Path>,
     device: &Device,
 ) -> Result<(ProspectNet, History), ModelError> {
     config.validate()?;
-    let usable: Vec<&PairInput> = train_set.iter().filter(|p| p.has_truth()).collect();
-    if usable.is_empty() {
+    if train_set.usable.is_empty() {
         return Err(ModelError::Data("no training pair has a future".into()));
     }
     let mut optimizer: ModuleOptimizer = AdamConfig::new()
@@ -154,57 +276,71 @@ pub fn train(
     let bar = progress_bar(options, history.step);
     let started = Instant::now();
     let seconds_before = history.seconds;
-    while history.step < options.steps {
-        let step = history.step;
-        let lr = schedule(options.learning_rate, step, options.warmup, options.steps);
-        let (loss, terms) = step_loss(&model, config, &usable, options, step, device);
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optimizer.step(lr, model, grads);
-        let terms = StepLoss { step, ..terms };
-        if !terms.total.is_finite() {
-            return Err(ModelError::Data(format!("loss is {} at step {step}", terms.total)));
-        }
-        history.losses.push(terms);
-        history.step += 1;
-        if let Some(bar) = &bar {
-            bar.set_position(history.step as u64);
-            bar.set_message(format!(
-                "{}loss {:.3} (target {:.3} offset {:.3} motion {:.3} score {:.3}{})",
-                label_prefix(options),
-                terms.total,
-                terms.target,
-                terms.offset,
-                terms.motion,
-                terms.score,
-                if config.stage == Stage::Joint {
-                    format!(" pair {:.3}", terms.pair)
-                } else {
-                    String::new()
-                }
-            ));
-        }
-        let last = history.step == options.steps;
-        if history.step % options.eval_every.max(1) == 0 || last {
-            if let Some(v) = validation {
-                let result = validate(&model, config, v, history.step, device)?;
-                let line = format!(
-                    "{}step {:>6}  val 8 s: minADE {:.3} minFDE {:.3} MR {:.3} Overlap {:.3} mAP {:.3}",
+    let prefetch = train_set.computes();
+    model = std::thread::scope(|scope| -> Result<ProspectNet, ModelError> {
+        // Computed features are drawn one step ahead, on another thread.
+        let fetch = |step: usize| scope.spawn(move || train_set.draw(config.stage, options, step));
+        let mut next = (prefetch && history.step < options.steps).then(|| fetch(history.step));
+        while history.step < options.steps {
+            let step = history.step;
+            let drawn = match next.take() {
+                Some(handle) => handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?,
+                None => train_set.draw(config.stage, options, step)?,
+            };
+            if prefetch && step + 1 < options.steps {
+                next = Some(fetch(step + 1));
+            }
+            let lr = schedule(options.learning_rate, step, options.warmup, options.steps);
+            let (loss, terms) = step_loss(&model, config, &drawn, options, device);
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optimizer.step(lr, model, grads);
+            let terms = StepLoss { step, ..terms };
+            if !terms.total.is_finite() {
+                return Err(ModelError::Data(format!("loss is {} at step {step}", terms.total)));
+            }
+            history.losses.push(terms);
+            history.step += 1;
+            if let Some(bar) = &bar {
+                bar.set_position(history.step as u64);
+                bar.set_message(format!(
+                    "{}loss {:.3} (target {:.3} offset {:.3} motion {:.3} score {:.3}{})",
                     label_prefix(options),
-                    result.step, result.min_ade, result.min_fde, result.miss_rate, result.overlap_rate, result.map
-                );
-                match &bar {
-                    Some(bar) if !bar.is_hidden() => bar.println(line),
-                    Some(_) => println!("{line}"),
-                    None => {}
-                }
-                history.validation.push(result);
+                    terms.total,
+                    terms.target,
+                    terms.offset,
+                    terms.motion,
+                    terms.score,
+                    if config.stage == Stage::Joint {
+                        format!(" pair {:.3}", terms.pair)
+                    } else {
+                        String::new()
+                    }
+                ));
             }
-            history.seconds = seconds_before + started.elapsed().as_secs_f64();
-            if let Some(dir) = checkpoint {
-                save_checkpoint(dir, &model, config, &optimizer, &history)?;
+            let last = history.step == options.steps;
+            if history.step % options.eval_every.max(1) == 0 || last {
+                if let Some(v) = validation {
+                    let result = validate(&model, config, v, history.step, device)?;
+                    let line = format!(
+                        "{}step {:>6}  val 8 s: minADE {:.3} minFDE {:.3} MR {:.3} Overlap {:.3} mAP {:.3}",
+                        label_prefix(options),
+                        result.step, result.min_ade, result.min_fde, result.miss_rate, result.overlap_rate, result.map
+                    );
+                    match &bar {
+                        Some(bar) if !bar.is_hidden() => bar.println(line),
+                        Some(_) => println!("{line}"),
+                        None => {}
+                    }
+                    history.validation.push(result);
+                }
+                history.seconds = seconds_before + started.elapsed().as_secs_f64();
+                if let Some(dir) = checkpoint {
+                    save_checkpoint(dir, &model, config, &optimizer, &history)?;
+                }
             }
         }
-    }
+        Ok(model)
+    })?;
     if let Some(bar) = bar {
         bar.finish();
     }
@@ -250,27 +386,25 @@ fn batch_of<T: Copy>(items: &[T], size: usize, seed: u64, step: usize) -> Vec<T>
     order[k * size..(k + 1) * size].iter().map(|&i| items[i]).collect()
 }
 
-/// The loss of step `step` of `config.stage` and its terms. The marginal stage takes
-/// `2 · batch` single agents, the joint stage `batch` pairs.
+/// The loss of one step's samples and its terms. The marginal stage takes `2 · batch`
+/// single agents, the joint stage `batch` pairs.
 fn step_loss(
     model: &ProspectNet,
     config: &ModelConfig,
-    pairs: &[&PairInput],
+    drawn: &Drawn,
     options: &TrainOptions,
-    step: usize,
     device: &Device,
 ) -> (Tensor<1>, StepLoss) {
-    match config.stage {
-        Stage::Marginal => {
-            let agents: Vec<&AgentInput> = pairs.iter().flat_map(|p| p.agents.iter()).collect();
-            let chosen = batch_of(&agents, 2 * options.batch, options.seed, step);
+    match drawn {
+        Drawn::Agents(agents) => {
+            let chosen: Vec<&AgentInput> = agents.iter().map(|a| a.as_ref()).collect();
             let batch = AgentBatch::new(&chosen, config, device);
             let loss = marginal_loss_of(model, config, &batch);
             let terms = terms_of(&loss, None, options);
             (loss.weighted(options.score_weight), terms)
         }
-        Stage::Joint => {
-            let chosen = batch_of(pairs, options.batch, options.seed, step);
+        Drawn::Pairs(pairs) => {
+            let chosen: Vec<&PairInput> = pairs.iter().map(|p| p.as_ref()).collect();
             let (loss, pair) = joint_loss_of(model, config, &chosen, device);
             let terms = terms_of(&loss, Some(pair.clone()), options);
             (loss.weighted(options.score_weight) + pair * options.pair_weight, terms)

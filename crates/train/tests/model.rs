@@ -16,7 +16,7 @@ use prospect_train::predict::{Mode, Predictor};
 use prospect_core::model::input::{AgentInput, PairInput};
 use prospect_core::model::weights::WeightsError;
 use prospect_train::sample::AgentBatch;
-use prospect_train::train::{TrainOptions, train};
+use prospect_train::train::{TrainOptions, TrainSet, train};
 use prospect_train::export;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -285,7 +285,7 @@ fn twenty_steps_on_eight_scenarios_lower_the_loss_in_both_stages() {
     let config = small(Stage::Marginal);
     let samples: Vec<PairInput> = scenarios.iter().map(|s| PairInput::new(s, &config).unwrap()).collect();
     let model = ProspectNet::new(&config, &device);
-    let (model, history) = train(model, &config, &samples, None, &quick(20), None, &device).unwrap();
+    let (model, history) = train(model, &config, &TrainSet::features(&samples), None, &quick(20), None, &device).unwrap();
     let l = &history.losses;
     assert_eq!(l.len(), 20);
     assert!(mean_loss(&l[15..]) < mean_loss(&l[..5]), "marginal loss did not fall: {:?}", l.iter().map(|s| s.total).collect::<Vec<_>>());
@@ -297,7 +297,7 @@ fn twenty_steps_on_eight_scenarios_lower_the_loss_in_both_stages() {
         ..config.clone()
     };
     let joint = ProspectNet::joint_from_marginal(model, &joint_config, &device);
-    let (_, history) = train(joint, &joint_config, &samples, None, &quick(20), None, &device).unwrap();
+    let (_, history) = train(joint, &joint_config, &TrainSet::features(&samples), None, &quick(20), None, &device).unwrap();
     let l = &history.losses;
     assert!(l.iter().all(|s| s.pair > 0.0));
     assert!(mean_loss(&l[15..]) < mean_loss(&l[..5]), "joint loss did not fall: {:?}", l.iter().map(|s| s.total).collect::<Vec<_>>());
@@ -315,14 +315,57 @@ fn training_resumes_from_its_checkpoint() {
         ..quick(3)
     };
     let start = ProspectNet::new(&config, &device);
-    let (_, first) = train(start.clone(), &config, &samples, None, &options, Some(dir.path()), &device).unwrap();
+    let (_, first) = train(start.clone(), &config, &TrainSet::features(&samples), None, &options, Some(dir.path()), &device).unwrap();
     assert_eq!(first.step, 3);
     // Asked for 5 steps, the run picks up at step 3.
     let more = TrainOptions { steps: 5, ..options };
-    let (_, resumed) = train(start, &config, &samples, None, &more, Some(dir.path()), &device).unwrap();
+    let (_, resumed) = train(start, &config, &TrainSet::features(&samples), None, &more, Some(dir.path()), &device).unwrap();
     assert_eq!(resumed.step, 5);
     assert_eq!(resumed.losses.len(), 5);
     assert_eq!(resumed.losses[..3], first.losses[..]);
+}
+
+/// Features computed batch by batch from the scenarios train the same weights, bit
+/// for bit, as features held: the same batches in the same order, the pairs without a
+/// future left out of both. A scenario whose features fail is refused before any step.
+#[test]
+fn features_per_batch_train_what_held_features_train() {
+    let device = device().autodiff();
+    let mut scenarios = demo_scenarios(5);
+    scenarios[2].has_future = false;
+    let config = small(Stage::Marginal);
+    let samples: Vec<PairInput> = scenarios.iter().map(|s| PairInput::new(s, &config).unwrap()).collect();
+    let held = TrainSet::features(&samples);
+    let per_batch = TrainSet::scenarios(&scenarios, &config).unwrap();
+    assert_eq!((held.len(), held.usable()), (5, 4));
+    assert_eq!((per_batch.len(), per_batch.usable()), (5, 4));
+    // Two pairs a step over four pairs: the epochs reshuffle within the run.
+    let options = TrainOptions { batch: 2, ..quick(5) };
+    let marginal = ProspectNet::new(&config, &device);
+    let joint_config = ModelConfig {
+        stage: Stage::Joint,
+        ..config.clone()
+    };
+    let joint = ProspectNet::joint_from_marginal(marginal.clone(), &joint_config, &device);
+    let dir = tempfile::tempdir().unwrap();
+    for (name, start, stage_config) in [("marginal", marginal, &config), ("joint", joint, &joint_config)] {
+        let mut weights = Vec::new();
+        let mut losses = Vec::new();
+        for (set_name, set) in [("held", &held), ("per-batch", &per_batch)] {
+            let (model, history) = train(start.clone(), stage_config, set, None, &options, None, &device).unwrap();
+            let path = dir.path().join(format!("{name}-{set_name}.safetensors"));
+            export::save(&model, stage_config, &path).unwrap();
+            weights.push(std::fs::read(&path).unwrap());
+            losses.push(history.losses);
+        }
+        assert_eq!(losses[0].len(), 5);
+        assert_eq!(losses[0], losses[1], "{name}: the loss terms differ");
+        assert!(weights[0] == weights[1], "{name}: the trained weights differ");
+    }
+    let mut broken = scenarios.clone();
+    broken[3].interactive_pair[1] = 987_654_321;
+    let refused = TrainSet::scenarios(&broken, &config);
+    assert!(matches!(refused, Err(ModelError::Input(_))), "{:?}", refused.err());
 }
 
 /// The overlap penalty of the pair target lowers exactly the colliding pairs' weight,
