@@ -686,6 +686,30 @@ fn train_takes_the_union_of_several_datasets() {
     assert!(out.join("marginal-stage1.safetensors").exists());
 }
 
+/// A run whose features are computed batch by batch (`--train-features per-batch`)
+/// trains the weights of a run holding every pair's features, bit for bit, in both
+/// kinds of stage.
+#[cfg(feature = "model")]
+#[test]
+fn train_features_per_batch_equal_held_features() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = demo_dataset(dir.path(), 3);
+    let held = run_from_shipped_marginal_stage(&dir.path().join("held"));
+    let per_batch = run_from_shipped_marginal_stage(&dir.path().join("per-batch"));
+    for (out, features) in [(&held, "held"), (&per_batch, "per-batch")] {
+        for stage in ["joint", "marginal"] {
+            ok(&prospect(&[
+                &"train", &"--data", &data, &"--out", out, &"--stage", &stage, &"--joint-steps", &"3",
+                &"--batch", &"1", &"--eval-every", &"3", &"--train-features", &features,
+            ]));
+        }
+    }
+    for stage in ["joint", "marginal"] {
+        let weights = |out: &Path| std::fs::read(out.join(format!("{stage}.safetensors"))).unwrap();
+        assert!(weights(&held) == weights(&per_batch), "{stage}: per-batch features differ from held");
+    }
+}
+
 /// The stages trained side by side (`--side-by-side`, a thread each) are the stages
 /// trained one per process with `--stage`: the same weights, bit for bit.
 #[cfg(feature = "model")]
