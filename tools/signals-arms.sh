@@ -21,14 +21,34 @@
 # neither interval excludes zero against it. Then the next full run trains on them; an
 # arm this short is not shipped.
 #
+# `added` paid by that rule, so `full` trains the shipped run's recipe (`cargo xtask
+# train`: 8,000 + 8,000 steps, seed 0, the three later stages side by side) on all three
+# datasets into runs/signals-full, resuming from its checkpoints when run again. The
+# rule that decides whether its weights replace the shipped ones, set before it
+# trained: on the held-out signalised places its joint model beats the shipped one on
+# minFDE or mAP (mean over 3/5/8 s) with the paired-bootstrap interval excluding zero,
+# and on the held-out places and on val neither interval excludes zero against it
+# (`choose heldout-signals|heldout|val`). The test split only reports the one chosen.
+#
 #   tools/signals-arms.sh data                 the three datasets it needs
 #   tools/signals-arms.sh train [STEPS]        (default 1500) into runs/signals-arms/<arm>
 #   tools/signals-arms.sh eval heldout-signals|heldout|val
+#   tools/signals-arms.sh full                 the full run, into runs/signals-full
+#   tools/signals-arms.sh choose heldout-signals|heldout|val
 set -e
 cd "$(dirname "$0")/.."
 OUT=runs/signals-arms
 cargo build --release --package prospect-cli
 P=${CARGO_TARGET_DIR:-target}/release/prospect
+# The --data and --split of a set to choose by.
+held_out() {
+  case "$1" in
+  heldout-signals) echo "--data datasets/heldout-signals --split val" ;;
+  heldout) echo "--data datasets/heldout --split val" ;;
+  val) echo "--data datasets/sumo --split val" ;;
+  *) echo "usage: $0 eval|choose heldout-signals|heldout|val" >&2; exit 2 ;;
+  esac
+}
 dataset() {
   test -f datasets/$2/manifest.json || cargo xtask dataset --plan $1
 }
@@ -55,12 +75,7 @@ train)
   done
   ;;
 eval)
-  case "$2" in
-  heldout-signals) data="--data datasets/heldout-signals --split val" ;;
-  heldout) data="--data datasets/heldout --split val" ;;
-  val) data="--data datasets/sumo --split val" ;;
-  *) echo "usage: $0 eval heldout-signals|heldout|val" >&2; exit 2 ;;
-  esac
+  data=$(held_out "$2")
   models=()
   for arm in control signals added; do
     models+=(--model $arm=$OUT/$arm/joint.safetensors)
@@ -68,8 +83,20 @@ eval)
   $P eval $data "${models[@]}" --model kinematic --ci signals-control --ci added-control --by-network
   $P diagnose $data "${models[@]}" --by-network
   ;;
+full)
+  mkdir -p runs/signals-full
+  $P train --data datasets/sumo --data datasets/places --data datasets/signals \
+    --train-features per-batch --out runs/signals-full --marginal-steps 8000 --joint-steps 8000 \
+    --eval-every 500 --seed 0 --side-by-side >> runs/signals-full/train.log 2>&1
+  ;;
+choose)
+  data=$(held_out "$2")
+  models=(--model shipped=weights/joint.safetensors --model full=runs/signals-full/joint.safetensors)
+  $P eval $data "${models[@]}" --model kinematic --ci full-shipped --by-network
+  $P diagnose $data "${models[@]}" --by-network
+  ;;
 *)
-  sed -n '2,26p' "$0" >&2
+  sed -n '2,37p' "$0" >&2
   exit 2
   ;;
 esac
