@@ -104,9 +104,8 @@ pub struct TrainArgs {
     #[arg(long = "stage")]
     stages: Vec<String>,
     /// Train the stages that start from the marginal stage at once, a thread each,
-    /// sharing one copy of the training samples (each stage holds the whole training
-    /// set; one stage alone keeps about one core busy). Each trains as it would alone
-    /// with `--stage`.
+    /// sharing one training set (a process of its own would hold one more; one stage
+    /// alone keeps about one core busy). Each trains as it would alone with `--stage`.
     #[arg(long)]
     side_by_side: bool,
     #[arg(long, value_enum, default_value_t = TrainBackend::Burn)]
