@@ -682,7 +682,7 @@ fn train_takes_the_union_of_several_datasets() {
     let err = String::from_utf8_lossy(&refused.stderr);
     assert!(err.contains("no training pairs") && err.contains("val-only"), "{err}");
     let log = ok(&train(&[&first, &second, &val_only]));
-    assert!(log.contains("5 training pairs, 3 validation pairs"), "{log}");
+    assert!(log.contains("5 training pairs (5 with a future), 3 validation pairs"), "{log}");
     assert!(out.join("marginal-stage1.safetensors").exists());
 }
 
