@@ -6,6 +6,7 @@ use std::path::Path;
 use clap::{Args, ValueEnum};
 use prospect_core::metrics::eval::PredictionRecord;
 use prospect_core::model::config::ModelConfig;
+use prospect_core::model::selection::Confidence;
 use prospect_core::model::{Mode, Model};
 use prospect_core::scenario::Scenario;
 
@@ -63,6 +64,19 @@ pub struct RunArgs {
     /// `selection.avoid_overlap_m`).
     #[arg(long, value_name = "METRES|off", value_parser = parse_overlap)]
     pub avoid_overlap: Option<OverlapRule>,
+    /// With a weights file: each kept pair's score (default: the file's
+    /// `selection.confidence`).
+    #[arg(long, value_enum)]
+    pub confidence: Option<ConfidenceArg>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ConfidenceArg {
+    /// The pair's probability among the pairs it was chosen from.
+    Probability,
+    /// The chance that a future drawn from the pairs' probabilities is a hit for the
+    /// pair by the WOMD miss rule (mean over 3, 5 and 8 s).
+    Hit,
 }
 
 /// `--avoid-overlap`: a depth in metres, or `off`.
@@ -94,6 +108,12 @@ impl RunArgs {
     pub fn configure(&self, config: &mut ModelConfig) {
         if let Some(OverlapRule(rule)) = self.avoid_overlap {
             config.selection.avoid_overlap_m = rule;
+        }
+        if let Some(confidence) = self.confidence {
+            config.selection.confidence = match confidence {
+                ConfidenceArg::Probability => Confidence::Probability,
+                ConfidenceArg::Hit => Confidence::Hit,
+            };
         }
     }
 
@@ -129,16 +149,18 @@ pub fn load_model(path: &Path) -> Result<Model, CliError> {
 pub const BUILT_IN: [&str; 2] = ["constant-velocity", "kinematic"];
 
 /// Predictions of `--model`: a built-in predictor (`BUILT_IN`) or a weights file on
-/// the chosen backend, in the mode a `FILE:MODE` suffix names (else `run`'s).
+/// the chosen backend, in the mode and with the confidence its `FILE:MODE`,
+/// `FILE:CONFIDENCE` or `FILE:MODE:CONFIDENCE` suffixes name (else `run`'s).
 pub fn predict_model(spec: &str, run: RunArgs, scenarios: &[Scenario]) -> Result<Vec<PredictionRecord>, CliError> {
     use prospect_core::metrics::{eval::constant_velocity, kinematic};
     let built_in: fn(&Scenario) -> Result<PredictionRecord, _> = match spec {
         "constant-velocity" => constant_velocity,
         "kinematic" => kinematic::predict,
         _ => {
-            let (file, mode) = split_mode(spec);
+            let (file, mode, confidence) = split_spec(spec);
             let run = RunArgs {
                 mode: mode.or(run.mode),
+                confidence: confidence.or(run.confidence),
                 ..run
             };
             return predict_file(file.as_ref(), run, scenarios);
@@ -147,15 +169,21 @@ pub fn predict_model(spec: &str, run: RunArgs, scenarios: &[Scenario]) -> Result
     Ok(scenarios.iter().map(built_in).collect::<Result<_, _>>()?)
 }
 
-/// `FILE:MODE` → (FILE, MODE) when MODE is a mode's name; anything else is a file.
-fn split_mode(spec: &str) -> (&str, Option<ModeArg>) {
-    match spec.rsplit_once(':') {
-        Some((file, mode)) => match ModeArg::from_str(mode, false) {
-            Ok(mode) => (file, Some(mode)),
-            Err(_) => (spec, None),
-        },
-        None => (spec, None),
+/// `FILE[:MODE][:CONFIDENCE]` → FILE and what its suffixes name (a mode's name, a
+/// confidence's, in either order); a suffix that names neither is part of the file.
+fn split_spec(spec: &str) -> (&str, Option<ModeArg>, Option<ConfidenceArg>) {
+    let (mut file, mut mode, mut confidence) = (spec, None, None);
+    while let Some((rest, suffix)) = file.rsplit_once(':') {
+        if let (None, Ok(m)) = (mode, ModeArg::from_str(suffix, false)) {
+            mode = Some(m);
+        } else if let (None, Ok(c)) = (confidence, ConfidenceArg::from_str(suffix, false)) {
+            confidence = Some(c);
+        } else {
+            break;
+        }
+        file = rest;
     }
+    (file, mode, confidence)
 }
 
 /// Predictions of a weights file on the chosen backend.
@@ -234,10 +262,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_mode_suffix_is_split_off_only_when_it_names_a_mode() {
-        assert_eq!(split_mode("w/joint.safetensors:marginal-pool"), ("w/joint.safetensors", Some(ModeArg::MarginalPool)));
-        assert_eq!(split_mode("w/joint.safetensors:joint"), ("w/joint.safetensors", Some(ModeArg::Joint)));
-        assert_eq!(split_mode("w/joint.safetensors"), ("w/joint.safetensors", None));
-        assert_eq!(split_mode("C:weights.safetensors"), ("C:weights.safetensors", None));
+    fn suffixes_are_split_off_only_when_they_name_a_mode_or_a_confidence() {
+        use ConfidenceArg::Hit;
+        use ModeArg::{Joint, MarginalPool};
+        let w = "w/joint.safetensors";
+        assert_eq!(split_spec("w/joint.safetensors:marginal-pool"), (w, Some(MarginalPool), None));
+        assert_eq!(split_spec("w/joint.safetensors:joint"), (w, Some(Joint), None));
+        assert_eq!(split_spec("w/joint.safetensors:hit"), (w, None, Some(Hit)));
+        assert_eq!(split_spec("w/joint.safetensors:marginal-pool:hit"), (w, Some(MarginalPool), Some(Hit)));
+        assert_eq!(split_spec("w/joint.safetensors:hit:joint"), (w, Some(Joint), Some(Hit)));
+        assert_eq!(split_spec("w/joint.safetensors"), (w, None, None));
+        assert_eq!(split_spec("C:weights.safetensors"), ("C:weights.safetensors", None, None));
+        // A second mode is part of the file's name.
+        assert_eq!(split_spec("w:joint:joint"), ("w:joint", Some(Joint), None));
     }
 }

@@ -2,7 +2,7 @@
 //! samples.
 
 use super::buckets::group_bucket;
-use super::{Group, MetricsConfig, TruthTrack, at_2hz, track_index};
+use super::{Group, MetricsConfig, StepConfig, TruthTrack, at_2hz, track_index};
 use crate::geometry::{box_corners, polygons_overlap};
 use crate::scenario::{CURRENT_STEP, Point};
 
@@ -32,7 +32,13 @@ fn dist(a: Point, b: Point) -> f64 {
 
 /// The speed scale of the miss thresholds, from the speed at the current step.
 fn speed_scale(track: &TruthTrack, config: &MetricsConfig) -> f64 {
-    let v = track.speed(CURRENT_STEP);
+    speed_scale_at(track.speed(CURRENT_STEP), config)
+}
+
+/// The speed scale of the miss thresholds at speed `v` (m/s): `speed_scale_lower`
+/// below `speed_lower_bound`, `speed_scale_upper` above `speed_upper_bound`, linear
+/// between.
+pub fn speed_scale_at(v: f64, config: &MetricsConfig) -> f64 {
     let (lo, hi) = (config.speed_lower_bound, config.speed_upper_bound);
     if v < lo {
         config.speed_scale_lower
@@ -42,6 +48,15 @@ fn speed_scale(track: &TruthTrack, config: &MetricsConfig) -> f64 {
         config.speed_scale_lower
             + (config.speed_scale_upper - config.speed_scale_lower) * (v - lo) / (hi - lo)
     }
+}
+
+/// Whether an error `[dx, dy]` (prediction − truth, metres) is within `step`'s miss
+/// thresholds times `scale`, its lateral and longitudinal parts taken along the truth's
+/// `heading`.
+pub fn within_miss_thresholds(error: [f64; 2], heading: f64, step: &StepConfig, scale: f64) -> bool {
+    let (c, s) = (heading.cos(), heading.sin());
+    let (lon, lat) = (c * error[0] + s * error[1], -s * error[0] + c * error[1]);
+    lat.abs() <= step.lateral_miss_threshold * scale && lon.abs() <= step.longitudinal_miss_threshold * scale
 }
 
 /// Heading of a predicted trajectory at point `t`: the mean of the adjacent segments'
@@ -119,10 +134,7 @@ pub fn score_group(group: &Group, config: &MetricsConfig) -> GroupScore {
                             trajectories[m][a][s][0] - agent.x[i],
                             trajectories[m][a][s][1] - agent.y[i],
                         );
-                        let (c, sn) = (agent.heading[i].cos(), agent.heading[i].sin());
-                        let (lon, lat) = (c * dx + sn * dy, -sn * dx + c * dy);
-                        lat.abs() <= step.lateral_miss_threshold * scales[a]
-                            && lon.abs() <= step.longitudinal_miss_threshold * scales[a]
+                        within_miss_thresholds([dx, dy], agent.heading[i], step, scales[a])
                     })
                 };
                 if k > 0 {

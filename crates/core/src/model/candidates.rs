@@ -5,11 +5,12 @@
 
 use crate::cpu::ops::softmax;
 use crate::geometry::{Frame, box_corners, polygon_clearance};
-use crate::metrics::at_2hz;
+use crate::metrics::group::{speed_scale_at, within_miss_thresholds};
+use crate::metrics::{MetricsConfig, at_2hz};
 use crate::metrics::eval::{AgentCandidates, PredictionRecord, ScoredPair};
 use crate::model::config::ModelConfig;
-use crate::model::selection::SelectionConfig;
 use crate::model::input::PairInput;
+use crate::model::selection::{Confidence, SelectionConfig};
 use crate::model::selection::{Demotion, Margins, Selected, select_distinct, select_pairs, top_k, trajectory_distance};
 use crate::scenario::Point;
 
@@ -92,6 +93,8 @@ pub struct PairCandidates<'a> {
     pub frames: [Frame; 2],
     /// Length and width of each agent's box, metres.
     pub sizes: [[f32; 2]; 2],
+    /// Each agent's speed now, m/s (the miss thresholds scale with it).
+    pub speeds: [f32; 2],
     pub candidates: [&'a Candidates; 2],
 }
 
@@ -104,6 +107,7 @@ impl<'a> PairCandidates<'a> {
             track_ids: [a.track_id, b.track_id],
             frames: [a.frame, b.frame],
             sizes: [a.size, b.size],
+            speeds: [a, b].map(|x| 10.0 * x.state[0].hypot(x.state[1])),
             candidates,
         }
     }
@@ -121,15 +125,81 @@ const HEADING_BLEND_M: f64 = 2.0;
 /// between the neighbouring 2 Hz points (as the metrics' mean of the adjacent segments),
 /// blended by [`HEADING_BLEND_M`].
 pub fn boxes_along(trajectory: &[[f32; 2]], heading: f64, size: [f32; 2]) -> Vec<[Point; 4]> {
+    let (length, width) = (f64::from(size[0]), f64::from(size[1]));
+    poses_along(trajectory, heading)
+        .into_iter()
+        .map(|(point, heading)| box_corners(point, heading, length, width))
+        .collect()
+}
+
+/// An agent's positions and headings along a trajectory at the 2 Hz steps, each
+/// heading that of the displacement between the neighbouring 2 Hz points blended with
+/// the current `heading` by [`HEADING_BLEND_M`].
+fn poses_along(trajectory: &[[f32; 2]], heading: f64) -> Vec<(Point, f64)> {
     let wide: Vec<Point> = trajectory.iter().map(|p| [f64::from(p[0]), f64::from(p[1])]).collect();
     let points = at_2hz(&wide);
-    let (length, width) = (f64::from(size[0]), f64::from(size[1]));
     (0..points.len())
         .map(|k| {
             let (before, after) = (points[k.saturating_sub(1)], points[(k + 1).min(points.len() - 1)]);
             let (dx, dy) = (after[0] - before[0], after[1] - before[1]);
             let blended = (dy + HEADING_BLEND_M * heading.sin()).atan2(dx + HEADING_BLEND_M * heading.cos());
-            box_corners(points[k], blended, length, width)
+            (points[k], blended)
+        })
+        .collect()
+}
+
+/// For each pair of `kept` (candidate indices (i, j)): the chance that a future drawn
+/// from `belief` — the probabilities of the N_A × N_B candidate pairs, row-major — is a
+/// hit for it by the WOMD rule, the mean over the metric's horizons. A drawn pair
+/// (u, v) is a hit for (i, j) when, for both agents, candidate i (j) lies within the
+/// speed-scaled lateral and longitudinal miss thresholds of u (v), taken along u's (v's)
+/// heading as the metric takes them along the truth's. The pair itself is always among
+/// its hits, so the chance is at least its own probability.
+pub fn hit_probabilities(pair: &PairCandidates, b_in_a: &Candidates, belief: &[f32], kept: &[(usize, usize)]) -> Vec<f32> {
+    let metrics = MetricsConfig::default();
+    let [fa, fb] = &pair.frames;
+    // Both agents in A's frame: the thresholds are rigid-invariant.
+    let agents = [(pair.candidates[0], 0.0), (b_in_a, fa.local_heading(fb.heading))];
+    // near[x][h][i · N_x + u]: agent x's candidate i is within horizon h's thresholds of u.
+    let near: Vec<Vec<Vec<bool>>> = agents
+        .iter()
+        .enumerate()
+        .map(|(x, &(c, heading))| {
+            let poses: Vec<Vec<(Point, f64)>> = c.trajectories.iter().map(|t| poses_along(t, heading)).collect();
+            let scale = speed_scale_at(f64::from(pair.speeds[x]), &metrics);
+            metrics
+                .steps
+                .iter()
+                .map(|step| {
+                    let at = |p: &[(Point, f64)]| p.get(step.measurement_step).or(p.last()).copied();
+                    poses
+                        .iter()
+                        .flat_map(|i| {
+                            poses.iter().map(move |u| match (at(i), at(u)) {
+                                (Some((pi, _)), Some((pu, hu))) => {
+                                    within_miss_thresholds([pi[0] - pu[0], pi[1] - pu[1]], hu, step, scale)
+                                }
+                                _ => false,
+                            })
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
+    let (na, nb) = (agents[0].0.probs.len(), agents[1].0.probs.len());
+    let horizons = metrics.steps.len().max(1) as f32;
+    kept.iter()
+        .map(|&(i, j)| {
+            let mut total = 0.0f32;
+            for (near_a, near_b) in near[0].iter().zip(&near[1]) {
+                for u in (0..na).filter(|&u| near_a[i * na + u]) {
+                    for v in (0..nb).filter(|&v| near_b[j * nb + v]) {
+                        total += belief[u * nb + v];
+                    }
+                }
+            }
+            total / horizons
         })
         .collect()
 }
@@ -174,7 +244,7 @@ pub fn joint_selection(pair: &PairCandidates, logits: &[f32], config: &ModelConf
     let n = pair.candidates[0].probs.len();
     let pairs: Vec<(usize, usize)> = (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).collect();
     let probs = softmax(logits);
-    select_and_record(pair, &pairs, logits, &probs, &config.selection)
+    select_and_record(pair, &pairs, logits, &probs, &probs, &config.selection)
 }
 
 /// K pairs from the product of each agent's top K, scored by the product of their
@@ -198,15 +268,21 @@ fn product_selection(pair: &PairCandidates, config: &ModelConfig, per_agent: usi
     let pairs: Vec<(usize, usize)> = ta.kept.iter().flat_map(|&i| tb.kept.iter().map(move |&j| (i, j))).collect();
     let rank: Vec<f32> = pairs.iter().map(|&(i, j)| la[i] + lb[j]).collect();
     let scores: Vec<f32> = pairs.iter().map(|&(i, j)| a.probs[i] * b.probs[j]).collect();
-    let (record, margins) = select_and_record(pair, &pairs, &rank, &scores, &config.selection);
+    // The agents' whole product, not only the pairs chosen from: the model's belief.
+    let belief: Vec<f32> = a.probs.iter().flat_map(|&p| b.probs.iter().map(move |&q| p * q)).collect();
+    let (record, margins) = select_and_record(pair, &pairs, &rank, &scores, &belief, &config.selection);
     (record, margins.min(ta.margins).min(tb.margins))
 }
 
+/// The K pairs of `pairs` by `rank` and their record. `scores` are the pairs'
+/// probabilities, `belief` those of all N_A × N_B candidate pairs (row-major; the
+/// [`Confidence::Hit`] rule draws from it).
 fn select_and_record(
     pair: &PairCandidates,
     pairs: &[(usize, usize)],
     rank: &[f32],
     scores: &[f32],
+    belief: &[f32],
     config: &SelectionConfig,
 ) -> (PredictionRecord, Margins) {
     let [fa, fb] = &pair.frames;
@@ -232,6 +308,13 @@ fn select_and_record(
         Demotion::default()
     };
     let selected = select_pairs(rank, &trajectories, &demoted, config);
+    let own: Vec<f32> = match config.confidence {
+        Confidence::Probability => selected.kept.iter().map(|&k| scores[k]).collect(),
+        Confidence::Hit => {
+            let kept: Vec<(usize, usize)> = selected.kept.iter().map(|&k| pairs[k]).collect();
+            hit_probabilities(pair, &b_in_a, belief, &kept)
+        }
+    };
     // A demoted pair kept (too few others were separated) is no more confident than
     // the undemoted pairs chosen before it: the metrics' overlap takes the most
     // confident pair.
@@ -239,12 +322,13 @@ fn select_and_record(
     let confidence: Vec<f32> = selected
         .kept
         .iter()
-        .map(|&k| {
+        .zip(&own)
+        .map(|(&k, &c)| {
             if demoted.of(k) {
-                scores[k].min(clear_floor)
+                c.min(clear_floor)
             } else {
-                clear_floor = clear_floor.min(scores[k]);
-                scores[k]
+                clear_floor = clear_floor.min(c);
+                c
             }
         })
         .collect();
@@ -331,6 +415,7 @@ mod tests {
             track_ids: [1, 2],
             frames: [Frame::world(), Frame::new([20.0, -20.0], std::f64::consts::FRAC_PI_2)],
             sizes: [[4.5, 1.8]; 2],
+            speeds: [5.0; 2],
             candidates: [&two, &two],
         };
         assert_eq!(colliding_pairs(&pair), [true, false, false, false]);
@@ -347,6 +432,7 @@ mod tests {
             track_ids: [1, 2],
             frames: [Frame::world(), Frame::world()],
             sizes: [[4.5, 1.8]; 2],
+            speeds: [5.0; 2],
             candidates: [&a, &b],
         };
         // Both start at the origin and every pair's boxes overlap there: no demotion.
@@ -373,6 +459,79 @@ mod tests {
         }
     }
 
+    /// A's candidates: 40 m straight ahead, and alongside it `offset` metres to the left.
+    fn alongside(offset: f32) -> Candidates {
+        let mut two = straight(&[40.0, 40.0], &[0.5, 0.5]);
+        two.trajectories[1].iter_mut().for_each(|p| p[1] += offset);
+        two
+    }
+
+    fn view<'a>(a: &'a Candidates, b: &'a Candidates, speed: f32, frames: [Frame; 2]) -> PairCandidates<'a> {
+        PairCandidates {
+            scenario_id: "s",
+            track_ids: [1, 2],
+            frames,
+            sizes: [[4.5, 1.8]; 2],
+            speeds: [speed; 2],
+            candidates: [a, b],
+        }
+    }
+
+    #[test]
+    fn a_hit_counts_the_pairs_within_the_speed_scaled_thresholds() {
+        let (a, b) = (alongside(1.2), straight(&[30.0], &[1.0]));
+        let frames = [Frame::world(), Frame::new([0.0, -20.0], 0.3)];
+        let belief = [0.5, 0.5];
+        let hits = |speed: f32, frames: [Frame; 2]| {
+            let pair = view(&a, &b, speed, frames);
+            hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)])
+        };
+        // 1.2 m apart sideways: beyond 1.0 m at 3 s, within 1.8 and 3.0 m at 5 and 8 s.
+        let fast = hits(15.0, frames);
+        assert!(fast.iter().all(|&h| (h - (0.5 + 1.0 + 1.0) / 3.0).abs() < 1e-6), "{fast:?}");
+        // Standing, the thresholds halve: within 1.5 m at 8 s only.
+        let standing = hits(0.0, frames);
+        assert!(standing.iter().all(|&h| (h - (0.5 + 0.5 + 1.0) / 3.0).abs() < 1e-6), "{standing:?}");
+        // The same pair in another world frame.
+        let moved = [Frame::new([100.0, 7.0], 2.0), Frame::new([100.0, -13.0], 2.3)];
+        let again = hits(15.0, moved);
+        assert!(again.iter().zip(&fast).all(|(x, y)| (x - y).abs() < 1e-6), "{again:?}");
+        // Far apart, a pair is a hit for itself alone.
+        let apart = alongside(20.0);
+        let pair = view(&apart, &b, 15.0, frames);
+        let alone = hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)]);
+        assert_eq!(alone, [0.5, 0.5]);
+    }
+
+    #[test]
+    fn the_hit_rule_keeps_the_pairs_and_raises_their_scores() {
+        let ends = [40.0, 39.0, 20.0, 10.0, 0.5];
+        let probs = [0.3, 0.25, 0.2, 0.15, 0.1];
+        let (a, b) = (straight(&ends, &probs), straight(&ends, &probs));
+        let pair = view(&a, &b, 8.0, [Frame::world(), Frame::new([30.0, 30.0], 1.0)]);
+        let logits: Vec<f32> = (0..25).map(|k| ((k * 7) % 11) as f32 * 0.3).collect();
+        let mut config = ModelConfig::default();
+        let select = |mode: usize, config: &ModelConfig| match mode {
+            0 => joint_selection(&pair, &logits, config),
+            1 => marginal_pool_selection(&pair, config),
+            _ => marginal_selection(&pair, config),
+        };
+        for mode in 0..3 {
+            config.selection.confidence = Confidence::Probability;
+            let (plain, plain_margins) = select(mode, &config);
+            config.selection.confidence = Confidence::Hit;
+            let (hit, hit_margins) = select(mode, &config);
+            assert_eq!(plain_margins, hit_margins);
+            assert_eq!(plain.pairs.len(), hit.pairs.len());
+            for (p, h) in plain.pairs.iter().zip(&hit.pairs) {
+                assert_eq!(p.trajectories, h.trajectories);
+                assert!(h.score >= p.score - 1e-7 && h.score <= 1.0 + 1e-6, "{} vs {}", h.score, p.score);
+            }
+            // Candidates 1 m apart at the end (39 and 40 m) are hits for each other.
+            assert!(hit.pairs.iter().zip(&plain.pairs).any(|(h, p)| h.score > p.score + 1e-3));
+        }
+    }
+
     #[test]
     fn a_pair_whose_boxes_meet_at_the_crossing_is_chosen_last() {
         // A drives east from the origin, B north from 20 m south of A's path; at their
@@ -384,6 +543,7 @@ mod tests {
             track_ids: [1, 2],
             frames: [Frame::world(), Frame::new([20.0, -20.0], std::f64::consts::FRAC_PI_2)],
             sizes: [[4.5, 1.8]; 2],
+            speeds: [5.0; 2],
             candidates: [&a, &b],
         };
         let boxes = |c: &Candidates, heading: f64| -> Vec<Vec<[Point; 4]>> {

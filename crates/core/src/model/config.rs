@@ -3,7 +3,7 @@
 
 use crate::features::{FeatureConfig, VECTOR_FEATURES};
 use crate::model::input::{END_FEATURES, TARGET_FEATURES};
-use crate::model::selection::SelectionConfig;
+use crate::model::selection::{Confidence, SelectionConfig};
 use crate::scenario::FUTURE_STEPS;
 
 /// Version of the weights contract (tensor names, layouts, metadata keys) in
@@ -268,6 +268,7 @@ impl ModelConfig {
             threshold_m: self.duplicate.threshold_m,
             decay: self.duplicate.decay,
             avoid_overlap_m: None,
+            confidence: Confidence::Probability,
         }
     }
 
@@ -386,5 +387,15 @@ mod tests {
         assert_eq!(serde_json::from_str::<ModelConfig>(&old).unwrap(), ModelConfig::default());
         let off = json.replace(r#""avoid_overlap_m":0.5"#, r#""avoid_overlap_m":null"#);
         assert_eq!(serde_json::from_str::<ModelConfig>(&off).unwrap().selection.avoid_overlap_m, None);
+        // A file written before the confidence rule gets the default; names are checked.
+        let default = format!(r#","confidence":"{}""#, serde_json::to_value(Confidence::default_rule()).unwrap().as_str().unwrap());
+        let old = json.replace(&default, "");
+        assert_ne!(old, json);
+        assert_eq!(serde_json::from_str::<ModelConfig>(&old).unwrap(), ModelConfig::default());
+        let hit = json.replace(&default, r#","confidence":"hit""#);
+        assert_eq!(serde_json::from_str::<ModelConfig>(&hit).unwrap().selection.confidence, Confidence::Hit);
+        let probability = json.replace(&default, r#","confidence":"probability""#);
+        assert_eq!(serde_json::from_str::<ModelConfig>(&probability).unwrap().selection.confidence, Confidence::Probability);
+        assert!(serde_json::from_str::<ModelConfig>(&json.replace(&default, r#","confidence":"likely""#)).is_err());
     }
 }

@@ -21,6 +21,30 @@ pub struct SelectionConfig {
     /// Nothing is trained with it, so files written before it get the default rule.
     #[serde(default = "default_avoid_overlap_m")]
     pub avoid_overlap_m: Option<f32>,
+    /// What each kept pair's score (its confidence, which mAP ranks by across
+    /// scenarios) is. Nothing is trained with it either.
+    #[serde(default = "Confidence::default_rule")]
+    pub confidence: Confidence,
+}
+
+/// The confidence of a kept pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Confidence {
+    /// Its probability among the pairs it was chosen from.
+    Probability,
+    /// The chance that a future drawn from the pairs' probabilities is a hit for it by
+    /// the WOMD miss rule, the mean over 3, 5 and 8 s (`candidates::hit_probabilities`):
+    /// a pair among many alike is likelier right than one alone, and an agent whose
+    /// candidates spread over a wide area is likelier missed.
+    Hit,
+}
+
+impl Confidence {
+    /// The rule of a file that does not name one.
+    pub fn default_rule() -> Confidence {
+        Confidence::Probability
+    }
 }
 
 /// Chosen on the validation split and the held-out places (docs/training.md,
@@ -36,6 +60,7 @@ impl Default for SelectionConfig {
             threshold_m: 8.0,
             decay: 0.5,
             avoid_overlap_m: default_avoid_overlap_m(),
+            confidence: Confidence::default_rule(),
         }
     }
 }
@@ -329,6 +354,7 @@ mod tests {
                 threshold_m: 2.0,
                 decay: 0.5,
                 avoid_overlap_m: None,
+                confidence: Confidence::Probability,
             },
         );
         assert_eq!(picked.kept, vec![0, 2]);
@@ -345,6 +371,7 @@ mod tests {
                 threshold_m: 2.0,
                 decay: 0.5,
                 avoid_overlap_m: None,
+                confidence: Confidence::Probability,
             },
         )
         .kept;
@@ -366,6 +393,7 @@ mod tests {
             threshold_m: 2.0,
             decay: 0.5,
             avoid_overlap_m: Some(0.0),
+            confidence: Confidence::Probability,
         };
         let picked = select_pairs(&scores, &trajectories, &demoted, &config(2));
         assert_eq!(picked.kept, vec![1, 3]);
