@@ -77,6 +77,9 @@ pub enum ConfidenceArg {
     /// The chance that a future drawn from the pairs' probabilities is a hit for the
     /// pair by the WOMD miss rule (mean over 3, 5 and 8 s).
     Hit,
+    /// The chance that the pair is the first of the K, in the selection's order, that
+    /// such a future is a hit for.
+    FirstHit,
 }
 
 /// `--avoid-overlap`: a depth in metres, or `off`.
@@ -113,6 +116,7 @@ impl RunArgs {
             config.selection.confidence = match confidence {
                 ConfidenceArg::Probability => Confidence::Probability,
                 ConfidenceArg::Hit => Confidence::Hit,
+                ConfidenceArg::FirstHit => Confidence::FirstHit,
             };
         }
     }
@@ -271,6 +275,7 @@ mod tests {
         assert_eq!(split_spec("w/joint.safetensors:hit"), (w, None, Some(Hit)));
         assert_eq!(split_spec("w/joint.safetensors:marginal-pool:hit"), (w, Some(MarginalPool), Some(Hit)));
         assert_eq!(split_spec("w/joint.safetensors:hit:joint"), (w, Some(Joint), Some(Hit)));
+        assert_eq!(split_spec("w/joint.safetensors:first-hit"), (w, None, Some(ConfidenceArg::FirstHit)));
         assert_eq!(split_spec("w/joint.safetensors"), (w, None, None));
         assert_eq!(split_spec("C:weights.safetensors"), ("C:weights.safetensors", None, None));
         // A second mode is part of the file's name.

@@ -154,8 +154,16 @@ fn poses_along(trajectory: &[[f32; 2]], heading: f64) -> Vec<(Point, f64)> {
 /// (u, v) is a hit for (i, j) when, for both agents, candidate i (j) lies within the
 /// speed-scaled lateral and longitudinal miss thresholds of u (v), taken along u's (v's)
 /// heading as the metric takes them along the truth's. The pair itself is always among
-/// its hits, so the chance is at least its own probability.
-pub fn hit_probabilities(pair: &PairCandidates, b_in_a: &Candidates, belief: &[f32], kept: &[(usize, usize)]) -> Vec<f32> {
+/// its hits, so the chance is at least its own probability. With `first_only` a drawn
+/// pair counts for the first of `kept` it is a hit for alone (the chances then sum to
+/// at most 1).
+pub fn hit_probabilities(
+    pair: &PairCandidates,
+    b_in_a: &Candidates,
+    belief: &[f32],
+    kept: &[(usize, usize)],
+    first_only: bool,
+) -> Vec<f32> {
     let metrics = MetricsConfig::default();
     let [fa, fb] = &pair.frames;
     // Both agents in A's frame: the thresholds are rigid-invariant.
@@ -189,19 +197,26 @@ pub fn hit_probabilities(pair: &PairCandidates, b_in_a: &Candidates, belief: &[f
         .collect();
     let (na, nb) = (agents[0].0.probs.len(), agents[1].0.probs.len());
     let horizons = metrics.steps.len().max(1) as f32;
-    kept.iter()
-        .map(|&(i, j)| {
-            let mut total = 0.0f32;
-            for (near_a, near_b) in near[0].iter().zip(&near[1]) {
-                for u in (0..na).filter(|&u| near_a[i * na + u]) {
-                    for v in (0..nb).filter(|&v| near_b[j * nb + v]) {
-                        total += belief[u * nb + v];
+    let mut chance = vec![0.0f32; kept.len()];
+    for (near_a, near_b) in near[0].iter().zip(&near[1]) {
+        for u in 0..na {
+            for v in 0..nb {
+                let mut hits = kept
+                    .iter()
+                    .enumerate()
+                    .filter(|&(_, &(i, j))| near_a[i * na + u] && near_b[j * nb + v]);
+                let p = belief[u * nb + v];
+                if first_only {
+                    if let Some((k, _)) = hits.next() {
+                        chance[k] += p;
                     }
+                } else {
+                    hits.for_each(|(k, _)| chance[k] += p);
                 }
             }
-            total / horizons
-        })
-        .collect()
+        }
+    }
+    chance.iter().map(|c| c / horizons).collect()
 }
 
 /// The clearance of two agents along two trajectories: the smallest over the steps of
@@ -276,7 +291,7 @@ fn product_selection(pair: &PairCandidates, config: &ModelConfig, per_agent: usi
 
 /// The K pairs of `pairs` by `rank` and their record. `scores` are the pairs'
 /// probabilities, `belief` those of all N_A × N_B candidate pairs (row-major; the
-/// [`Confidence::Hit`] rule draws from it).
+/// hit rules draw from it).
 fn select_and_record(
     pair: &PairCandidates,
     pairs: &[(usize, usize)],
@@ -310,9 +325,9 @@ fn select_and_record(
     let selected = select_pairs(rank, &trajectories, &demoted, config);
     let own: Vec<f32> = match config.confidence {
         Confidence::Probability => selected.kept.iter().map(|&k| scores[k]).collect(),
-        Confidence::Hit => {
+        Confidence::Hit | Confidence::FirstHit => {
             let kept: Vec<(usize, usize)> = selected.kept.iter().map(|&k| pairs[k]).collect();
-            hit_probabilities(pair, &b_in_a, belief, &kept)
+            hit_probabilities(pair, &b_in_a, belief, &kept, config.confidence == Confidence::FirstHit)
         }
     };
     // A demoted pair kept (too few others were separated) is no more confident than
@@ -484,7 +499,7 @@ mod tests {
         let belief = [0.5, 0.5];
         let hits = |speed: f32, frames: [Frame; 2]| {
             let pair = view(&a, &b, speed, frames);
-            hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)])
+            hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)], false)
         };
         // 1.2 m apart sideways: beyond 1.0 m at 3 s, within 1.8 and 3.0 m at 5 and 8 s.
         let fast = hits(15.0, frames);
@@ -499,8 +514,14 @@ mod tests {
         // Far apart, a pair is a hit for itself alone.
         let apart = alongside(20.0);
         let pair = view(&apart, &b, 15.0, frames);
-        let alone = hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)]);
+        let alone = hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)], false);
         assert_eq!(alone, [0.5, 0.5]);
+        // Counted for the first pair it is a hit for alone, a drawn pair is counted once:
+        // near (fast, from 5 s on) both go to the first kept pair.
+        let pair = view(&a, &b, 15.0, frames);
+        let first = hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)], true);
+        let want = [(0.5 + 1.0 + 1.0) / 3.0, 0.5 / 3.0];
+        assert!(first.iter().zip(want).all(|(x, y)| (x - y).abs() < 1e-6), "{first:?}");
     }
 
     #[test]
@@ -519,8 +540,15 @@ mod tests {
         for mode in 0..3 {
             config.selection.confidence = Confidence::Probability;
             let (plain, plain_margins) = select(mode, &config);
+            config.selection.confidence = Confidence::FirstHit;
+            let (first, _) = select(mode, &config);
+            let total: f64 = first.pairs.iter().map(|p| p.score).sum();
+            assert!(total <= 1.0 + 1e-5, "{total}");
             config.selection.confidence = Confidence::Hit;
             let (hit, hit_margins) = select(mode, &config);
+            // No pair is any hit's first more often than it is a hit.
+            assert!(first.pairs.iter().zip(&hit.pairs).all(|(f, h)| f.score <= h.score + 1e-7));
+            assert_eq!(first.pairs[0].score, hit.pairs[0].score, "the first pair is first for all its hits");
             assert_eq!(plain_margins, hit_margins);
             assert_eq!(plain.pairs.len(), hit.pairs.len());
             for (p, h) in plain.pairs.iter().zip(&hit.pairs) {

@@ -38,6 +38,10 @@ pub enum Confidence {
     /// a pair among many alike is likelier right than one alone, and an agent whose
     /// candidates spread over a wide area is likelier missed.
     Hit,
+    /// The chance that it is the first of the K pairs, in the selection's order, that
+    /// such a future is a hit for: what mAP counts as the group's one true positive
+    /// (every later hit of a group is a false positive). The K chances sum to at most 1.
+    FirstHit,
 }
 
 impl Confidence {
