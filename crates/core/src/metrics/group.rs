@@ -54,9 +54,23 @@ pub fn speed_scale_at(v: f64, config: &MetricsConfig) -> f64 {
 /// thresholds times `scale`, its lateral and longitudinal parts taken along the truth's
 /// `heading`.
 pub fn within_miss_thresholds(error: [f64; 2], heading: f64, step: &StepConfig, scale: f64) -> bool {
-    let (c, s) = (heading.cos(), heading.sin());
-    let (lon, lat) = (c * error[0] + s * error[1], -s * error[0] + c * error[1]);
+    let [lon, lat] = along(error, heading);
     lat.abs() <= step.lateral_miss_threshold * scale && lon.abs() <= step.longitudinal_miss_threshold * scale
+}
+
+/// How far `error` is from changing [`within_miss_thresholds`]' answer, metres: the
+/// nearer of its lateral and longitudinal parts to its threshold.
+pub fn miss_threshold_margin(error: [f64; 2], heading: f64, step: &StepConfig, scale: f64) -> f64 {
+    let [lon, lat] = along(error, heading);
+    (lat.abs() - step.lateral_miss_threshold * scale)
+        .abs()
+        .min((lon.abs() - step.longitudinal_miss_threshold * scale).abs())
+}
+
+/// `error`'s longitudinal and lateral parts along `heading`.
+fn along(error: [f64; 2], heading: f64) -> [f64; 2] {
+    let (c, s) = (heading.cos(), heading.sin());
+    [c * error[0] + s * error[1], -s * error[0] + c * error[1]]
 }
 
 /// Heading of a predicted trajectory at point `t`: the mean of the adjacent segments'

@@ -5,7 +5,7 @@
 
 use crate::cpu::ops::softmax;
 use crate::geometry::{Frame, box_corners, polygon_clearance};
-use crate::metrics::group::{speed_scale_at, within_miss_thresholds};
+use crate::metrics::group::{miss_threshold_margin, speed_scale_at, within_miss_thresholds};
 use crate::metrics::{MetricsConfig, at_2hz};
 use crate::metrics::eval::{AgentCandidates, PredictionRecord, ScoredPair};
 use crate::model::config::ModelConfig;
@@ -156,18 +156,20 @@ fn poses_along(trajectory: &[[f32; 2]], heading: f64) -> Vec<(Point, f64)> {
 /// heading as the metric takes them along the truth's. The pair itself is always among
 /// its hits, so the chance is at least its own probability. With `first_only` a drawn
 /// pair counts for the first of `kept` it is a hit for alone (the chances then sum to
-/// at most 1).
+/// at most 1). Also the narrowest margin of the threshold tests of the kept
+/// candidates (metres, [`miss_threshold_margin`]), for the parity rules.
 pub fn hit_probabilities(
     pair: &PairCandidates,
     b_in_a: &Candidates,
     belief: &[f32],
     kept: &[(usize, usize)],
     first_only: bool,
-) -> Vec<f32> {
+) -> (Vec<f32>, f32) {
     let metrics = MetricsConfig::default();
     let [fa, fb] = &pair.frames;
     // Both agents in A's frame: the thresholds are rigid-invariant.
     let agents = [(pair.candidates[0], 0.0), (b_in_a, fa.local_heading(fb.heading))];
+    let mut margin = f64::INFINITY;
     // near[x][h][i · N_x + u]: agent x's candidate i is within horizon h's thresholds of u.
     let near: Vec<Vec<Vec<bool>>> = agents
         .iter()
@@ -175,22 +177,28 @@ pub fn hit_probabilities(
         .map(|(x, &(c, heading))| {
             let poses: Vec<Vec<(Point, f64)>> = c.trajectories.iter().map(|t| poses_along(t, heading)).collect();
             let scale = speed_scale_at(f64::from(pair.speeds[x]), &metrics);
+            let chosen: Vec<bool> = (0..poses.len()).map(|i| kept.iter().any(|k| [k.0, k.1][x] == i)).collect();
             metrics
                 .steps
                 .iter()
                 .map(|step| {
                     let at = |p: &[(Point, f64)]| p.get(step.measurement_step).or(p.last()).copied();
-                    poses
-                        .iter()
-                        .flat_map(|i| {
-                            poses.iter().map(move |u| match (at(i), at(u)) {
+                    let mut near = Vec::with_capacity(poses.len() * poses.len());
+                    for (i, pose_i) in poses.iter().enumerate() {
+                        for pose_u in &poses {
+                            near.push(match (at(pose_i), at(pose_u)) {
                                 (Some((pi, _)), Some((pu, hu))) => {
-                                    within_miss_thresholds([pi[0] - pu[0], pi[1] - pu[1]], hu, step, scale)
+                                    let error = [pi[0] - pu[0], pi[1] - pu[1]];
+                                    if chosen[i] {
+                                        margin = margin.min(miss_threshold_margin(error, hu, step, scale));
+                                    }
+                                    within_miss_thresholds(error, hu, step, scale)
                                 }
                                 _ => false,
-                            })
-                        })
-                        .collect()
+                            });
+                        }
+                    }
+                    near
                 })
                 .collect()
         })
@@ -216,7 +224,7 @@ pub fn hit_probabilities(
             }
         }
     }
-    chance.iter().map(|c| c / horizons).collect()
+    (chance.iter().map(|c| c / horizons).collect(), margin as f32)
 }
 
 /// The clearance of two agents along two trajectories: the smallest over the steps of
@@ -323,11 +331,14 @@ fn select_and_record(
         Demotion::default()
     };
     let selected = select_pairs(rank, &trajectories, &demoted, config);
+    let mut margins = selected.margins;
     let own: Vec<f32> = match config.confidence {
         Confidence::Probability => selected.kept.iter().map(|&k| scores[k]).collect(),
         Confidence::Hit | Confidence::FirstHit => {
             let kept: Vec<(usize, usize)> = selected.kept.iter().map(|&k| pairs[k]).collect();
-            hit_probabilities(pair, &b_in_a, belief, &kept, config.confidence == Confidence::FirstHit)
+            let (chances, margin) = hit_probabilities(pair, &b_in_a, belief, &kept, config.confidence == Confidence::FirstHit);
+            margins = margins.min(Margins { score: f32::INFINITY, distance: margin });
+            chances
         }
     };
     // A demoted pair kept (too few others were separated) is no more confident than
@@ -372,7 +383,7 @@ fn select_and_record(
         })),
         decisions: None,
     };
-    (record, selected.margins)
+    (record, margins)
 }
 
 /// A trajectory of an agent's frame in world coordinates (`f64`).
@@ -499,7 +510,7 @@ mod tests {
         let belief = [0.5, 0.5];
         let hits = |speed: f32, frames: [Frame; 2]| {
             let pair = view(&a, &b, speed, frames);
-            hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)], false)
+            hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)], false).0
         };
         // 1.2 m apart sideways: beyond 1.0 m at 3 s, within 1.8 and 3.0 m at 5 and 8 s.
         let fast = hits(15.0, frames);
@@ -509,17 +520,21 @@ mod tests {
         assert!(standing.iter().all(|&h| (h - (0.5 + 0.5 + 1.0) / 3.0).abs() < 1e-6), "{standing:?}");
         // The same pair in another world frame.
         let moved = [Frame::new([100.0, 7.0], 2.0), Frame::new([100.0, -13.0], 2.3)];
+        // The narrowest threshold test: 1.2 m against 1.0 m sideways at 3 s.
+        let pair = view(&a, &b, 15.0, frames);
+        let (_, margin) = hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)], false);
+        assert!((margin - 0.2).abs() < 1e-5, "{margin}");
         let again = hits(15.0, moved);
         assert!(again.iter().zip(&fast).all(|(x, y)| (x - y).abs() < 1e-6), "{again:?}");
         // Far apart, a pair is a hit for itself alone.
         let apart = alongside(20.0);
         let pair = view(&apart, &b, 15.0, frames);
-        let alone = hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)], false);
+        let alone = hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)], false).0;
         assert_eq!(alone, [0.5, 0.5]);
         // Counted for the first pair it is a hit for alone, a drawn pair is counted once:
         // near (fast, from 5 s on) both go to the first kept pair.
         let pair = view(&a, &b, 15.0, frames);
-        let first = hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)], true);
+        let first = hit_probabilities(&pair, &b.in_frame(&frames[1], &frames[0]), &belief, &[(0, 0), (1, 0)], true).0;
         let want = [(0.5 + 1.0 + 1.0) / 3.0, 0.5 / 3.0];
         assert!(first.iter().zip(want).all(|(x, y)| (x - y).abs() < 1e-6), "{first:?}");
     }
@@ -549,7 +564,8 @@ mod tests {
             // No pair is any hit's first more often than it is a hit.
             assert!(first.pairs.iter().zip(&hit.pairs).all(|(f, h)| f.score <= h.score + 1e-7));
             assert_eq!(first.pairs[0].score, hit.pairs[0].score, "the first pair is first for all its hits");
-            assert_eq!(plain_margins, hit_margins);
+            assert_eq!(plain_margins.score, hit_margins.score);
+            assert!(hit_margins.distance <= plain_margins.distance);
             assert_eq!(plain.pairs.len(), hit.pairs.len());
             for (p, h) in plain.pairs.iter().zip(&hit.pairs) {
                 assert_eq!(p.trajectories, h.trajectories);
