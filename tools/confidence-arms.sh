@@ -27,7 +27,7 @@
 # among near ones is a likelier hit, but so are the other kept pairs near it, and
 # only a group's first hit is a true positive.
 #
-#   tools/confidence-arms.sh eval heldout|heldout-signals|val|test
+#   tools/confidence-arms.sh eval heldout|heldout-signals|val|test [EVAL FLAGS…]
 set -e
 cd "$(dirname "$0")/.."
 cargo build --release --package prospect-cli
@@ -54,7 +54,7 @@ eval)
     cis+=(--ci ${name}_hit-$name --ci ${name}_first-$name)
   done
   $P eval "${data[@]}" "${models[@]}" "${cis[@]}" --ci joint_first-marginal_first \
-    --ci joint_first-marginal_pool_first
+    --ci joint_first-marginal_pool_first "${@:3}"
   ;;
 *)
   sed -n '2,31p' "$0" >&2

@@ -510,6 +510,46 @@ fn shipped_weights_predict_evaluate_render_and_refuse_the_wrong_mode() {
     assert!(svg.contains("Marginal (6 pairs)") && svg.contains("Joint (6 pairs)"));
 }
 
+#[test]
+fn confidence_rules_rescore_the_same_pairs() {
+    let dir = tempfile::tempdir().unwrap();
+    let joint = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../weights/joint.safetensors");
+    let predict = |rule: &str| -> Vec<serde_json::Value> {
+        let out = dir.path().join(format!("{rule}.jsonl"));
+        ok(&prospect(&[&"predict", &demo_dir(), &"--model", &joint, &"--confidence", &rule, &"--out", &out]));
+        std::fs::read_to_string(&out).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    };
+    let (probability, hit, first) = (predict("probability"), predict("hit"), predict("first-hit"));
+    let scores = |r: &serde_json::Value| -> Vec<f64> {
+        r["pairs"].as_array().unwrap().iter().map(|p| p["score"].as_f64().unwrap()).collect()
+    };
+    let mut rescored = 0;
+    for ((p, h), f) in probability.iter().zip(&hit).zip(&first) {
+        let paths = |r: &serde_json::Value| -> Vec<serde_json::Value> {
+            r["pairs"].as_array().unwrap().iter().map(|p| p["trajectories"].clone()).collect()
+        };
+        assert_eq!(paths(p), paths(h));
+        assert_eq!(paths(p), paths(f));
+        let (p, h, f) = (scores(p), scores(h), scores(f));
+        assert!(f.iter().sum::<f64>() <= 1.0 + 1e-5, "{f:?}");
+        assert!(f.iter().zip(&h).all(|(f, h)| f <= &(h + 1e-7)), "{f:?} {h:?}");
+        rescored += usize::from(p != f);
+    }
+    assert!(rescored > 0, "the first-hit rule rescored no scenario");
+    // The same rules by suffix in eval, beside each other.
+    let report = ok(&prospect(&[
+        &"eval", &"--data", &demo_dir(), &"--json",
+        &"--model", &format!("p={}:probability", joint.display()),
+        &"--model", &format!("f={}:joint:first-hit", joint.display()),
+        &"--ci", &"f-p",
+    ]));
+    let report: serde_json::Value = serde_json::from_str(&report).unwrap();
+    assert_eq!(report["p"]["8"]["minFDE"], report["f"]["8"]["minFDE"]);
+    let out = prospect(&[&"predict", &demo_dir(), &"--model", &joint, &"--confidence", &"likely", &"--out", &dir.path().join("x")]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("first-hit"), "the choices are named");
+}
+
 #[cfg(feature = "model")]
 #[test]
 fn diagnose_reports_each_scorers_fit_and_the_best_pairs_rank() {
