@@ -85,7 +85,12 @@ fn grid_simulation_mines_clean_interactive_pairs() {
 }
 
 fn simulate(net: &str, seconds: f64, seed: u64) -> prospect_data::sumo::SumoRun {
-    let work = tempfile::tempdir().unwrap();
+    // Relative, as a user types it: SUMO takes a config's output paths relative to the
+    // config's own directory, and the signalised grid writes one more of them.
+    let work = tempfile::tempdir_in(".").unwrap();
+    let cwd = std::env::current_dir().unwrap();
+    let relative = work.path().strip_prefix(&cwd).unwrap_or(work.path());
+    assert!(relative.is_relative(), "{}", relative.display());
     let config = RunConfig {
         simulation: SimulationConfig {
             hours: seconds / 3600.0,
@@ -97,7 +102,7 @@ fn simulate(net: &str, seconds: f64, seed: u64) -> prospect_data::sumo::SumoRun 
     };
     run(
         &NetSource::parse(net).unwrap(),
-        work.path(),
+        relative,
         &config,
         &|_| {},
     )

@@ -75,11 +75,15 @@ pub fn run(
     let sumo = Sumo::ensure(&cache_dir(), &|line| progress(Phase::Step(line)))?;
     let seed = config.simulation.seed;
     let name = source.name();
+    // SUMO resolves the output paths of a config against the config's directory, so
+    // a relative work directory would be taken twice.
     let work_dir = work_dir.join(format!("{name}-s{seed}"));
-    std::fs::create_dir_all(&work_dir).map_err(|e| InstallError::Spawn {
-        program: work_dir.display().to_string(),
-        source: e,
-    })?;
+    let work_dir = std::fs::create_dir_all(&work_dir)
+        .and_then(|()| std::path::absolute(&work_dir))
+        .map_err(|e| InstallError::Spawn {
+            program: work_dir.display().to_string(),
+            source: e,
+        })?;
     let net_path = source.materialise(&sumo, &work_dir, seed)?;
     progress(Phase::Step("reading the network"));
     let net = Net::read(&net_path)?;
