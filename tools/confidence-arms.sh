@@ -27,6 +27,11 @@
 # among near ones is a likelier hit, but so are the other kept pairs near it, and
 # only a group's first hit is a true positive.
 #
+# `first-hit` passed, and is the default: joint mAP (mean) on the held-out places
+# 0.076 → 0.089 [+0.002, +0.028], on the held-out signalised places 0.093 → 0.118
+# [+0.015, +0.038], on the validation split 0.094 → 0.107 [+0.004, +0.024];
+# OverlapRate (mean) [−0.007, +0.008], [−0.001, +0.007], [−0.006, +0.005].
+#
 #   tools/confidence-arms.sh eval heldout|heldout-signals|val|test [EVAL FLAGS…]
 set -e
 cd "$(dirname "$0")/.."
@@ -37,7 +42,7 @@ heldout-signals) data=(--data datasets/heldout-signals --split val) ;;
 heldout) data=(--data datasets/heldout --split val) ;;
 val) data=(--data datasets/sumo --split val) ;;
 test) data=(--data datasets/sumo --split test) ;;
-*) sed -n '2,31p' "$0" >&2; exit 2 ;;
+*) sed -n '2,36p' "$0" >&2; exit 2 ;;
 esac
 case "$1" in
 eval)
@@ -57,7 +62,7 @@ eval)
     --ci joint_first-marginal_pool_first "${@:3}"
   ;;
 *)
-  sed -n '2,31p' "$0" >&2
+  sed -n '2,36p' "$0" >&2
   exit 2
   ;;
 esac

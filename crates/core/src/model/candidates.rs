@@ -358,14 +358,23 @@ fn select_and_record(
             }
         })
         .collect();
+    // The hit rules' scores need not fall in the selection's order: the pairs go out
+    // most confident first (stable, so equal scores keep it), and how near two
+    // neighbours' scores came to swapping them is a decision's margin.
+    let mut order: Vec<usize> = (0..confidence.len()).collect();
+    if config.confidence != Confidence::Probability {
+        order.sort_by(|&x, &y| confidence[y].total_cmp(&confidence[x]));
+        for w in order.windows(2) {
+            margins = margins.with_score_gap(confidence[w[0]].ln(), confidence[w[1]].ln());
+        }
+    }
     let record = PredictionRecord {
         scenario_id: pair.scenario_id.to_string(),
         agent_ids: pair.track_ids,
-        pairs: selected
-            .kept
+        pairs: order
             .iter()
-            .zip(&confidence)
-            .map(|(&k, &score)| {
+            .map(|&o| (selected.kept[o], confidence[o]))
+            .map(|(k, score)| {
                 let (i, j) = pairs[k];
                 ScoredPair {
                     score: f64::from(score),
@@ -556,23 +565,37 @@ mod tests {
             config.selection.confidence = Confidence::Probability;
             let (plain, plain_margins) = select(mode, &config);
             config.selection.confidence = Confidence::FirstHit;
-            let (first, _) = select(mode, &config);
-            let total: f64 = first.pairs.iter().map(|p| p.score).sum();
-            assert!(total <= 1.0 + 1e-5, "{total}");
+            let (first, first_margins) = select(mode, &config);
             config.selection.confidence = Confidence::Hit;
             let (hit, hit_margins) = select(mode, &config);
-            // No pair is any hit's first more often than it is a hit.
-            assert!(first.pairs.iter().zip(&hit.pairs).all(|(f, h)| f.score <= h.score + 1e-7));
-            assert_eq!(first.pairs[0].score, hit.pairs[0].score, "the first pair is first for all its hits");
-            assert_eq!(plain_margins.score, hit_margins.score);
-            assert!(hit_margins.distance <= plain_margins.distance);
-            assert_eq!(plain.pairs.len(), hit.pairs.len());
-            for (p, h) in plain.pairs.iter().zip(&hit.pairs) {
-                assert_eq!(p.trajectories, h.trajectories);
-                assert!(h.score >= p.score - 1e-7 && h.score <= 1.0 + 1e-6, "{} vs {}", h.score, p.score);
+            // The same pairs, most confident first under the hit rules.
+            let score_of = |r: &PredictionRecord, p: &ScoredPair| -> f64 {
+                let found: Vec<&ScoredPair> = r.pairs.iter().filter(|q| q.trajectories == p.trajectories).collect();
+                assert_eq!(found.len(), 1, "every pair once");
+                found[0].score
+            };
+            assert_eq!(plain.pairs.len(), config.selection.k);
+            assert_eq!(hit.pairs.len(), plain.pairs.len());
+            assert_eq!(first.pairs.len(), plain.pairs.len());
+            for r in [&hit, &first] {
+                assert!(r.pairs.windows(2).all(|w| w[0].score >= w[1].score), "most confident first");
+            }
+            for p in &plain.pairs {
+                let (h, f) = (score_of(&hit, p), score_of(&first, p));
+                assert!(h >= p.score - 1e-7 && h <= 1.0 + 1e-6, "{h} vs {}", p.score);
+                // No pair is a drawn future's first hit more often than it is a hit.
+                assert!(f <= h + 1e-7, "{f} vs {h}");
+            }
+            let total: f64 = first.pairs.iter().map(|p| p.score).sum();
+            assert!(total <= 1.0 + 1e-5, "{total}");
+            // The selection's first pair is first for all its hits.
+            let chosen_first = &plain.pairs[0];
+            assert_eq!(score_of(&first, chosen_first), score_of(&hit, chosen_first));
+            for m in [hit_margins, first_margins] {
+                assert!(m.score <= plain_margins.score && m.distance <= plain_margins.distance);
             }
             // Candidates 1 m apart at the end (39 and 40 m) are hits for each other.
-            assert!(hit.pairs.iter().zip(&plain.pairs).any(|(h, p)| h.score > p.score + 1e-3));
+            assert!(plain.pairs.iter().any(|p| score_of(&hit, p) > p.score + 1e-3));
         }
     }
 

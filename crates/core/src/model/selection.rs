@@ -22,7 +22,8 @@ pub struct SelectionConfig {
     #[serde(default = "default_avoid_overlap_m")]
     pub avoid_overlap_m: Option<f32>,
     /// What each kept pair's score (its confidence, which mAP ranks by across
-    /// scenarios) is. Nothing is trained with it either.
+    /// scenarios) is. Nothing is trained with it either, so files written before it
+    /// get the default rule.
     #[serde(default = "Confidence::default_rule")]
     pub confidence: Confidence,
 }
@@ -45,9 +46,11 @@ pub enum Confidence {
 }
 
 impl Confidence {
-    /// The rule of a file that does not name one.
+    /// The rule of a file that does not name one: chosen on the validation split, the
+    /// held-out places and the held-out signalised places (docs/training.md, "The
+    /// confidence of a kept pair").
     pub fn default_rule() -> Confidence {
-        Confidence::Probability
+        Confidence::FirstHit
     }
 }
 
