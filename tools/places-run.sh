@@ -6,8 +6,8 @@
 #
 #   tools/places-run.sh train [STAGE…]   the stages (default: all four): the marginal stage,
 #                                        then the others side by side
-#   tools/places-run.sh keep             copies a stage cut off (its checkpoint) to
-#                                        experiments/places as well
+#   tools/places-run.sh keep             copies the finished stages and the checkpoint
+#                                        of a stage cut off to experiments/places as well
 #   tools/places-run.sh eval SET [ARG…]  Table 1's rows and the scorers' diagnosis on
 #                                        SET = heldout | val | test, the joint model of
 #                                        the run on the training split alone beside them
@@ -42,29 +42,10 @@ OUT=runs/$RUN
 KEEP=experiments/$RUN
 cargo build --release --package prospect-cli
 P=${CARGO_TARGET_DIR:-target}/release/prospect
-mkdir -p $OUT $KEEP
-for f in $KEEP/*.safetensors $KEEP/*.history.json $KEEP/*.curve.svg; do
-  test -e "$f" && cp -n "$f" $OUT/
-done
-# A kept checkpoint goes on only where this machine has none of its own.
-for dir in $KEEP/checkpoints/*/; do
-  test -d "$dir" && ! test -d $OUT/checkpoints/$(basename "$dir") &&
-    mkdir -p $OUT/checkpoints && cp -r "$dir" $OUT/checkpoints/
-done
+source tools/kept-run.sh
+restore_run $OUT $KEEP
 
 STAGES="marginal-stage1 joint marginal joint-no-candidates"
-# stage_files DIR STAGE: the files of a finished stage: its weights, history and curve.
-stage_files() {
-  echo "$1/$2.safetensors $1/$2.history.json $1/$2.curve.svg"
-}
-# copy_stages FROM TO STAGE…
-copy_stages() {
-  local from=$1 to=$2
-  shift 2
-  for stage in "$@"; do
-    cp $(stage_files "$from" $stage) "$to/"
-  done
-}
 
 # dataset PLAN DIR: builds datasets/DIR with `--plan PLAN` unless it is there.
 dataset() {
@@ -80,8 +61,7 @@ train)
   train=(train --data datasets/sumo --data datasets/places --out $OUT
     --marginal-steps 8000 --joint-steps 8000 --eval-every 500 --seed 0 "${RECIPE[@]}")
   keep() {
-    copy_stages $OUT $KEEP "$@"
-    for stage in "$@"; do rm -rf $KEEP/checkpoints/$stage; done
+    keep_stages $OUT $KEEP "$@"
   }
   # The marginal stage first; the stages from it side by side in one process (a thread
   # each, one copy of the training set: about 12.5 GB).
@@ -102,12 +82,7 @@ train)
   fi
   ;;
 keep)
-  for dir in $OUT/checkpoints/*/; do
-    stage=$(basename "$dir")
-    test -e $OUT/$stage.safetensors && continue
-    mkdir -p $KEEP/checkpoints && rm -rf $KEEP/checkpoints/$stage && cp -r "$dir" $KEEP/checkpoints/
-    echo "kept $stage's checkpoint at step $(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' $dir/history.json)"
-  done
+  keep_run $OUT $KEEP $STAGES
   ;;
 eval)
   case "$2" in

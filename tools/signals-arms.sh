@@ -34,10 +34,19 @@
 #   tools/signals-arms.sh train [STEPS]        (default 1500) into runs/signals-arms/<arm>
 #   tools/signals-arms.sh eval heldout-signals|heldout|val
 #   tools/signals-arms.sh full                 the full run, into runs/signals-full
+#   tools/signals-arms.sh keep                 its finished stages and the checkpoints of
+#                                              those cut off, into experiments/signals-full
 #   tools/signals-arms.sh choose heldout-signals|heldout|val
 set -e
 cd "$(dirname "$0")/.."
 OUT=runs/signals-arms
+# The full run trains in runs/signals-full and keeps its finished stages and the
+# checkpoints of the ones cut off in experiments/signals-full (`keep`), which git
+# tracks: a run that outlives its machine goes on from there.
+source tools/kept-run.sh
+FULL=runs/signals-full
+FULL_KEEP=experiments/signals-full
+FULL_STAGES="marginal-stage1 joint marginal joint-no-candidates"
 cargo build --release --package prospect-cli
 P=${CARGO_TARGET_DIR:-target}/release/prospect
 # The --data and --split of a set to choose by.
@@ -84,19 +93,23 @@ eval)
   $P diagnose $data "${models[@]}" --by-network
   ;;
 full)
-  mkdir -p runs/signals-full
+  restore_run $FULL $FULL_KEEP
   $P train --data datasets/sumo --data datasets/places --data datasets/signals \
-    --train-features per-batch --out runs/signals-full --marginal-steps 8000 --joint-steps 8000 \
-    --eval-every 500 --seed 0 --side-by-side >> runs/signals-full/train.log 2>&1
+    --train-features per-batch --out $FULL --marginal-steps 8000 --joint-steps 8000 \
+    --eval-every 500 --seed 0 --side-by-side >> $FULL/train.log 2>&1
+  keep_run $FULL $FULL_KEEP $FULL_STAGES
+  ;;
+keep)
+  keep_run $FULL $FULL_KEEP $FULL_STAGES
   ;;
 choose)
   data=$(held_out "$2")
-  models=(--model shipped=weights/joint.safetensors --model full=runs/signals-full/joint.safetensors)
+  models=(--model shipped=weights/joint.safetensors --model full=$FULL/joint.safetensors)
   $P eval $data "${models[@]}" --model kinematic --ci full-shipped --by-network
   $P diagnose $data "${models[@]}" --by-network
   ;;
 *)
-  sed -n '2,37p' "$0" >&2
+  sed -n '2,39p' "$0" >&2
   exit 2
   ;;
 esac
