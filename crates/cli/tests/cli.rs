@@ -523,16 +523,24 @@ fn confidence_rules_rescore_the_same_pairs() {
     let scores = |r: &serde_json::Value| -> Vec<f64> {
         r["pairs"].as_array().unwrap().iter().map(|p| p["score"].as_f64().unwrap()).collect()
     };
+    // Each pair's score by its trajectories: the hit rules hand the same pairs out in
+    // their own order, most confident first.
+    let by_paths = |r: &serde_json::Value| -> std::collections::BTreeMap<String, f64> {
+        let pairs = r["pairs"].as_array().unwrap();
+        let scored: std::collections::BTreeMap<String, f64> =
+            pairs.iter().map(|p| (p["trajectories"].to_string(), p["score"].as_f64().unwrap())).collect();
+        assert_eq!(scored.len(), pairs.len(), "every pair once");
+        scored
+    };
     let mut rescored = 0;
     for ((p, h), f) in probability.iter().zip(&hit).zip(&first) {
-        let paths = |r: &serde_json::Value| -> Vec<serde_json::Value> {
-            r["pairs"].as_array().unwrap().iter().map(|p| p["trajectories"].clone()).collect()
-        };
-        assert_eq!(paths(p), paths(h));
-        assert_eq!(paths(p), paths(f));
-        let (p, h, f) = (scores(p), scores(h), scores(f));
-        assert!(f.iter().sum::<f64>() <= 1.0 + 1e-5, "{f:?}");
-        assert!(f.iter().zip(&h).all(|(f, h)| f <= &(h + 1e-7)), "{f:?} {h:?}");
+        for r in [h, f] {
+            assert!(scores(r).windows(2).all(|w| w[0] >= w[1]), "most confident first: {:?}", scores(r));
+        }
+        let (p, h, f) = (by_paths(p), by_paths(h), by_paths(f));
+        assert!(p.keys().eq(h.keys()) && p.keys().eq(f.keys()), "the same pairs");
+        assert!(f.values().sum::<f64>() <= 1.0 + 1e-5, "{f:?}");
+        assert!(f.iter().all(|(k, f)| *f <= h[k] + 1e-7), "{f:?} {h:?}");
         rescored += usize::from(p != f);
     }
     assert!(rescored > 0, "the first-hit rule rescored no scenario");
