@@ -9,7 +9,7 @@ use crate::metrics::group::{miss_threshold_margin, speed_scale_at, within_miss_t
 use crate::metrics::{MetricsConfig, at_2hz};
 use crate::metrics::eval::{AgentCandidates, PredictionRecord, ScoredPair};
 use crate::model::config::ModelConfig;
-use crate::model::input::PairInput;
+use crate::model::input::{PairInput, state_speed};
 use crate::model::selection::{Confidence, SelectionConfig};
 use crate::model::selection::{Demotion, Margins, Selected, select_distinct, select_pairs, top_k, trajectory_distance};
 use crate::scenario::Point;
@@ -107,7 +107,7 @@ impl<'a> PairCandidates<'a> {
             track_ids: [a.track_id, b.track_id],
             frames: [a.frame, b.frame],
             sizes: [a.size, b.size],
-            speeds: [a, b].map(|x| 10.0 * x.state[0].hypot(x.state[1])),
+            speeds: [a, b].map(|x| state_speed(&x.state)),
             candidates,
         }
     }

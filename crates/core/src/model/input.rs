@@ -25,6 +25,8 @@ pub const TARGET_RELATIVE_UNIT_M: f32 = 10.0;
 
 /// The agent's own state now (see [`agent_state`]).
 pub const STATE_FEATURES: usize = 6;
+/// The unit of the state's velocities, m/s.
+const STATE_SPEED_UNIT: f32 = 10.0;
 
 /// Spacing of the fallback targets laid along the agent's heading (see [`AgentInput`]).
 const FALLBACK_TARGET_SPACING_M: f32 = 2.0;
@@ -234,13 +236,18 @@ pub fn agent_state(track: &Track, frame: &Frame) -> [f32; STATE_FEATURES] {
         (0.0, 0.0)
     };
     [
-        v[0] as f32 / 10.0,
-        v[1] as f32 / 10.0,
-        dv / 10.0,
+        v[0] as f32 / STATE_SPEED_UNIT,
+        v[1] as f32 / STATE_SPEED_UNIT,
+        dv / STATE_SPEED_UNIT,
         dh,
         track.length[now] / 5.0,
         track.width[now] / 2.0,
     ]
+}
+
+/// The agent's speed now, m/s, from its [`agent_state`].
+pub fn state_speed(state: &[f32; STATE_FEATURES]) -> f32 {
+    STATE_SPEED_UNIT * state[0].hypot(state[1])
 }
 
 fn nearest(targets: &[[f32; 2]], p: [f32; 2]) -> usize {
