@@ -141,9 +141,20 @@ fn main() -> ExitCode {
     }
 }
 
-/// The workspace root (xtask's manifest sits one level below it).
+/// The workspace root (xtask's manifest sits one level below it). `cargo run` names
+/// the manifest directory at run time; that one wins over the one compiled in, because
+/// checkouts that share a target directory share this binary, and cargo does not rebuild
+/// it for the other checkout when their sources are alike: the compiled-in path would
+/// send a build into the checkout that compiled it.
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
+    root_of(std::env::var_os("CARGO_MANIFEST_DIR"))
+}
+
+/// The workspace root for xtask's manifest directory as named at run time, if it is.
+fn root_of(manifest_dir_at_run_time: Option<std::ffi::OsString>) -> PathBuf {
+    let manifest_dir = manifest_dir_at_run_time
+        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from);
+    manifest_dir
         .parent()
         .expect("xtask lives in the workspace")
         .to_path_buf()
@@ -367,4 +378,18 @@ fn test() -> Result<()> {
     })();
     phases.summary();
     outcome
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_root_is_the_checkout_cargo_runs_in_not_the_one_that_compiled_xtask() {
+        let other_checkout = std::ffi::OsString::from("/elsewhere/checkout/xtask");
+        assert_eq!(root_of(Some(other_checkout)), Path::new("/elsewhere/checkout"));
+        let compiled_in = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+        assert_eq!(root_of(None), compiled_in);
+        assert!(root_of(None).join("Cargo.toml").is_file());
+    }
 }
