@@ -30,13 +30,19 @@
 # config's (docs/model.md, "Target candidates": the share of endpoints the cap keeps),
 # into runs/polylines128 and experiments/polylines128, the shipped weights; its
 # `eval` puts the run at 64 (experiments/places) beside it as `previous`.
+# RUN=signals-full is the run `tools/signals-arms.sh full` trains (the same recipe, the
+# signalised places added, each batch's features computed from its scenarios); its
+# `eval` puts the run at 128 (experiments/polylines128) beside it as `previous`.
 set -e
 cd "$(dirname "$0")/.."
 RUN=${RUN:-places}
 case $RUN in
 places) RECIPE=(--max-polylines 64) PREVIOUS=experiments/training-split ;;
 polylines128) RECIPE=(--max-polylines 128) PREVIOUS=experiments/places ;;
-*) echo "RUN=$RUN: the runs are places and polylines128" >&2; exit 2 ;;
+signals-full)
+  RECIPE=(--max-polylines 128 --data datasets/signals --train-features per-batch)
+  PREVIOUS=experiments/polylines128 ;;
+*) echo "RUN=$RUN: the runs are places, polylines128 and signals-full" >&2; exit 2 ;;
 esac
 OUT=runs/$RUN
 KEEP=experiments/$RUN
@@ -57,6 +63,7 @@ train)
   shift
   dataset full sumo
   dataset places places
+  if [ $RUN = signals-full ]; then dataset signals signals; fi
   stages=${*:-$STAGES}
   train=(train --data datasets/sumo --data datasets/places --out $OUT
     --marginal-steps 8000 --joint-steps 8000 --eval-every 500 --seed 0 "${RECIPE[@]}")
