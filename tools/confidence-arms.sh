@@ -1,6 +1,8 @@
 #!/bin/bash
 # The confidence of the kept pairs, rule against rule (docs/training.md, "The
-# confidence of a kept pair"): the shipped weights, each learned row of Table 1 (the
+# confidence of a kept pair"): the weights shipped when it was chosen
+# (experiments/polylines128, the run before the signalised places were added), each
+# learned row of Table 1 (the
 # joint model; the marginal baseline's product of top K and its N × N pool) scored
 # by three rules (`selection.confidence`, the `:RULE` suffix of `--model`):
 # - `probability`: each kept pair's probability (what every file has run with);
@@ -42,7 +44,7 @@ heldout-signals) data=(--data datasets/heldout-signals --split val) ;;
 heldout) data=(--data datasets/heldout --split val) ;;
 val) data=(--data datasets/sumo --split val) ;;
 test) data=(--data datasets/sumo --split test) ;;
-*) sed -n '2,36p' "$0" >&2; exit 2 ;;
+*) sed -n '2,37p' "$0" >&2; exit 2 ;;
 esac
 case "$1" in
 eval)
@@ -50,8 +52,9 @@ eval)
   # of top K and its N × N pool.
   models=()
   cis=()
-  for row in joint:weights/joint.safetensors:joint marginal:weights/marginal.safetensors:marginal \
-    marginal_pool:weights/marginal.safetensors:marginal-pool; do
+  w=experiments/polylines128
+  for row in joint:$w/joint.safetensors:joint marginal:$w/marginal.safetensors:marginal \
+    marginal_pool:$w/marginal.safetensors:marginal-pool; do
     name=${row%%:*}
     spec=${row#*:}
     models+=(--model $name=$spec:probability --model ${name}_hit=$spec:hit
@@ -62,7 +65,7 @@ eval)
     --ci joint_first-marginal_pool_first "${@:3}"
   ;;
 *)
-  sed -n '2,36p' "$0" >&2
+  sed -n '2,37p' "$0" >&2
   exit 2
   ;;
 esac

@@ -1,9 +1,9 @@
 #!/bin/bash
 # The overlap penalty of the pair target, arm against arm (docs/training.md, "The
-# overlap penalty, trained"): joint stages of STEPS steps from the shipped marginal
-# stage (weights/marginal-stage1.safetensors, 128 polylines), each with its own
-# `--pair-overlap-penalty`, on the first 10,000 training pairs, seed 0, the arms side
-# by side in one process each; then the validation split and the held-out places
+# overlap penalty, trained"): joint stages of STEPS steps from the marginal stage
+# shipped then (experiments/polylines128/marginal-stage1.safetensors, 128 polylines),
+# each with its own `--pair-overlap-penalty`, on the first 10,000 training pairs,
+# seed 0, the arms side by side in one process each; then the validation split and the held-out places
 # score them beside each other (`eval` and `diagnose`). The test split is not used.
 #
 #   tools/penalty-arms.sh train [STEPS]   (default 1500) into runs/penalty/<penalty>
@@ -20,7 +20,7 @@ train)
   pids=()
   for arm in $ARMS; do
     mkdir -p $OUT/$arm
-    cp -n weights/marginal-stage1.safetensors $OUT/$arm/
+    cp -n experiments/polylines128/marginal-stage1.safetensors $OUT/$arm/
     $P train --data datasets/sumo --out $OUT/$arm --stage joint --joint-steps "$steps" \
       --eval-every 500 --seed 0 --train-limit 10000 --pair-overlap-penalty $arm \
       > $OUT/$arm/train.log 2>&1 &

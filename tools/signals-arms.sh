@@ -1,7 +1,8 @@
 #!/bin/bash
 # Signalised places in training, arm against arm (docs/training.md, "Signalised places
-# in training"): joint stages of STEPS steps from the shipped marginal stage
-# (weights/marginal-stage1.safetensors, 128 polylines), seed 0, alike but for the data:
+# in training"): joint stages of STEPS steps from the marginal stage shipped then
+# (experiments/polylines128/marginal-stage1.safetensors, 128 polylines), seed 0, alike
+# but for the data:
 # - `control` on the shipped run's (datasets/sumo and datasets/places), 40,991 pairs;
 # - `signals` on datasets/sumo, all of datasets/signals (`cargo xtask dataset --plan
 #   signals`, 16,448 pairs) and the first 3,532 pairs of datasets/places, cut at the
@@ -78,7 +79,7 @@ train)
       --train-features per-batch)
     mkdir -p $OUT/$arm
     test -e $OUT/$arm/joint.safetensors && continue
-    cp -n weights/marginal-stage1.safetensors $OUT/$arm/
+    cp -n experiments/polylines128/marginal-stage1.safetensors $OUT/$arm/
     $P train "${data[@]}" --out $OUT/$arm --stage joint --joint-steps "$steps" \
       --eval-every 500 --seed 0 > $OUT/$arm/train.log 2>&1
   done
@@ -104,12 +105,14 @@ keep)
   ;;
 choose)
   data=$(held_out "$2")
-  models=(--model shipped=weights/joint.safetensors --model full=$FULL/joint.safetensors)
+  # Against the joint model shipped when it was chosen (it ships now: weights/).
+  models=(--model shipped=experiments/polylines128/joint.safetensors
+    --model full=$FULL/joint.safetensors)
   $P eval $data "${models[@]}" --model kinematic --ci full-shipped --by-network
   $P diagnose $data "${models[@]}" --by-network
   ;;
 *)
-  sed -n '2,39p' "$0" >&2
+  sed -n '2,40p' "$0" >&2
   exit 2
   ;;
 esac
