@@ -75,10 +75,11 @@ enum Task {
         #[arg(long)]
         ship: bool,
     },
-    /// Train the ProspectNet weights on the SUMO dataset and the place-diverse one (each
-    /// built first if missing), then evaluate them on the first one's test split:
+    /// Train the ProspectNet weights on the SUMO dataset, the place-diverse one and the
+    /// signalised one (each built first if missing), then evaluate them on the first
+    /// one's test split:
     /// Table 1 (docs/training.md; about four hours of training on 2 cores, after about
-    /// 75 minutes of simulation for the data).
+    /// two hours of simulation for the data).
     Train {
         /// The project's dataset (`--plan full`): training, validation and test splits.
         #[arg(long, default_value = "datasets/sumo")]
@@ -86,6 +87,9 @@ enum Task {
         /// The place-diverse training pairs (`--plan places`).
         #[arg(long, default_value = "datasets/places")]
         places: PathBuf,
+        /// The signalised training pairs (`--plan signals`).
+        #[arg(long, default_value = "datasets/signals")]
+        signals: PathBuf,
         #[arg(long, default_value = "runs/train")]
         out: PathBuf,
         #[arg(long, default_value_t = 0)]
@@ -127,9 +131,10 @@ fn main() -> ExitCode {
                 dataset::build(&root(), &out, &plan.entries(), ship)
             }
         }
-        Task::Train { data, places, out, seed } => {
+        Task::Train { data, places, signals, out, seed } => {
             let absolute = |p: PathBuf| if p.is_absolute() { p } else { root().join(p) };
-            train::train(&root(), &absolute(data), &absolute(places), &absolute(out), seed)
+            let sets = [data, places, signals].map(absolute);
+            train::train(&root(), &sets[0], &sets[1], &sets[2], &absolute(out), seed)
         }
     };
     match outcome {

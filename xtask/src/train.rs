@@ -1,6 +1,7 @@
 //! `cargo xtask train`: the shipped weights from scratch, then Table 1 on the test
 //! split. The steps, seed and data are those of the shipped run (docs/training.md):
-//! the project's dataset plus the place-diverse one (36 random layouts).
+//! the project's dataset, the place-diverse one (36 random layouts) and the signalised
+//! one (signalised layouts and designs).
 
 use crate::dataset::Plan;
 use crate::{Result, run};
@@ -11,11 +12,12 @@ pub const MARGINAL_STEPS: &str = "8000";
 pub const JOINT_STEPS: &str = "8000";
 pub const EVAL_EVERY: &str = "500";
 
-/// Trains on `data` (the full plan: training, validation and test splits) and `places`
-/// (the places plan: training pairs only), building either from its plan if it is
-/// missing, and reports Table 1 on `data`'s test split.
-pub fn train(root: &Path, data: &Path, places: &Path, out: &Path, seed: u64) -> Result<()> {
-    for (dir, plan, name) in [(data, Plan::Full, "full"), (places, Plan::Places, "places")] {
+/// Trains on `data` (the full plan: training, validation and test splits), `places`
+/// (the places plan) and `signals` (the signals plan: training pairs only), building
+/// each from its plan if it is missing, and reports Table 1 on `data`'s test split.
+pub fn train(root: &Path, data: &Path, places: &Path, signals: &Path, out: &Path, seed: u64) -> Result<()> {
+    let sets = [(data, Plan::Full, "full"), (places, Plan::Places, "places"), (signals, Plan::Signals, "signals")];
+    for (dir, plan, name) in sets {
         if !dir.join("manifest.json").exists() {
             eprintln!("{} has no dataset: building it first (--plan {name})", dir.display());
             crate::dataset::build(root, dir, &plan.entries(), false)?;
@@ -28,6 +30,10 @@ pub fn train(root: &Path, data: &Path, places: &Path, out: &Path, seed: u64) -> 
         .arg(data)
         .arg("--data")
         .arg(places)
+        .arg("--data")
+        .arg(signals)
+        // The three sets' features would not fit 24 GB at once: each batch computes its own.
+        .args(["--train-features", "per-batch"])
         .arg("--out")
         .arg(out)
         .args(["--marginal-steps", MARGINAL_STEPS, "--joint-steps", JOINT_STEPS])
