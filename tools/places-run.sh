@@ -13,6 +13,9 @@
 #                                        the run on the training split alone beside them
 #                                        (experiments/training-split); ARGs go to `eval`
 #                                        (`--avoid-overlap off`: the score-only selection)
+#   tools/places-run.sh choose SET       the run's joint model against the shipped one
+#                                        (weights/) on SET = heldout-signals | heldout |
+#                                        val, with the intervals of run − shipped
 #   tools/places-run.sh ship [DIR]       makes DIR's four stages (default: runs/places) the
 #                                        shipped weights: copies them to weights/, records
 #                                        their metrics on the shipped test shard
@@ -28,21 +31,36 @@
 # RUN=places is the recipe at 64 polylines per agent (shipped until the run at 128
 # replaced it); RUN=polylines128 runs the same recipe with 128 polylines, the default
 # config's (docs/model.md, "Target candidates": the share of endpoints the cap keeps),
-# into runs/polylines128 and experiments/polylines128, the shipped weights; its
-# `eval` puts the run at 64 (experiments/places) beside it as `previous`.
+# into runs/polylines128 and experiments/polylines128 (shipped until the signalised run
+# replaced it); its `eval` puts the run at 64 (experiments/places) beside it as
+# `previous`.
 # RUN=signals-full is the run `tools/signals-arms.sh full` trains (the same recipe, the
-# signalised places added, each batch's features computed from its scenarios); its
-# `eval` puts the run at 128 (experiments/polylines128) beside it as `previous`.
+# signalised places added, each batch's features computed from its scenarios), the
+# shipped weights; its `eval` puts the run at 128 (experiments/polylines128) beside it
+# as `previous`.
+# RUN=signals-long is the shipped run's recipe at 12,000 steps a stage: none of the
+# shipped run's stages improved by less than 2 % over its last quarter, and 12,000
+# steps are 3.2 epochs of its 59,379 pairs, as many as the run before it trained on its
+# 40,991 (two of whose stages met the rule). `eval` puts the shipped run
+# (experiments/signals-full) beside it. The rule that decides whether it replaces the
+# shipped weights, set before it trained: on each of the held-out signalised places,
+# the held-out places and val (`choose`), neither its minFDE nor its mAP interval
+# (mean over 3/5/8 s, run − shipped) excludes zero against it. The test split only
+# reports it.
 set -e
 cd "$(dirname "$0")/.."
 RUN=${RUN:-places}
+STEPS=8000
 case $RUN in
 places) RECIPE=(--max-polylines 64) PREVIOUS=experiments/training-split ;;
 polylines128) RECIPE=(--max-polylines 128) PREVIOUS=experiments/places ;;
 signals-full)
   RECIPE=(--max-polylines 128 --data datasets/signals --train-features per-batch)
   PREVIOUS=experiments/polylines128 ;;
-*) echo "RUN=$RUN: the runs are places, polylines128 and signals-full" >&2; exit 2 ;;
+signals-long)
+  RECIPE=(--max-polylines 128 --data datasets/signals --train-features per-batch)
+  STEPS=12000 PREVIOUS=experiments/signals-full ;;
+*) echo "RUN=$RUN: the runs are places, polylines128, signals-full and signals-long" >&2; exit 2 ;;
 esac
 OUT=runs/$RUN
 KEEP=experiments/$RUN
@@ -58,15 +76,29 @@ dataset() {
   test -f datasets/$2/manifest.json || cargo xtask dataset --plan $1
 }
 
+# scored_set SET ALLOWED…: the --data and --split that score on SET, one of ALLOWED
+# (its dataset built first if missing).
+scored_set() {
+  local set=$1
+  shift
+  case " $* " in *" $set "*) ;; *) echo "usage: $0 $mode $(echo $* | tr ' ' '|')" >&2; exit 2 ;; esac
+  case $set in
+  heldout | heldout-signals) dataset $set $set >&2; echo "--data datasets/$set --split val" ;;
+  val) echo "--data datasets/sumo --split val" ;;
+  test) echo "--data datasets/sumo --split test" ;;
+  esac
+}
+
+mode=$1
 case "$1" in
 train)
   shift
   dataset full sumo
   dataset places places
-  if [ $RUN = signals-full ]; then dataset signals signals; fi
+  case $RUN in signals-*) dataset signals signals ;; esac
   stages=${*:-$STAGES}
   train=(train --data datasets/sumo --data datasets/places --out $OUT
-    --marginal-steps 8000 --joint-steps 8000 --eval-every 500 --seed 0 "${RECIPE[@]}")
+    --marginal-steps $STEPS --joint-steps $STEPS --eval-every 500 --seed 0 "${RECIPE[@]}")
   keep() {
     keep_stages $OUT $KEEP "$@"
   }
@@ -92,12 +124,7 @@ keep)
   keep_run $OUT $KEEP $STAGES
   ;;
 eval)
-  case "$2" in
-  heldout) dataset heldout heldout; data="--data datasets/heldout --split val" ;;
-  val) data="--data datasets/sumo --split val" ;;
-  test) data="--data datasets/sumo --split test" ;;
-  *) echo "usage: $0 eval heldout|val|test" >&2; exit 2 ;;
-  esac
+  data=$(scored_set "$2" heldout val test)
   w() { echo "$1=$OUT/$1.safetensors"; }
   $P eval $data --model "$(w marginal)" --model "$(w joint)" --model "$(w joint-no-candidates)" \
     --model kinematic --model "marginal-pool=$OUT/marginal.safetensors:marginal-pool" \
@@ -107,6 +134,12 @@ eval)
     --ci joint-previous --by-network "${@:3}"
   $P diagnose $data --by-network --model "$(w joint)" --model "ablation=$OUT/joint-no-candidates.safetensors" \
     --model "$(w marginal)" --model previous=$PREVIOUS/joint.safetensors
+  ;;
+choose)
+  data=$(scored_set "$2" heldout-signals heldout val)
+  models=(--model shipped=weights/joint.safetensors --model $RUN=$OUT/joint.safetensors)
+  $P eval $data "${models[@]}" --model kinematic --ci $RUN-shipped --by-network
+  $P diagnose $data "${models[@]}" --by-network
   ;;
 ship)
   from=${2:-$OUT}
@@ -131,7 +164,7 @@ ship)
   rm -r "$tmp"
   ;;
 *)
-  sed -n '2,25p' "$0" >&2
+  sed -n '2,29p' "$0" >&2
   exit 2
   ;;
 esac
