@@ -82,6 +82,11 @@ pub struct TrainArgs {
     /// Validation every this many steps.
     #[arg(long, default_value_t = 250)]
     eval_every: usize,
+    /// Stop each stage after this many of its steps, checkpointed, without writing its
+    /// weights (a working session's end): the same command again resumes it, and trains
+    /// the weights it would have trained without the stop.
+    #[arg(long)]
+    stop_after: Option<usize>,
     /// Use at most this many validation pairs.
     #[arg(long)]
     val_limit: Option<usize>,
@@ -307,6 +312,10 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
             None => ProspectNet::new(&stage.config, &device),
             Some(from) => {
                 let path = args.out.join(format!("{from}.safetensors"));
+                if args.stop_after.is_some() && !path.exists() {
+                    println!("{}: starts from {from}, which stopped before its end", stage.name);
+                    return Ok(None);
+                }
                 let (start, trained) = export::load(&path, &device)?;
                 let differ = marginal_differences(&trained, &marginal);
                 if !differ.is_empty() {
@@ -333,11 +342,13 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
             score_weight: args.score_weight,
             pair_weight: args.pair_weight,
             label: if args.side_by_side { stage.name.to_string() } else { String::new() },
+            stop_after: args.stop_after,
             ..TrainOptions::default()
         };
         Ok(Some((model.initialized(), options)))
     };
     let run = |stage: &StagePlan, model: ProspectNet, options: &TrainOptions| -> Result<(), CliError> {
+        let checkpoints = args.out.join("checkpoints").join(stage.name);
         let (model, history) = train_stage(
             model,
             &stage.config,
@@ -345,9 +356,13 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
             // Without validation pairs a stage trains without validating.
             (!val_samples.is_empty()).then_some(&validation),
             options,
-            Some(&args.out.join("checkpoints").join(stage.name)),
+            Some(&checkpoints),
             &device,
         )?;
+        if history.step < stage.steps {
+            println!("{}: stopped at step {} of {}, checkpointed in {}", stage.name, history.step, stage.steps, checkpoints.display());
+            return Ok(());
+        }
         let weights = args.out.join(format!("{}.safetensors", stage.name));
         export::save(&model, &stage.config, &weights)?;
         write_history(&args.out, stage.name, &history)?;

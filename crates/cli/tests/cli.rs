@@ -678,6 +678,40 @@ fn run_from_shipped_marginal_stage(out: &Path) -> PathBuf {
     out.to_path_buf()
 }
 
+/// `--stop-after` ends each stage at that step with its checkpoint and without its
+/// weights; the same command again finishes it, with the weights of a run without the
+/// stop. A stage that starts from a stage stopped early waits for it.
+#[cfg(feature = "model")]
+#[test]
+fn train_stopped_and_started_again_equals_a_run_without_the_stop() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = demo_dataset(dir.path(), 3);
+    let whole = run_from_shipped_marginal_stage(&dir.path().join("whole"));
+    let stopped = run_from_shipped_marginal_stage(&dir.path().join("stopped"));
+    let train = |out: &Path, extra: &[&dyn AsRef<std::ffi::OsStr>]| {
+        let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
+            vec![&"train", &"--data", &data, &"--out", &out, &"--stage", &"joint", &"--joint-steps", &"4", &"--batch", &"1", &"--eval-every", &"2"];
+        args.extend_from_slice(extra);
+        ok(&prospect(&args))
+    };
+    train(&whole, &[]);
+    let log = train(&stopped, &[&"--stop-after", &"3"]);
+    assert!(log.contains("joint: stopped at step 3 of 4"), "{log}");
+    assert!(!stopped.join("joint.safetensors").exists(), "a stage stopped early wrote its weights");
+    train(&stopped, &[]);
+    let joint = |out: &Path| std::fs::read(out.join("joint.safetensors")).unwrap();
+    assert!(joint(&stopped) == joint(&whole), "the resumed run differs from the run without the stop");
+    // A marginal stage stopped early: the stages from it do not start.
+    let fresh = dir.path().join("fresh");
+    let log = ok(&prospect(&[
+        &"train", &"--data", &data, &"--out", &fresh, &"--marginal-steps", &"2", &"--joint-steps", &"1",
+        &"--batch", &"1", &"--stop-after", &"1",
+    ]));
+    assert!(log.contains("marginal-stage1: stopped at step 1 of 2"), "{log}");
+    assert!(log.contains("joint: starts from marginal-stage1, which stopped before its end"), "{log}");
+    assert!(!fresh.join("joint.safetensors").exists() && !fresh.join("marginal-stage1.safetensors").exists());
+}
+
 /// A stage that starts from the marginal stage refuses a marginal-stage file of
 /// another config (here: absolute sine terms for a `--motion-relative` run) and takes
 /// one of the same.

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::grad_clipping::GradientClippingConfig;
-use burn::module::Module;
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -62,6 +62,11 @@ pub struct TrainOptions {
     /// output); not part of the history.
     #[serde(skip)]
     pub label: String,
+    /// Ends the run after this step, checkpointed, as a run cut off there would end (a
+    /// working session's end): the schedule stays that of `steps`, and a run started
+    /// again with the same checkpoint resumes at this step. Not part of the history.
+    #[serde(skip)]
+    pub stop_after: Option<usize>,
 }
 
 fn unit_weight() -> f32 {
@@ -82,6 +87,7 @@ impl Default for TrainOptions {
             score_weight: 1.0,
             pair_weight: 1.0,
             label: String::new(),
+            stop_after: None,
         }
     }
 }
@@ -280,14 +286,15 @@ pub fn train(
     model = std::thread::scope(|scope| -> Result<ProspectNet, ModelError> {
         // Computed features are drawn one step ahead, on another thread.
         let fetch = |step: usize| scope.spawn(move || train_set.draw(config.stage, options, step));
-        let mut next = (prefetch && history.step < options.steps).then(|| fetch(history.step));
-        while history.step < options.steps {
+        let end = options.stop_after.map_or(options.steps, |s| s.min(options.steps));
+        let mut next = (prefetch && history.step < end).then(|| fetch(history.step));
+        while history.step < end {
             let step = history.step;
             let drawn = match next.take() {
                 Some(handle) => handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?,
                 None => train_set.draw(config.stage, options, step)?,
             };
-            if prefetch && step + 1 < options.steps {
+            if prefetch && step + 1 < end {
                 next = Some(fetch(step + 1));
             }
             let lr = schedule(options.learning_rate, step, options.warmup, options.steps);
@@ -317,22 +324,24 @@ pub fn train(
                     }
                 ));
             }
-            let last = history.step == options.steps;
-            if history.step % options.eval_every.max(1) == 0 || last {
-                if let Some(v) = validation {
-                    let result = validate(&model, config, v, history.step, device)?;
-                    let line = format!(
-                        "{}step {:>6}  val 8 s: minADE {:.3} minFDE {:.3} MR {:.3} Overlap {:.3} mAP {:.3}",
-                        label_prefix(options),
-                        result.step, result.min_ade, result.min_fde, result.miss_rate, result.overlap_rate, result.map
-                    );
-                    match &bar {
-                        Some(bar) if !bar.is_hidden() => bar.println(line),
-                        Some(_) => println!("{line}"),
-                        None => {}
-                    }
-                    history.validation.push(result);
+            let validates = history.step % options.eval_every.max(1) == 0 || history.step == options.steps;
+            if validates && let Some(v) = validation {
+                let result = validate(&model, config, v, history.step, device)?;
+                let line = format!(
+                    "{}step {:>6}  val 8 s: minADE {:.3} minFDE {:.3} MR {:.3} Overlap {:.3} mAP {:.3}",
+                    label_prefix(options),
+                    result.step, result.min_ade, result.min_fde, result.miss_rate, result.overlap_rate, result.map
+                );
+                match &bar {
+                    Some(bar) if !bar.is_hidden() => bar.println(line),
+                    Some(_) => println!("{line}"),
+                    None => {}
                 }
+                history.validation.push(result);
+            }
+            // A run stopped early checkpoints where it stops, and validates only where
+            // a run without the stop would.
+            if validates || history.step == end {
                 history.seconds = seconds_before + started.elapsed().as_secs_f64();
                 if let Some(dir) = checkpoint {
                     save_checkpoint(dir, &model, config, &optimizer, &history)?;
@@ -510,6 +519,42 @@ fn checkpoint_paths(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
     )
 }
 
+/// Where a checkpoint keeps its parameters' ids (`ParamIds`).
+fn param_ids_path(dir: &Path) -> PathBuf {
+    dir.join("param-ids.json")
+}
+
+/// The float parameters' ids, in the module's order. Adam keeps its moments and step
+/// count by parameter id, and a model read back from a weights file draws new ids: a
+/// resumed run gives its parameters the ids they trained under, or Adam would start
+/// again from zero moments at step one (`SetParamIds`).
+#[derive(Default)]
+struct ParamIds(Vec<u64>);
+
+impl ModuleVisitor for ParamIds {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        self.0.push(param.id.val());
+    }
+}
+
+/// Gives a module's float parameters, in its order, the ids of `ParamIds`.
+struct SetParamIds<'a>(std::slice::Iter<'a, u64>);
+
+impl ModuleMapper for SetParamIds<'_> {
+    fn map_float<const D: usize>(&mut self, mut param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        if let Some(&id) = self.0.next() {
+            param.id = ParamId::from(id);
+        }
+        param
+    }
+}
+
+fn param_ids(model: &ProspectNet) -> Vec<u64> {
+    let mut ids = ParamIds::default();
+    model.visit(&mut ids);
+    ids.0
+}
+
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ModelError + '_ {
     move |source| ModelError::Io {
         path: path.display().to_string(),
@@ -527,6 +572,9 @@ fn save_checkpoint(
     std::fs::create_dir_all(dir).map_err(io_error(dir))?;
     let (weights, optim, hist) = checkpoint_paths(dir);
     crate::export::save(model, config, &weights)?;
+    let ids = param_ids_path(dir);
+    let json = serde_json::to_string(&param_ids(model)).expect("ids serialize");
+    std::fs::write(&ids, json).map_err(io_error(&ids))?;
     optimizer.save(&optim).map_err(|e| ModelError::Store {
         path: optim.display().to_string(),
         message: e.to_string(),
@@ -560,6 +608,28 @@ fn resume(
             message: "the checkpoint was trained with another model config".into(),
         });
     }
+    let ids = param_ids_path(dir);
+    let model = if ids.exists() {
+        let text = std::fs::read_to_string(&ids).map_err(io_error(&ids))?;
+        let trained: Vec<u64> = serde_json::from_str(&text).map_err(|e| ModelError::Store {
+            path: ids.display().to_string(),
+            message: format!("checkpoint parameter ids: {e}"),
+        })?;
+        let count = param_ids(&model).len();
+        if trained.len() != count {
+            return Err(ModelError::Store {
+                path: ids.display().to_string(),
+                message: format!("{} parameter ids for a model of {count} parameters", trained.len()),
+            });
+        }
+        model.map(&mut SetParamIds(trained.iter()))
+    } else {
+        eprintln!(
+            "{}: a checkpoint without its parameter ids (an older build): Adam's moments start again from zero",
+            dir.display()
+        );
+        model
+    };
     let optimizer = optimizer.load(&optim).map_err(|e| ModelError::Store {
         path: optim.display().to_string(),
         message: e.to_string(),

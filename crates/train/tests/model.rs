@@ -16,7 +16,7 @@ use prospect_train::predict::{Mode, Predictor};
 use prospect_core::model::input::{AgentInput, PairInput};
 use prospect_core::model::weights::WeightsError;
 use prospect_train::sample::AgentBatch;
-use prospect_train::train::{TrainOptions, TrainSet, train};
+use prospect_train::train::{History, TrainOptions, TrainSet, ValidationSet, train};
 use prospect_train::export;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -323,6 +323,60 @@ fn training_resumes_from_its_checkpoint() {
     assert_eq!(resumed.step, 5);
     assert_eq!(resumed.losses.len(), 5);
     assert_eq!(resumed.losses[..3], first.losses[..]);
+}
+
+/// A run stopped at a step (`stop_after`, as a working session's end) and started again
+/// from its checkpoint trains the weights, the loss terms and the validations of a run
+/// without the stop, bit for bit: the schedule, the batches, Adam's moments and its step
+/// count all come back. The stop falls between two validations, where a run killed
+/// there would have left the checkpoint before; it checkpoints anyway.
+#[test]
+fn a_stopped_run_resumed_trains_what_a_run_without_the_stop_trains() {
+    let device = device().autodiff();
+    let scenarios = demo_scenarios(5);
+    let config = small(Stage::Marginal);
+    let joint_config = ModelConfig {
+        stage: Stage::Joint,
+        ..config.clone()
+    };
+    let samples: Vec<PairInput> = scenarios.iter().map(|s| PairInput::new(s, &config).unwrap()).collect();
+    let set = TrainSet::features(&samples);
+    let validation = ValidationSet {
+        scenarios: &scenarios[..2],
+        samples: &samples[..2],
+    };
+    let options = TrainOptions {
+        batch: 2,
+        warmup: 2,
+        eval_every: 2,
+        ..quick(7)
+    };
+    let marginal = ProspectNet::new(&config, &device);
+    let joint = ProspectNet::joint_from_marginal(marginal.clone(), &joint_config, &device);
+    let dir = tempfile::tempdir().unwrap();
+    for (name, start, stage_config) in [("marginal", marginal, &config), ("joint", joint, &joint_config)] {
+        let weights = |model: &ProspectNet, label: &str| {
+            let path = dir.path().join(format!("{name}-{label}.safetensors"));
+            export::save(model, stage_config, &path).unwrap();
+            std::fs::read(&path).unwrap()
+        };
+        let validated = Some(&validation);
+        let (whole, whole_history) = train(start.clone(), stage_config, &set, validated, &options, None, &device).unwrap();
+        let checkpoint = dir.path().join(format!("{name}-checkpoint"));
+        let stop = TrainOptions { stop_after: Some(3), ..options.clone() };
+        let (_, stopped) = train(start.clone(), stage_config, &set, validated, &stop, Some(&checkpoint), &device).unwrap();
+        assert_eq!((stopped.step, stopped.losses.len(), stopped.validation.len()), (3, 3, 1), "{name}");
+        let (resumed, history) = train(start.clone(), stage_config, &set, validated, &options, Some(&checkpoint), &device).unwrap();
+        assert_eq!(history.step, 7);
+        assert_eq!(history.losses, whole_history.losses, "{name}: the loss terms differ");
+        let steps = |h: &History| h.validation.iter().map(|v| (v.step, v.min_fde.to_bits())).collect::<Vec<_>>();
+        assert_eq!(steps(&history), steps(&whole_history), "{name}: the validations differ");
+        assert!(weights(&resumed, "resumed") == weights(&whole, "whole"), "{name}: the trained weights differ");
+        // Without the checkpoint the same three steps start again from the beginning:
+        // what came back was the run, not a fresh start with equal results.
+        let (fresh, _) = train(start, stage_config, &set, validated, &stop, None, &device).unwrap();
+        assert!(weights(&fresh, "fresh") != weights(&whole, "whole"), "{name}: three steps equal seven");
+    }
 }
 
 /// Features computed batch by batch from the scenarios train the same weights, bit
