@@ -3,12 +3,21 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn prospect(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
+/// An argument of `prospect`: a string or a path.
+type Arg<'a> = &'a dyn AsRef<std::ffi::OsStr>;
+
+fn prospect(args: &[Arg]) -> Output {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_prospect"));
     for a in args {
         cmd.arg(a);
     }
     cmd.output().expect("the prospect binary runs")
+}
+
+/// `prospect` with a test's arguments followed by one call's own.
+#[cfg(feature = "model")]
+fn prospect_with(args: &[Arg], extra: &[Arg]) -> Output {
+    prospect(&[args, extra].concat())
 }
 
 fn ok(out: &Output) -> String {
@@ -117,10 +126,7 @@ fn bad_input_is_a_readable_error_not_a_panic() {
     let bad = dir.path().join("bad.json");
     std::fs::write(&bad, value.to_string()).unwrap();
     for args in [vec!["info"], vec!["render", "-o", "/dev/null.png"]] {
-        let mut all: Vec<&dyn AsRef<std::ffi::OsStr>> = args
-            .iter()
-            .map(|a| a as &dyn AsRef<std::ffi::OsStr>)
-            .collect();
+        let mut all: Vec<Arg> = args.iter().map(|a| a as Arg).collect();
         all.insert(1, &bad);
         let out = prospect(&all);
         assert_eq!(out.status.code(), Some(1));
@@ -688,11 +694,8 @@ fn train_stopped_and_started_again_equals_a_run_without_the_stop() {
     let data = demo_dataset(dir.path(), 3);
     let whole = run_from_shipped_marginal_stage(&dir.path().join("whole"));
     let stopped = run_from_shipped_marginal_stage(&dir.path().join("stopped"));
-    let train = |out: &Path, extra: &[&dyn AsRef<std::ffi::OsStr>]| {
-        let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
-            vec![&"train", &"--data", &data, &"--out", &out, &"--stage", &"joint", &"--joint-steps", &"4", &"--batch", &"1", &"--eval-every", &"2"];
-        args.extend_from_slice(extra);
-        ok(&prospect(&args))
+    let train = |out: &Path, extra: &[Arg]| {
+        ok(&prospect_with(&[&"train", &"--data", &data, &"--out", &out, &"--stage", &"joint", &"--joint-steps", &"4", &"--batch", &"1", &"--eval-every", &"2"], extra))
     };
     train(&whole, &[]);
     let log = train(&stopped, &[&"--stop-after", &"3"]);
@@ -721,11 +724,8 @@ fn train_starts_only_from_a_marginal_stage_of_its_config() {
     let dir = tempfile::tempdir().unwrap();
     let data = demo_dataset(dir.path(), 2);
     let out = run_from_shipped_marginal_stage(&dir.path().join("run"));
-    let run = |extra: &[&dyn AsRef<std::ffi::OsStr>]| {
-        let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
-            vec![&"train", &"--data", &data, &"--out", &out, &"--stage", &"joint", &"--joint-steps", &"1", &"--batch", &"1"];
-        args.extend_from_slice(extra);
-        prospect(&args)
+    let run = |extra: &[Arg]| {
+        prospect_with(&[&"train", &"--data", &data, &"--out", &out, &"--stage", &"joint", &"--joint-steps", &"1", &"--batch", &"1"], extra)
     };
     let refused = run(&[&"--motion-relative"]);
     assert!(!refused.status.success());
@@ -751,7 +751,7 @@ fn train_takes_the_union_of_several_datasets() {
     write_dataset(&val_only, &[(Split::Val, &scenarios[6..8])], 10, "test").unwrap();
     let out = dir.path().join("run");
     let train = |data: &[&std::path::Path]| {
-        let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
+        let mut args: Vec<Arg> =
             vec![&"train", &"--out", &out, &"--stage", &"marginal-stage1", &"--marginal-steps", &"1", &"--batch", &"1"];
         for d in data {
             args.push(&"--data");
@@ -801,11 +801,8 @@ fn train_side_by_side_equals_each_stage_alone() {
     let data = demo_dataset(dir.path(), 3);
     let alone = run_from_shipped_marginal_stage(&dir.path().join("alone"));
     let side = run_from_shipped_marginal_stage(&dir.path().join("side"));
-    let train = |out: &Path, extra: &[&dyn AsRef<std::ffi::OsStr>]| {
-        let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
-            vec![&"train", &"--data", &data, &"--out", &out, &"--joint-steps", &"2", &"--batch", &"1", &"--eval-every", &"1"];
-        args.extend_from_slice(extra);
-        ok(&prospect(&args))
+    let train = |out: &Path, extra: &[Arg]| {
+        ok(&prospect_with(&[&"train", &"--data", &data, &"--out", &out, &"--joint-steps", &"2", &"--batch", &"1", &"--eval-every", &"1"], extra))
     };
     const FROM_MARGINAL: [&str; 3] = ["joint", "marginal", "joint-no-candidates"];
     for stage in FROM_MARGINAL {
