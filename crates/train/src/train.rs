@@ -511,17 +511,25 @@ pub fn validate(
     })
 }
 
-fn checkpoint_paths(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
-    (
-        dir.join("checkpoint.safetensors"),
-        dir.join("optimizer.bin"),
-        dir.join("history.json"),
-    )
+/// A checkpoint's files in its directory.
+struct CheckpointPaths {
+    weights: PathBuf,
+    optimizer: PathBuf,
+    /// The parameters' ids (`ParamIds`).
+    param_ids: PathBuf,
+    /// Written last: it marks a checkpoint whole.
+    history: PathBuf,
 }
 
-/// Where a checkpoint keeps its parameters' ids (`ParamIds`).
-fn param_ids_path(dir: &Path) -> PathBuf {
-    dir.join("param-ids.json")
+impl CheckpointPaths {
+    fn in_dir(dir: &Path) -> Self {
+        CheckpointPaths {
+            weights: dir.join("checkpoint.safetensors"),
+            optimizer: dir.join("optimizer.bin"),
+            param_ids: dir.join("param-ids.json"),
+            history: dir.join("history.json"),
+        }
+    }
 }
 
 /// The float parameters' ids, in the module's order. Adam keeps its moments and step
@@ -570,9 +578,9 @@ fn save_checkpoint(
     history: &History,
 ) -> Result<(), ModelError> {
     std::fs::create_dir_all(dir).map_err(io_error(dir))?;
-    let (weights, optim, hist) = checkpoint_paths(dir);
+    let CheckpointPaths { weights, optimizer: optim, param_ids: ids, history: hist } =
+        CheckpointPaths::in_dir(dir);
     crate::export::save(model, config, &weights)?;
-    let ids = param_ids_path(dir);
     let json = serde_json::to_string(&param_ids(model)).expect("ids serialize");
     std::fs::write(&ids, json).map_err(io_error(&ids))?;
     optimizer.save(&optim).map_err(|e| ModelError::Store {
@@ -592,7 +600,8 @@ fn resume(
     device: &Device,
     optimizer: ModuleOptimizer,
 ) -> Result<Option<(ProspectNet, ModuleOptimizer, History)>, ModelError> {
-    let (weights, optim, hist) = checkpoint_paths(dir);
+    let CheckpointPaths { weights, optimizer: optim, param_ids: ids, history: hist } =
+        CheckpointPaths::in_dir(dir);
     if !hist.exists() {
         return Ok(None);
     }
@@ -608,7 +617,6 @@ fn resume(
             message: "the checkpoint was trained with another model config".into(),
         });
     }
-    let ids = param_ids_path(dir);
     let model = if ids.exists() {
         let text = std::fs::read_to_string(&ids).map_err(io_error(&ids))?;
         let trained: Vec<u64> = serde_json::from_str(&text).map_err(|e| ModelError::Store {
