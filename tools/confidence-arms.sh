@@ -39,13 +39,7 @@ set -e
 cd "$(dirname "$0")/.."
 cargo build --release --package prospect-cli
 P=${CARGO_TARGET_DIR:-target}/release/prospect
-case "$2" in
-heldout-signals) data=(--data datasets/heldout-signals --split val) ;;
-heldout) data=(--data datasets/heldout --split val) ;;
-val) data=(--data datasets/sumo --split val) ;;
-test) data=(--data datasets/sumo --split test) ;;
-*) sed -n '2,37p' "$0" >&2; exit 2 ;;
-esac
+source tools/scored-sets.sh
 case "$1" in
 eval)
   # Table 1's rows: the joint model, and the equal-steps marginal baseline's product
@@ -61,6 +55,7 @@ eval)
       --model ${name}_first=$spec:first-hit)
     cis+=(--ci ${name}_hit-$name --ci ${name}_first-$name)
   done
+  data=($(scored_set "$2" heldout heldout-signals val test))
   $P eval "${data[@]}" "${models[@]}" "${cis[@]}" --ci joint_first-marginal_first \
     --ci joint_first-marginal_pool_first "${@:3}"
   ;;

@@ -14,6 +14,7 @@ ARMS="0 2.3 4.6"
 OUT=runs/penalty
 cargo build --release --package prospect-cli
 P=${CARGO_TARGET_DIR:-target}/release/prospect
+source tools/scored-sets.sh
 case "$1" in
 train)
   steps=${2:-1500}
@@ -29,11 +30,7 @@ train)
   for pid in "${pids[@]}"; do wait $pid; done
   ;;
 eval)
-  case "$2" in
-  heldout) data="--data datasets/heldout --split val" ;;
-  val) data="--data datasets/sumo --split val" ;;
-  *) echo "usage: $0 eval heldout|val" >&2; exit 2 ;;
-  esac
+  data=$(scored_set "$2" heldout val)
   # The arms by name: no penalty, ln 10 and ln 100 nats.
   models=(--model none=$OUT/0/joint.safetensors --model ln10=$OUT/2.3/joint.safetensors
     --model ln100=$OUT/4.6/joint.safetensors)

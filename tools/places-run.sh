@@ -67,29 +67,11 @@ KEEP=experiments/$RUN
 cargo build --release --package prospect-cli
 P=${CARGO_TARGET_DIR:-target}/release/prospect
 source tools/kept-run.sh
+source tools/scored-sets.sh
 restore_run $OUT $KEEP
 
 STAGES="marginal-stage1 joint marginal joint-no-candidates"
 
-# dataset PLAN DIR: builds datasets/DIR with `--plan PLAN` unless it is there.
-dataset() {
-  test -f datasets/$2/manifest.json || cargo xtask dataset --plan $1
-}
-
-# scored_set SET ALLOWED…: the --data and --split that score on SET, one of ALLOWED
-# (its dataset built first if missing).
-scored_set() {
-  local set=$1
-  shift
-  case " $* " in *" $set "*) ;; *) echo "usage: $0 $mode $(echo $* | tr ' ' '|')" >&2; exit 2 ;; esac
-  case $set in
-  heldout | heldout-signals) dataset $set $set >&2; echo "--data datasets/$set --split val" ;;
-  val) echo "--data datasets/sumo --split val" ;;
-  test) echo "--data datasets/sumo --split test" ;;
-  esac
-}
-
-mode=$1
 case "$1" in
 train)
   shift

@@ -45,23 +45,12 @@ OUT=runs/signals-arms
 # checkpoints of the ones cut off in experiments/signals-full (`keep`), which git
 # tracks: a run that outlives its machine goes on from there.
 source tools/kept-run.sh
+source tools/scored-sets.sh
 FULL=runs/signals-full
 FULL_KEEP=experiments/signals-full
 FULL_STAGES="marginal-stage1 joint marginal joint-no-candidates"
 cargo build --release --package prospect-cli
 P=${CARGO_TARGET_DIR:-target}/release/prospect
-# The --data and --split of a set to choose by.
-held_out() {
-  case "$1" in
-  heldout-signals) echo "--data datasets/heldout-signals --split val" ;;
-  heldout) echo "--data datasets/heldout --split val" ;;
-  val) echo "--data datasets/sumo --split val" ;;
-  *) echo "usage: $0 eval|choose heldout-signals|heldout|val" >&2; exit 2 ;;
-  esac
-}
-dataset() {
-  test -f datasets/$2/manifest.json || cargo xtask dataset --plan $1
-}
 case "$1" in
 data)
   dataset places places
@@ -85,7 +74,7 @@ train)
   done
   ;;
 eval)
-  data=$(held_out "$2")
+  data=$(scored_set "$2" heldout-signals heldout val)
   models=()
   for arm in control signals added; do
     models+=(--model $arm=$OUT/$arm/joint.safetensors)
@@ -104,7 +93,7 @@ keep)
   keep_run $FULL $FULL_KEEP $FULL_STAGES
   ;;
 choose)
-  data=$(held_out "$2")
+  data=$(scored_set "$2" heldout-signals heldout val)
   # Against the joint model shipped when it was chosen (it ships now: weights/).
   models=(--model shipped=experiments/polylines128/joint.safetensors
     --model full=$FULL/joint.safetensors)
