@@ -35,18 +35,18 @@
 # replaced it); its `eval` puts the run at 64 (experiments/places) beside it as
 # `previous`.
 # RUN=signals-full is the run `tools/signals-arms.sh full` trains (the same recipe, the
-# signalised places added, each batch's features computed from its scenarios), the
-# shipped weights; its `eval` puts the run at 128 (experiments/polylines128) beside it
-# as `previous`.
-# RUN=signals-long is the shipped run's recipe at 12,000 steps a stage: none of the
-# shipped run's stages improved by less than 2 % over its last quarter, and 12,000
+# signalised places added, each batch's features computed from its scenarios), shipped
+# until the run at 12,000 steps replaced it; its `eval` puts the run at 128
+# (experiments/polylines128) beside it as `previous`.
+# RUN=signals-long is signals-full's recipe at 12,000 steps a stage: none of
+# signals-full's stages improved by less than 2 % over its last quarter, and 12,000
 # steps are 3.2 epochs of its 59,379 pairs, as many as the run before it trained on its
-# 40,991 (two of whose stages met the rule). `eval` puts the shipped run
-# (experiments/signals-full) beside it. The rule that decides whether it replaces the
+# 40,991 (two of whose stages met the rule). `eval` puts the run shipped
+# before it (experiments/signals-full) beside it. The rule that decides whether it replaces the
 # shipped weights, set before it trained: on each of the held-out signalised places,
 # the held-out places and val (`choose`), neither its minFDE nor its mAP interval
 # (mean over 3/5/8 s, run − shipped) excludes zero against it. The test split only
-# reports it.
+# reports it. By that rule it replaced them: the shipped weights.
 set -e
 cd "$(dirname "$0")/.."
 RUN=${RUN:-places}

@@ -78,7 +78,7 @@ enum Task {
     /// Train the ProspectNet weights on the SUMO dataset, the place-diverse one and the
     /// signalised one (each built first if missing), then evaluate them on the first
     /// one's test split:
-    /// Table 1 (docs/training.md; about four hours of training on 2 cores, after about
+    /// Table 1 (docs/training.md; about six hours of training on 2 cores, after about
     /// two hours of simulation for the data).
     Train {
         /// The project's dataset (`--plan full`): training, validation and test splits.

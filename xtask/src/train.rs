@@ -8,8 +8,8 @@ use crate::{Result, run};
 use std::path::Path;
 use std::process::Command;
 
-pub const MARGINAL_STEPS: &str = "8000";
-pub const JOINT_STEPS: &str = "8000";
+pub const MARGINAL_STEPS: &str = "12000";
+pub const JOINT_STEPS: &str = "12000";
 pub const EVAL_EVERY: &str = "500";
 
 /// Trains on `data` (the full plan: training, validation and test splits), `places`
