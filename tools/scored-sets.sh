@@ -17,7 +17,7 @@ scored_set() {
   *) echo "$(basename "$0"): the set is one of $(echo $* | tr ' ' '|'), not '$set'" >&2; return 2 ;;
   esac
   case $set in
-  heldout | heldout-signals) dataset $set $set >&2; echo "--data datasets/$set --split val" ;;
+  heldout | heldout-signals | heldout-cities) dataset $set $set >&2; echo "--data datasets/$set --split val" ;;
   val) echo "--data datasets/sumo --split val" ;;
   test) echo "--data datasets/sumo --split test" ;;
   *) echo "$(basename "$0"): no dataset scores on '$set'" >&2; return 2 ;;

@@ -109,6 +109,27 @@ pub const HELDOUT_SIGNALS_PLAN: &[(&str, u64, f64, &str)] = &[
     ("shipped:rilsa-4", 101, 0.5, "val"),
 ];
 
+/// A real city to train on (`cargo xtask dataset --plan cities`): RESCO's Ingolstadt
+/// network (InTAS; 21 signalised junctions in 2.7 × 2.7 km, real signal programs), eight
+/// demand seeds of 0.25 h — about 10,000 pairs in half an hour on 2 cores (seed 1: 1,254
+/// pairs, 1,536 SUMO seconds per simulated hour; docs/data.md). The training plans' real
+/// networks are small but for Braunschweig's; this one is a city's worth of junctions.
+pub fn cities_plan() -> Vec<(&'static str, u64, f64, &'static str)> {
+    (1..=8).map(|seed| ("resco:ingolstadt21", seed, 0.25, "train")).collect()
+}
+
+/// Real cities no training plan holds, to choose by (`cargo xtask dataset --plan
+/// heldout-cities`): the three Cologne networks of the RESCO benchmark, three separate
+/// signalised parts of a city no plan trains on. The held-out places are generated
+/// layouts and validation holds the training networks' own places; neither is the kind
+/// of place the test network is — an OSM-derived city never seen — and this set is
+/// (docs/training.md, "On real cities the model has not seen").
+pub const HELDOUT_CITIES_PLAN: &[(&str, u64, f64, &str)] = &[
+    ("resco:cologne8", 101, 0.5, "val"),
+    ("resco:cologne3", 101, 0.5, "val"),
+    ("resco:cologne1", 101, 0.5, "val"),
+];
+
 /// Which plan `cargo xtask dataset` builds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Plan {
@@ -122,6 +143,10 @@ pub enum Plan {
     Signals,
     /// `HELDOUT_SIGNALS_PLAN`: signalised places no training run saw, to choose by.
     HeldoutSignals,
+    /// `cities_plan`: a real signalised city to train on.
+    Cities,
+    /// `HELDOUT_CITIES_PLAN`: real cities no training run saw, to choose by.
+    HeldoutCities,
 }
 
 impl Plan {
@@ -132,6 +157,8 @@ impl Plan {
             Plan::Places => places_plan(),
             Plan::Signals => signals_plan(),
             Plan::HeldoutSignals => HELDOUT_SIGNALS_PLAN.to_vec(),
+            Plan::Cities => cities_plan(),
+            Plan::HeldoutCities => HELDOUT_CITIES_PLAN.to_vec(),
         }
     }
 
@@ -142,6 +169,8 @@ impl Plan {
             Plan::Places => "datasets/places",
             Plan::Signals => "datasets/signals",
             Plan::HeldoutSignals => "datasets/heldout-signals",
+            Plan::Cities => "datasets/cities",
+            Plan::HeldoutCities => "datasets/heldout-cities",
         }
     }
 }
@@ -272,4 +301,37 @@ pub fn demo_set(root: &Path, prospect: &Path) -> Result<()> {
         .arg(&export)
         .arg("--out")
         .arg(&demo))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::ValueEnum;
+
+    /// The real networks that only score: the test network and the held-out cities. (A
+    /// generated family can be held out by its seed, which is the layout; a real network
+    /// cannot.)
+    #[test]
+    fn no_plan_trains_on_a_real_network_that_scores() {
+        let scored: Vec<&str> = PLAN
+            .iter()
+            .filter(|p| p.3 == "test")
+            .chain(HELDOUT_CITIES_PLAN)
+            .map(|p| p.0)
+            .collect();
+        assert_eq!(scored.len(), 4, "Berlin and the three Cologne networks");
+        for plan in Plan::value_variants() {
+            for (net, seed, _, split) in plan.entries() {
+                if split == "train" {
+                    assert!(!scored.contains(&net), "{plan:?} trains on {net} (seed {seed})");
+                }
+            }
+        }
+        // Nor validates on one: validation chooses the model.
+        for (net, _, _, split) in PLAN.iter().chain(HELDOUT_PLAN).chain(HELDOUT_SIGNALS_PLAN) {
+            if *split == "val" {
+                assert!(!scored.contains(net), "{net} is in a validation split");
+            }
+        }
+    }
 }

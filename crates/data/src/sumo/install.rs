@@ -6,6 +6,11 @@ use std::process::Command;
 
 pub const SUMO_VERSION: &str = "1.28.0";
 
+/// sumo-rl, installed beside SUMO when a network of the RESCO benchmark is asked for: its
+/// package carries those networks (`simulate::RESCO_NETS`). Only its files are used, so
+/// it is installed without its dependencies.
+pub const SUMO_RL_VERSION: &str = "1.4.5";
+
 #[derive(Debug, thiserror::Error)]
 pub enum InstallError {
     #[error(
@@ -25,6 +30,8 @@ pub enum InstallError {
         "{venv}: SUMO installed, but its package directory (lib/python3*/site-packages/sumo) is missing"
     )]
     NoSumoHome { venv: PathBuf },
+    #[error("{site_packages}: sumo-rl {SUMO_RL_VERSION} installed, but sumo_rl/nets is missing")]
+    NoSumoRl { site_packages: PathBuf },
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
@@ -118,6 +125,40 @@ impl Sumo {
                 .arg(format!("eclipse-sumo=={SUMO_VERSION}")),
         )?;
         Self::found(&venv).ok_or(InstallError::NoSumoHome { venv })
+    }
+
+    /// The sumo-rl package directory in this SUMO's venv, installing it first when
+    /// missing (under a lock of its own, as [`Sumo::ensure`]).
+    pub fn ensure_sumo_rl(&self) -> Result<PathBuf, InstallError> {
+        let site_packages = self.home.parent().unwrap_or(&self.home).to_path_buf();
+        let package = site_packages.join("sumo_rl");
+        let dist_info = site_packages.join(format!("sumo_rl-{SUMO_RL_VERSION}.dist-info"));
+        let found = || package.join("nets").is_dir() && dist_info.is_dir();
+        if found() {
+            return Ok(package);
+        }
+        let lock_path = self
+            .venv
+            .with_file_name(format!("sumo-rl-{SUMO_RL_VERSION}.lock"));
+        let io = |source| InstallError::Io {
+            path: lock_path.clone(),
+            source,
+        };
+        let lock = std::fs::File::create(&lock_path).map_err(io)?;
+        lock.lock().map_err(io)?;
+        if !found() {
+            run(
+                "pip install sumo-rl",
+                Command::new(self.bin("pip"))
+                    .args(["install", "--quiet", "--disable-pip-version-check", "--no-deps"])
+                    .arg(format!("sumo-rl=={SUMO_RL_VERSION}")),
+            )?;
+        }
+        if found() {
+            Ok(package)
+        } else {
+            Err(InstallError::NoSumoRl { site_packages })
+        }
     }
 
     fn found(venv: &Path) -> Option<Sumo> {

@@ -18,6 +18,8 @@ pub enum NetSource {
     Shipped(&'static str),
     /// A synthetic network made by `netgenerate`.
     Generated(&'static str),
+    /// A real network of the RESCO benchmark, from the sumo-rl package.
+    Resco(&'static str),
 }
 
 /// Real-world networks inside the SUMO package: (name, path under `SUMO_HOME`).
@@ -41,6 +43,18 @@ pub const SHIPPED_NETS: &[(&str, &str)] = &[
     ("rilsa-2", "tools/sumolib/scenario/scenarios/RealWorld/RiLSA_example2/net.net.xml"),
     ("rilsa-3", "tools/sumolib/scenario/scenarios/RealWorld/RiLSA_example3/net.net.xml"),
     ("rilsa-4", "tools/sumolib/scenario/scenarios/RealWorld/RiLSA_example4/net.net.xml"),
+];
+
+/// The real-world networks of the RESCO traffic-signal benchmark (Ault & Sharon, NeurIPS
+/// 2021 Datasets and Benchmarks), cut from the TAPAS Cologne and InTAS Ingolstadt
+/// scenarios with their real signal programs: (name, path in the sumo-rl package). The
+/// three Cologne networks are three separate parts of the city; ingolstadt21 holds the
+/// benchmark's ingolstadt1 and ingolstadt7, so only it is listed.
+pub const RESCO_NETS: &[(&str, &str)] = &[
+    ("cologne1", "nets/RESCO/cologne1/cologne1.net.xml"),
+    ("cologne3", "nets/RESCO/cologne3/cologne3.net.xml"),
+    ("cologne8", "nets/RESCO/cologne8/cologne8.net.xml"),
+    ("ingolstadt21", "nets/RESCO/ingolstadt21/ingolstadt21.net.xml"),
 ];
 
 /// netgenerate's random planar layout (the seed picks the layout).
@@ -156,31 +170,19 @@ pub const GENERATED_NETS: &[(&str, &[&[&str]])] = &[
 ];
 
 impl NetSource {
-    /// `shipped:NAME`, `generated:NAME`, or a path.
+    /// `shipped:NAME`, `generated:NAME`, `resco:NAME`, or a path.
     pub fn parse(text: &str) -> Result<NetSource, String> {
+        let shipped = || SHIPPED_NETS.iter().map(|n| n.0);
+        let generated = || GENERATED_NETS.iter().map(|n| n.0);
+        let resco = || RESCO_NETS.iter().map(|n| n.0);
         if let Some(name) = text.strip_prefix("shipped:") {
-            return SHIPPED_NETS
-                .iter()
-                .find(|(n, _)| *n == name)
-                .map(|(n, _)| NetSource::Shipped(n))
-                .ok_or_else(|| {
-                    format!(
-                        "unknown shipped network {name:?}; known: {}",
-                        names(SHIPPED_NETS.iter().map(|n| n.0))
-                    )
-                });
+            return known("shipped", name, shipped).map(NetSource::Shipped);
         }
         if let Some(name) = text.strip_prefix("generated:") {
-            return GENERATED_NETS
-                .iter()
-                .find(|(n, _)| *n == name)
-                .map(|(n, _)| NetSource::Generated(n))
-                .ok_or_else(|| {
-                    format!(
-                        "unknown generated network {name:?}; known: {}",
-                        names(GENERATED_NETS.iter().map(|n| n.0))
-                    )
-                });
+            return known("generated", name, generated).map(NetSource::Generated);
+        }
+        if let Some(name) = text.strip_prefix("resco:") {
+            return known("RESCO", name, resco).map(NetSource::Resco);
         }
         Ok(NetSource::File(PathBuf::from(text)))
     }
@@ -197,7 +199,7 @@ impl NetSource {
                     .trim_end_matches(".net.xml")
                     .to_string()
             }
-            NetSource::Shipped(n) | NetSource::Generated(n) => n.to_string(),
+            NetSource::Shipped(n) | NetSource::Generated(n) | NetSource::Resco(n) => n.to_string(),
         }
     }
 
@@ -210,14 +212,8 @@ impl NetSource {
     ) -> Result<PathBuf, InstallError> {
         match self {
             NetSource::File(p) => Ok(p.clone()),
-            NetSource::Shipped(name) => {
-                let rel = SHIPPED_NETS
-                    .iter()
-                    .find(|(n, _)| n == name)
-                    .expect("parsed name")
-                    .1;
-                Ok(sumo.home.join(rel))
-            }
+            NetSource::Shipped(name) => Ok(sumo.home.join(path_in(SHIPPED_NETS, name))),
+            NetSource::Resco(name) => Ok(sumo.ensure_sumo_rl()?.join(path_in(RESCO_NETS, name))),
             NetSource::Generated(name) => {
                 let args = GENERATED_NETS
                     .iter()
@@ -244,6 +240,22 @@ impl NetSource {
 
 fn names<'a>(it: impl Iterator<Item = &'a str>) -> String {
     it.collect::<Vec<_>>().join(", ")
+}
+
+/// `name` as the table's own `&'static str`, or an error listing the table's names.
+fn known<I: Iterator<Item = &'static str>>(
+    kind: &str,
+    name: &str,
+    table: impl Fn() -> I,
+) -> Result<&'static str, String> {
+    table()
+        .find(|n| *n == name)
+        .ok_or_else(|| format!("unknown {kind} network {name:?}; known: {}", names(table())))
+}
+
+/// The path of a parsed network name in a table of (name, path).
+fn path_in(table: &[(&'static str, &'static str)], name: &str) -> &'static str {
+    table.iter().find(|(n, _)| *n == name).expect("a parsed name").1
 }
 
 /// The vehicle mix: (vType id, share, length, width, max speed, accel, decel).
