@@ -492,3 +492,38 @@ pub fn simulate(
         sumo_wall_s: started.elapsed().as_secs_f64(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_listed_network_parses_under_its_prefix_and_keeps_its_name() {
+        let tables = [
+            ("shipped", SHIPPED_NETS.iter().map(|n| n.0).collect::<Vec<_>>()),
+            ("generated", GENERATED_NETS.iter().map(|n| n.0).collect()),
+            ("resco", RESCO_NETS.iter().map(|n| n.0).collect()),
+        ];
+        for (prefix, names) in tables {
+            for name in names {
+                let source = NetSource::parse(&format!("{prefix}:{name}")).unwrap();
+                assert!(!matches!(source, NetSource::File(_)), "{prefix}:{name}");
+                assert_eq!(source.name(), name);
+            }
+        }
+        assert_eq!(NetSource::parse("resco:cologne8").unwrap(), NetSource::Resco("cologne8"));
+        let file = NetSource::parse("nets/cologne8.net.xml.gz").unwrap();
+        assert_eq!(file, NetSource::File("nets/cologne8.net.xml.gz".into()));
+        assert_eq!(file.name(), "cologne8");
+    }
+
+    #[test]
+    fn an_unknown_name_is_an_error_that_lists_the_known_ones() {
+        let err = NetSource::parse("resco:cologne2").unwrap_err();
+        assert!(err.contains("unknown RESCO network \"cologne2\""), "{err}");
+        assert!(err.contains("cologne1, cologne3, cologne8, ingolstadt21"), "{err}");
+        let err = NetSource::parse("shipped:paris").unwrap_err();
+        assert!(err.contains("unknown shipped network") && err.contains("braunschweig"), "{err}");
+        assert!(NetSource::parse("generated:maze").unwrap_err().contains("grid-tls"));
+    }
+}
