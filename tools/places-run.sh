@@ -9,13 +9,14 @@
 #   tools/places-run.sh keep             copies the finished stages and the checkpoint
 #                                        of a stage cut off to experiments/places as well
 #   tools/places-run.sh eval SET [ARG…]  Table 1's rows and the scorers' diagnosis on
-#                                        SET = heldout | val | test, the joint model of
-#                                        the run on the training split alone beside them
-#                                        (experiments/training-split); ARGs go to `eval`
+#                                        SET = heldout-cities | heldout | val | test, the
+#                                        joint model of the run before beside them
+#                                        (PREVIOUS below); ARGs go to `eval`
 #                                        (`--avoid-overlap off`: the score-only selection)
 #   tools/places-run.sh choose SET       the run's joint model against the shipped one
-#                                        (weights/) on SET = heldout-signals | heldout |
-#                                        val, with the intervals of run − shipped
+#                                        (weights/) on SET = heldout-cities |
+#                                        heldout-signals | heldout | val, with the
+#                                        intervals of run − shipped
 #   tools/places-run.sh ship [DIR]       makes DIR's four stages (default: runs/places) the
 #                                        shipped weights: copies them to weights/, records
 #                                        their metrics on the shipped test shard
@@ -47,6 +48,15 @@
 # the held-out places and val (`choose`), neither its minFDE nor its mAP interval
 # (mean over 3/5/8 s, run − shipped) excludes zero against it. The test split only
 # reports it. By that rule it replaced them: the shipped weights.
+# RUN=cities is signals-long's recipe with a real city added to the training data
+# (`cargo xtask dataset --plan cities`: RESCO's Ingolstadt, about 10,000 pairs): on the
+# held-out Cologne networks (`--plan heldout-cities`) the shipped scorers are as near
+# chance as on Berlin (docs/training.md, "On real cities the model has not seen"). Its
+# `eval` puts signals-long beside it. The rule that decides whether it replaces the
+# shipped weights, set before it trains: on each of the held-out cities, the held-out
+# signalised places, the held-out places and val (`choose`), neither its minFDE nor its
+# mAP interval (mean over 3/5/8 s, run − shipped) excludes zero against it. The test
+# split only reports it.
 set -e
 cd "$(dirname "$0")/.."
 RUN=${RUN:-places}
@@ -60,7 +70,10 @@ signals-full)
 signals-long)
   RECIPE=(--max-polylines 128 --data datasets/signals --train-features per-batch)
   STEPS=12000 PREVIOUS=experiments/signals-full ;;
-*) echo "RUN=$RUN: the runs are places, polylines128, signals-full and signals-long" >&2; exit 2 ;;
+cities)
+  RECIPE=(--max-polylines 128 --data datasets/signals --data datasets/cities --train-features per-batch)
+  STEPS=12000 PREVIOUS=experiments/signals-long ;;
+*) echo "RUN=$RUN: the runs are places, polylines128, signals-full, signals-long and cities" >&2; exit 2 ;;
 esac
 OUT=runs/$RUN
 KEEP=experiments/$RUN
@@ -77,7 +90,8 @@ train)
   shift
   dataset full sumo
   dataset places places
-  case $RUN in signals-*) dataset signals signals ;; esac
+  case $RUN in signals-* | cities) dataset signals signals ;; esac
+  case $RUN in cities) dataset cities cities ;; esac
   stages=${*:-$STAGES}
   train=(train --data datasets/sumo --data datasets/places --out $OUT
     --marginal-steps $STEPS --joint-steps $STEPS --eval-every 500 --seed 0 "${RECIPE[@]}")
@@ -106,7 +120,7 @@ keep)
   keep_run $OUT $KEEP $STAGES
   ;;
 eval)
-  data=$(scored_set "$2" heldout val test)
+  data=$(scored_set "$2" heldout-cities heldout val test)
   w() { echo "$1=$OUT/$1.safetensors"; }
   $P eval $data --model "$(w marginal)" --model "$(w joint)" --model "$(w joint-no-candidates)" \
     --model kinematic --model "marginal-pool=$OUT/marginal.safetensors:marginal-pool" \
@@ -118,7 +132,7 @@ eval)
     --model "$(w marginal)" --model previous=$PREVIOUS/joint.safetensors
   ;;
 choose)
-  data=$(scored_set "$2" heldout-signals heldout val)
+  data=$(scored_set "$2" heldout-cities heldout-signals heldout val)
   models=(--model shipped=weights/joint.safetensors --model $RUN=$OUT/joint.safetensors)
   $P eval $data "${models[@]}" --model kinematic --ci $RUN-shipped --by-network
   $P diagnose $data "${models[@]}" --by-network
@@ -146,7 +160,7 @@ ship)
   rm -r "$tmp"
   ;;
 *)
-  sed -n '2,29p' "$0" >&2
+  sed -n '2,30p' "$0" >&2
   exit 2
   ;;
 esac
