@@ -90,41 +90,34 @@ impl Sumo {
     /// others wait for it.
     pub fn ensure(cache: &Path, log: &dyn Fn(&str)) -> Result<Sumo, InstallError> {
         let venv = cache.join(format!("sumo-{SUMO_VERSION}"));
-        if let Some(sumo) = Self::found(&venv) {
-            return Ok(sumo);
-        }
-        let io = |path: &Path| {
-            let path = path.to_path_buf();
-            move |source| InstallError::Io { path, source }
-        };
-        std::fs::create_dir_all(cache).map_err(io(cache))?;
         let lock_path = cache.join(format!("sumo-{SUMO_VERSION}.lock"));
-        let lock = std::fs::File::create(&lock_path).map_err(io(&lock_path))?;
-        lock.lock().map_err(io(&lock_path))?;
-        // Installed by whoever held the lock before.
-        if let Some(sumo) = Self::found(&venv) {
-            return Ok(sumo);
-        }
-        // What an interrupted installation left is started over.
-        if venv.exists() {
-            std::fs::remove_dir_all(&venv).map_err(io(&venv))?;
-        }
-        log(&format!(
-            "installing SUMO {SUMO_VERSION} into {} (once)",
-            venv.display()
-        ));
-        run(
-            "python3 -m venv",
-            Command::new("python3").arg("-m").arg("venv").arg(&venv),
-        )?;
-        log("pip install eclipse-sumo");
-        run(
-            "pip install eclipse-sumo",
-            Command::new(venv.join("bin/pip"))
-                .args(["install", "--quiet", "--disable-pip-version-check"])
-                .arg(format!("eclipse-sumo=={SUMO_VERSION}")),
-        )?;
-        Self::found(&venv).ok_or(InstallError::NoSumoHome { venv })
+        let install = || {
+            // What an interrupted installation left is started over.
+            if venv.exists() {
+                std::fs::remove_dir_all(&venv).map_err(|source| InstallError::Io {
+                    path: venv.clone(),
+                    source,
+                })?;
+            }
+            log(&format!(
+                "installing SUMO {SUMO_VERSION} into {} (once)",
+                venv.display()
+            ));
+            run(
+                "python3 -m venv",
+                Command::new("python3").arg("-m").arg("venv").arg(&venv),
+            )?;
+            log("pip install eclipse-sumo");
+            run(
+                "pip install eclipse-sumo",
+                Command::new(venv.join("bin/pip"))
+                    .args(["install", "--quiet", "--disable-pip-version-check"])
+                    .arg(format!("eclipse-sumo=={SUMO_VERSION}")),
+            )
+            .map(drop)
+        };
+        let sumo = install_once(&lock_path, || Self::found(&venv), install)?;
+        sumo.ok_or_else(|| InstallError::NoSumoHome { venv: venv.clone() })
     }
 
     /// The sumo-rl package directory in this SUMO's venv, installing it first when
@@ -133,32 +126,21 @@ impl Sumo {
         let site_packages = self.home.parent().unwrap_or(&self.home).to_path_buf();
         let package = site_packages.join("sumo_rl");
         let dist_info = site_packages.join(format!("sumo_rl-{SUMO_RL_VERSION}.dist-info"));
-        let found = || package.join("nets").is_dir() && dist_info.is_dir();
-        if found() {
-            return Ok(package);
-        }
+        let found = || (package.join("nets").is_dir() && dist_info.is_dir()).then(|| package.clone());
         let lock_path = self
             .venv
             .with_file_name(format!("sumo-rl-{SUMO_RL_VERSION}.lock"));
-        let io = |source| InstallError::Io {
-            path: lock_path.clone(),
-            source,
-        };
-        let lock = std::fs::File::create(&lock_path).map_err(io)?;
-        lock.lock().map_err(io)?;
-        if !found() {
+        let install = || {
             run(
                 "pip install sumo-rl",
                 Command::new(self.bin("pip"))
                     .args(["install", "--quiet", "--disable-pip-version-check", "--no-deps"])
                     .arg(format!("sumo-rl=={SUMO_RL_VERSION}")),
-            )?;
-        }
-        if found() {
-            Ok(package)
-        } else {
-            Err(InstallError::NoSumoRl { site_packages })
-        }
+            )
+            .map(drop)
+        };
+        install_once(&lock_path, found, install)?
+            .ok_or_else(|| InstallError::NoSumoRl { site_packages: site_packages.clone() })
     }
 
     fn found(venv: &Path) -> Option<Sumo> {
@@ -179,6 +161,34 @@ impl Sumo {
             home,
         })
     }
+}
+
+/// What `found` finds; else, holding the lock file `lock_path` (simulations started side
+/// by side on a fresh machine all get here: one installs while the others wait), what
+/// `found` finds now that whoever held the lock before may have installed it; else
+/// `install`, and what `found` finds after it.
+fn install_once<T>(
+    lock_path: &Path,
+    found: impl Fn() -> Option<T>,
+    install: impl FnOnce() -> Result<(), InstallError>,
+) -> Result<Option<T>, InstallError> {
+    if let Some(it) = found() {
+        return Ok(Some(it));
+    }
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| InstallError::Io { path, source }
+    };
+    if let Some(dir) = lock_path.parent() {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+    }
+    let lock = std::fs::File::create(lock_path).map_err(io(lock_path))?;
+    lock.lock().map_err(io(lock_path))?;
+    if let Some(it) = found() {
+        return Ok(Some(it));
+    }
+    install()?;
+    Ok(found())
 }
 
 /// Runs a command to completion; a failure carries the tail of its stderr.

@@ -212,15 +212,10 @@ impl NetSource {
     ) -> Result<PathBuf, InstallError> {
         match self {
             NetSource::File(p) => Ok(p.clone()),
-            NetSource::Shipped(name) => Ok(sumo.home.join(path_in(SHIPPED_NETS, name))),
-            NetSource::Resco(name) => Ok(sumo.ensure_sumo_rl()?.join(path_in(RESCO_NETS, name))),
+            NetSource::Shipped(name) => Ok(sumo.home.join(entry_of(SHIPPED_NETS, name))),
+            NetSource::Resco(name) => Ok(sumo.ensure_sumo_rl()?.join(entry_of(RESCO_NETS, name))),
             NetSource::Generated(name) => {
-                let args = GENERATED_NETS
-                    .iter()
-                    .find(|(n, _)| n == name)
-                    .expect("parsed name")
-                    .1;
-                let args: Vec<&str> = args.concat();
+                let args: Vec<&str> = entry_of(GENERATED_NETS, name).concat();
                 let out = workdir.join(format!("{name}.net.xml"));
                 let mut cmd = sumo.command("netgenerate");
                 cmd.args(args.iter())
@@ -253,8 +248,8 @@ fn known<I: Iterator<Item = &'static str>>(
         .ok_or_else(|| format!("unknown {kind} network {name:?}; known: {}", names(table())))
 }
 
-/// The path of a parsed network name in a table of (name, path).
-fn path_in(table: &[(&'static str, &'static str)], name: &str) -> &'static str {
+/// What a table of (name, entry) holds for a parsed network name.
+fn entry_of<T: Copy>(table: &[(&str, T)], name: &str) -> T {
     table.iter().find(|(n, _)| *n == name).expect("a parsed name").1
 }
 
