@@ -1,4 +1,4 @@
-# Sourced by the run scripts (tools/places-run.sh, tools/signals-arms.sh,
+# Sourced by the run scripts (tools/places-run.sh, tools/signals-arms.sh, tools/cities-arms.sh,
 # tools/confidence-arms.sh, tools/penalty-arms.sh): the datasets they train on and the
 # sets they score on.
 
