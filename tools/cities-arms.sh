@@ -3,10 +3,10 @@
 # training"): joint stages of STEPS steps from the shipped marginal stage
 # (experiments/signals-long/marginal-stage1.safetensors, 128 polylines), seed 0, each
 # batch's features computed from its scenarios, alike but for the data:
-# - `control` on datasets/signals (`cargo xtask dataset --plan signals`, 16,448 pairs:
+# - `control` on datasets/signals (`cargo xtask dataset --plan signals`, 16,460 pairs:
 #   signalised random layouts and SUMO's signalised designs);
 # - `city` on datasets/signals and datasets/cities (`--plan cities`: RESCO's Ingolstadt,
-#   a real signalised city, eight demand seeds).
+#   a real signalised city, eight demand seeds, 10,810 pairs).
 # Side by side, a process each; then the held-out Cologne networks (`--plan
 # heldout-cities`), the held-out signalised places and the held-out places score them
 # beside each other and beside the shipped joint model (`eval` and `diagnose`). Neither
@@ -19,6 +19,9 @@
 # signalised places neither interval excludes zero against it. Then the full run that
 # adds it (`RUN=cities tools/places-run.sh train`) is worth its six hours; an arm this
 # short is not shipped.
+#
+# By that rule it paid: on Cologne city − control, minFDE mean [−0.808, −0.358] m, mAP
+# level; on the held-out signalised places both level (docs/training.md).
 #
 #   tools/cities-arms.sh train [STEPS]   (default 1500) into runs/cities-arms/<arm>
 #   tools/cities-arms.sh eval heldout-cities|heldout-signals|heldout
@@ -59,7 +62,7 @@ eval)
   $P diagnose $data "${models[@]}" --by-network
   ;;
 *)
-  sed -n '2,25p' "$0" >&2
+  sed -n '2,27p' "$0" >&2
   exit 2
   ;;
 esac

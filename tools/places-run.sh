@@ -49,14 +49,15 @@
 # (mean over 3/5/8 s, run − shipped) excludes zero against it. The test split only
 # reports it. By that rule it replaced them: the shipped weights.
 # RUN=cities is signals-long's recipe with a real city added to the training data
-# (`cargo xtask dataset --plan cities`: RESCO's Ingolstadt, about 10,000 pairs): on the
+# (`cargo xtask dataset --plan cities`: RESCO's Ingolstadt, 10,810 pairs): on the
 # held-out Cologne networks (`--plan heldout-cities`) the shipped scorers are as near
 # chance as on Berlin (docs/training.md, "On real cities the model has not seen"). Its
 # `eval` puts signals-long beside it. The rule that decides whether it replaces the
 # shipped weights, set before it trains: on each of the held-out cities, the held-out
 # signalised places, the held-out places and val (`choose`), neither its minFDE nor its
 # mAP interval (mean over 3/5/8 s, run − shipped) excludes zero against it. The test
-# split only reports it.
+# split only reports it. Before it, a short arm (tools/cities-arms.sh) found by a rule
+# of its own that the city pays on Cologne.
 set -e
 cd "$(dirname "$0")/.."
 RUN=${RUN:-places}

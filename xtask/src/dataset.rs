@@ -111,7 +111,7 @@ pub const HELDOUT_SIGNALS_PLAN: &[(&str, u64, f64, &str)] = &[
 
 /// A real city to train on (`cargo xtask dataset --plan cities`): RESCO's Ingolstadt
 /// network (InTAS; 21 signalised junctions in 2.7 × 2.7 km, real signal programs), eight
-/// demand seeds of 0.25 h — about 10,000 pairs in half an hour on 2 cores (seed 1: 1,254
+/// demand seeds of 0.25 h — 10,810 pairs in about half an hour on 2 cores (seed 1: 1,254
 /// pairs, 1,536 SUMO seconds per simulated hour; docs/data.md). The training plans' real
 /// networks are small but for Braunschweig's; this one is a city's worth of junctions.
 pub fn cities_plan() -> Vec<(&'static str, u64, f64, &'static str)> {
