@@ -57,7 +57,8 @@
 # signalised places, the held-out places and val (`choose`), neither its minFDE nor its
 # mAP interval (mean over 3/5/8 s, run − shipped) excludes zero against it. The test
 # split only reports it. Before it, a short arm (tools/cities-arms.sh) found by a rule
-# of its own that the city pays on Cologne.
+# of its own that the city pays on Cologne. By its rule it did not replace them: its mAP
+# on the held-out places is lower (experiments/cities/reports/choose.txt).
 set -e
 cd "$(dirname "$0")/.."
 RUN=${RUN:-places}
