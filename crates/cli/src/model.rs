@@ -553,6 +553,30 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
         "entropy of p",
         "uniform (ln N)",
     ]);
+    let mut by_motion = Table::new([
+        "model",
+        "network",
+        "the future",
+        "share of agents",
+        "best candidate's rank: median / mean",
+        "ranked first",
+        "nearest CV: median / mean",
+        "ranked first",
+        "best candidate's FDE (median, m)",
+        "constant velocity's",
+    ]);
+    let mut reach = Table::new([
+        "model",
+        "network",
+        "the future",
+        "nearest of the T targets",
+        "its lane reachable",
+        "of the top M targets",
+        "spread M, 2 m",
+        "spread M, 4 m",
+        "of the M trajectories",
+        "of the N candidates",
+    ]);
     let mut collisions = Table::new([
         "model",
         "network",
@@ -577,12 +601,12 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
             .collect::<Result<Vec<_>, _>>()
             .map_err(prospect_train::ModelError::from)?;
         let d = prospect_train::diagnose::diagnose(&predictor, &samples);
-        diagnosis_rows([&mut t, &mut per_agent, &mut collisions], [&name, "all"], &d);
+        diagnosis_rows([&mut t, &mut per_agent, &mut by_motion, &mut reach, &mut collisions], [&name, "all"], &d);
         report.insert(name.clone(), serde_json::to_value(&d).expect("serialisable"));
         for (network, indices) in &networks {
             let subset: Vec<PairInput> = indices.iter().map(|&i| samples[i].clone()).collect();
             let d = prospect_train::diagnose::diagnose(&predictor, &subset);
-            diagnosis_rows([&mut t, &mut per_agent, &mut collisions], [&name, network], &d);
+            diagnosis_rows([&mut t, &mut per_agent, &mut by_motion, &mut reach, &mut collisions], [&name, network], &d);
             by_network.entry(network).or_default().insert(name.clone(), serde_json::to_value(&d).expect("serialisable"));
         }
     }
@@ -598,6 +622,16 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
         print!("{}", t.render());
         println!("\nEach agent's N final candidates:");
         print!("{}", per_agent.render());
+        println!(
+            "\nThe same per what the agent's future does (stopped: slower than {} m/s now; a turn: the last second {}° off the heading now):",
+            prospect_train::diagnose::STOPPED_SPEED,
+            prospect_train::diagnose::TURN_RAD.to_degrees().round()
+        );
+        print!("{}", by_motion.render());
+        println!(
+            "\nHow near the true endpoint each step comes, m (medians; targets: target + offset; spread: M targets at least the radius apart):"
+        );
+        print!("{}", reach.render());
         println!("\nThe final candidate pairs whose boxes overlap (joint models; firsts before the selection's overlap rule):");
         print!("{}", collisions.render());
     }
@@ -605,10 +639,11 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
 }
 
 /// One diagnosis as rows: the scorers and the pair rankings in `t`, the per-agent
-/// candidate rankings in `per_agent`, the colliding pairs in `collisions`; `label` is
-/// the model and the network.
+/// candidate rankings in `per_agent` and per class of motion in `by_motion`, how near
+/// each step of the heads comes per class in `reach`, the colliding pairs in
+/// `collisions`; `label` is the model and the network.
 fn diagnosis_rows(
-    [t, per_agent, collisions]: [&mut crate::table::Table; 3],
+    [t, per_agent, by_motion, reach, collisions]: [&mut crate::table::Table; 5],
     label: [&str; 2],
     d: &prospect_train::diagnose::Diagnosis,
 ) {
@@ -670,6 +705,34 @@ fn diagnosis_rows(
             format!("{:.1}%", 100.0 * c.first),
             c.entropy.map_or("-".into(), |h| format!("{h:.3}")),
             format!("{:.3}", (c.n as f64).ln()),
+        ]);
+    }
+    for m in &d.by_motion {
+        let (p, cv) = (&m.by_probability, &m.by_constant_velocity);
+        by_motion.row([
+            model.clone(),
+            network.clone(),
+            m.motion.name().into(),
+            format!("{:.1}%", 100.0 * m.share),
+            format!("{:.0} / {:.2}", p.median, p.mean),
+            format!("{:.1}%", 100.0 * p.first),
+            format!("{:.0} / {:.2}", cv.median, cv.mean),
+            format!("{:.1}%", 100.0 * cv.first),
+            format!("{:.2}", m.best_candidate_fde),
+            format!("{:.2}", m.constant_velocity_fde),
+        ]);
+        let metres = |x: f64| format!("{x:.2}");
+        reach.row([
+            model.clone(),
+            network.clone(),
+            m.motion.name().into(),
+            metres(m.nearest_target),
+            format!("{:.1}%", 100.0 * m.nearest_target_reachable),
+            metres(m.nearest_top_m_target),
+            metres(m.nearest_spread_target[0]),
+            metres(m.nearest_spread_target[1]),
+            metres(m.nearest_trajectory),
+            metres(m.best_candidate_fde),
         ]);
     }
 }

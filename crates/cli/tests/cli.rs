@@ -618,6 +618,22 @@ fn diagnose_reports_each_scorers_fit_and_the_best_pairs_rank() {
     }
     let cv = &joint["best_pair_rank_constant_velocity"];
     assert_eq!((cv["pairs"].as_u64(), cv["n2"].as_u64()), (Some(20), Some(256)), "{cv}");
+    // Per class of what the future does: the classes part the 40 agents, and each step
+    // of the heads comes no nearer than the one before it can (the N candidates are
+    // some of the M trajectories; the top M targets are some of the T).
+    for model in ["joint", "marginal"] {
+        let classes = report[model]["by_motion"].as_array().unwrap();
+        let agents: u64 = classes.iter().map(|c| c["by_probability"]["agents"].as_u64().unwrap()).sum();
+        let share: f64 = classes.iter().map(|c| c["share"].as_f64().unwrap()).sum();
+        assert_eq!(agents, 40, "{model}: {classes:?}");
+        assert!((share - 1.0).abs() < 1e-9, "{model}: {share}");
+        for c in classes {
+            let m = |field: &str| c[field].as_f64().unwrap();
+            assert!(m("nearest_target") >= 0.0 && m("nearest_trajectory") <= m("best_candidate_fde") + 1e-4, "{model}: {c}");
+            assert!((0.0..=1.0).contains(&m("nearest_target_reachable")), "{model}: {c}");
+            assert_eq!(c["nearest_spread_target"].as_array().unwrap().len(), 2, "{model}: {c}");
+        }
+    }
     assert!(report["marginal"]["best_pair_rank_constant_velocity"].is_null());
 }
 

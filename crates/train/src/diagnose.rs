@@ -15,7 +15,8 @@ use burn::tensor::activation::log_softmax;
 use prospect_core::cpu::ops::softmax;
 use prospect_core::model::candidates::{Candidates, PairCandidates, colliding_pairs};
 use prospect_core::model::config::{ModelConfig, Stage};
-use prospect_core::model::input::{AgentInput, PairInput, Truth};
+use prospect_core::model::input::{AgentInput, PairInput, TARGET_FEATURES, Truth, state_speed};
+use prospect_core::scenario::STEP_HZ;
 use prospect_core::model::pairs::{l_inf, pair_loss};
 use prospect_core::model::selection::rank_order;
 use serde::Serialize;
@@ -163,6 +164,8 @@ pub struct Diagnosis {
     /// The same candidates ordered by how near their endpoint comes to constant
     /// velocity's: what a ranking that learned nothing but the agent's motion would do.
     pub best_candidate_rank_constant_velocity: CandidateRank,
+    /// Both rankings per class of what the agent's future does.
+    pub by_motion: Vec<MotionRank>,
 }
 
 fn entropy(p: &[f32]) -> f64 {
@@ -259,38 +262,187 @@ fn nearness_to(candidates: &Candidates, end: [f32; 2]) -> Vec<f32> {
         .collect()
 }
 
+/// What an agent's true future does, from its speed now and its path: classes a
+/// ranking gets right or wrong for different reasons (when a waiting agent starts
+/// hangs on a signal's next phase or on a gap in the cross traffic, which the inputs
+/// show only in part).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+pub enum Motion {
+    /// Slower than [`STOPPED_SPEED`] now, and moves less than [`MOVED_M`] in the future.
+    StaysStopped,
+    /// Slower than [`STOPPED_SPEED`] now, and moves on.
+    Starts,
+    /// Moving now, and some second of its future covers less than [`STOPPED_SPEED`] · 1 s.
+    Stops,
+    /// Moving throughout, and its last second heads more than [`TURN_RAD`] off its heading now.
+    Turns,
+    /// Moving throughout, about along its heading now.
+    Straight,
+}
+
+impl Motion {
+    pub const ALL: [Motion; 5] = [Motion::StaysStopped, Motion::Starts, Motion::Stops, Motion::Turns, Motion::Straight];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Motion::StaysStopped => "stays stopped",
+            Motion::Starts => "starts",
+            Motion::Stops => "stops",
+            Motion::Turns => "turns",
+            Motion::Straight => "straight on",
+        }
+    }
+
+    /// The class of a future in the agent's frame (origin where it is now, x along its
+    /// heading), `speed` its speed now in m/s.
+    pub fn of(speed: f32, truth: &Truth) -> Motion {
+        let points = truth.future_points();
+        let valid = |k: usize| truth.valid.get(k).copied().unwrap_or(false);
+        let norm = |p: [f32; 2]| p[0].hypot(p[1]);
+        if speed < STOPPED_SPEED {
+            return if norm(truth.endpoint) < MOVED_M { Motion::StaysStopped } else { Motion::Starts };
+        }
+        let second = STEP_HZ as usize;
+        let seconds = || (0..points.len().saturating_sub(second)).filter(move |&k| valid(k) && valid(k + second));
+        let covered = |k: usize| norm([points[k + second][0] - points[k][0], points[k + second][1] - points[k][1]]);
+        if seconds().any(|k| covered(k) < STOPPED_SPEED) {
+            return Motion::Stops;
+        }
+        match seconds().last() {
+            Some(k) if (points[k + second][1] - points[k][1]).atan2(points[k + second][0] - points[k][0]).abs() > TURN_RAD => {
+                Motion::Turns
+            }
+            _ => Motion::Straight,
+        }
+    }
+}
+
+/// Below this speed, m/s, an agent counts as stopped.
+pub const STOPPED_SPEED: f32 = 0.5;
+/// A stopped agent that moves at least this far, m, has started.
+pub const MOVED_M: f32 = 2.0;
+/// 30°: a last second heading further off the heading now is a turn.
+pub const TURN_RAD: f32 = std::f32::consts::FRAC_PI_6;
+
+/// The agents of one [`Motion`] class: their best candidate's rank, as
+/// [`CandidateRank`], and how far the best candidate and constant velocity end from the
+/// truth.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MotionRank {
+    pub motion: Motion,
+    /// The class's share of all agents.
+    pub share: f64,
+    pub by_probability: CandidateRank,
+    pub by_constant_velocity: CandidateRank,
+    /// Median distance, m, from the best candidate's endpoint to the true one.
+    pub best_candidate_fde: f64,
+    /// The same for constant velocity's endpoint.
+    pub constant_velocity_fde: f64,
+    /// Median distance, m, from the true endpoint to the nearest of the agent's
+    /// targets (all T sampled on the lanes, before the target head picks M): what the
+    /// candidates could reach at best.
+    pub nearest_target: f64,
+    /// Median distance, m, from the true endpoint to the nearest end of the M
+    /// trajectories (before duplicate rejection keeps N).
+    pub nearest_trajectory: f64,
+    /// To the nearest predicted endpoint (target + offset) of the head's top M targets.
+    pub nearest_top_m_target: f64,
+    /// The same for the spread selections of M targets, one per [`SPREAD_RADII_M`].
+    pub nearest_spread_target: [f64; SPREAD_RADII_M.len()],
+    /// The share of the agents whose nearest target lies on a lane they can reach
+    /// (`lanes::reachable`, a feature of every target).
+    pub nearest_target_reachable: f64,
+}
+
+/// One agent's candidates, as the rankings see them.
+struct AgentRanks {
+    motion: Motion,
+    by_probability: usize,
+    by_constant_velocity: usize,
+    entropy: f64,
+    best_fde: f32,
+    constant_velocity_fde: f32,
+    coverage: Option<Coverage>,
+}
+
+/// How near an agent's targets and heads come to its true endpoint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Coverage {
+    /// To the nearest of its T targets, m.
+    nearest_target: f32,
+    /// Whether the nearest target lies on a lane the agent can reach.
+    reachable: bool,
+    reach: Reach,
+}
+
 #[derive(Default)]
 struct CandidateSum {
-    by_probability: Vec<usize>,
-    by_constant_velocity: Vec<usize>,
+    agents: Vec<AgentRanks>,
     n: usize,
-    entropy: f64,
+}
+
+fn distance(a: [f32; 2], b: [f32; 2]) -> f32 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+fn median(mut x: Vec<f32>) -> f64 {
+    if x.is_empty() {
+        return f64::NAN;
+    }
+    x.sort_unstable_by(f32::total_cmp);
+    let n = x.len();
+    (f64::from(x[(n - 1) / 2]) + f64::from(x[n / 2])) / 2.0
 }
 
 impl CandidateSum {
-    fn add(&mut self, candidates: &Candidates, agent: &AgentInput) {
+    /// One agent's final candidates; `scale` is the config's coordinate scale (its
+    /// targets are stored divided by it), `reach` how near its heads came.
+    fn add(&mut self, candidates: &Candidates, agent: &AgentInput, scale: f32, reach: Reach) {
         let truth = agent.truth.as_ref().expect("pairs with a future");
-        self.add_ranks(candidates, truth, agent.constant_velocity_end);
+        let motion = Motion::of(state_speed(&agent.state), truth);
+        // The nearest real target, and whether the agent can reach its lane (the last
+        // of its features).
+        let (nearest_target, reachable) = (agent.targets.chunks_exact(2).zip(&agent.target_mask))
+            .zip(agent.target_features.chunks_exact(TARGET_FEATURES))
+            .filter(|((_, real), _)| **real)
+            .map(|((t, _), f)| (distance([t[0] * scale, t[1] * scale], truth.endpoint), f[TARGET_FEATURES - 1] > 0.5))
+            .fold((f32::INFINITY, false), |best, next| if next.0 < best.0 { next } else { best });
+        let coverage = Coverage { nearest_target, reachable, reach };
+        self.add_ranks(candidates, truth, agent.constant_velocity_end, motion, Some(coverage));
     }
 
-    fn add_ranks(&mut self, candidates: &Candidates, truth: &Truth, constant_velocity_end: [f32; 2]) {
+    fn add_ranks(
+        &mut self,
+        candidates: &Candidates,
+        truth: &Truth,
+        constant_velocity_end: [f32; 2],
+        motion: Motion,
+        coverage: Option<Coverage>,
+    ) {
         let future = truth.future_points();
         let distances: Vec<f32> = candidates.trajectories.iter().map(|t| -l_inf(t, &future, &truth.valid)).collect();
         let Some(&best) = rank_order(&distances).first() else { return };
-        self.by_probability.push(rank_of(&candidates.probs, best));
-        self.by_constant_velocity.push(rank_of(&nearness_to(candidates, constant_velocity_end), best));
+        let best_end = candidates.trajectories[best].last().copied().unwrap_or([f32::NAN; 2]);
+        self.agents.push(AgentRanks {
+            motion,
+            by_probability: rank_of(&candidates.probs, best),
+            by_constant_velocity: rank_of(&nearness_to(candidates, constant_velocity_end), best),
+            entropy: entropy(&candidates.probs),
+            best_fde: distance(best_end, truth.endpoint),
+            constant_velocity_fde: distance(constant_velocity_end, truth.endpoint),
+            coverage,
+        });
         self.n = candidates.probs.len();
-        self.entropy += entropy(&candidates.probs);
     }
 
-    /// The ranks under the probabilities, and under nearness to constant velocity.
-    fn rank(self) -> [CandidateRank; 2] {
+    /// The ranks of `agents` under the probabilities, and under nearness to constant
+    /// velocity.
+    fn summarise(&self, agents: &[&AgentRanks]) -> [CandidateRank; 2] {
         let summary = |mut ranks: Vec<usize>, entropy: Option<f64>| {
             ranks.sort_unstable();
-            let agents = ranks.len();
-            let count = agents.max(1) as f64;
+            let count = ranks.len().max(1) as f64;
             CandidateRank {
-                agents,
+                agents: ranks.len(),
                 n: self.n,
                 median: quantile(&ranks, 0.5),
                 mean: ranks.iter().sum::<usize>() as f64 / count,
@@ -299,10 +451,115 @@ impl CandidateSum {
             }
         };
         [
-            summary(self.by_probability, Some(self.entropy)),
-            summary(self.by_constant_velocity, None),
+            summary(agents.iter().map(|a| a.by_probability).collect(), Some(agents.iter().map(|a| a.entropy).sum())),
+            summary(agents.iter().map(|a| a.by_constant_velocity).collect(), None),
         ]
     }
+
+    /// Every agent's ranks: under the probabilities, and under nearness to constant velocity.
+    fn rank(&self) -> [CandidateRank; 2] {
+        self.summarise(&self.agents.iter().collect::<Vec<_>>())
+    }
+
+    /// The same per [`Motion`] class (the classes no agent has left out).
+    fn by_motion(&self) -> Vec<MotionRank> {
+        Motion::ALL
+            .into_iter()
+            .filter_map(|motion| {
+                let agents: Vec<&AgentRanks> = self.agents.iter().filter(|a| a.motion == motion).collect();
+                if agents.is_empty() {
+                    return None;
+                }
+                let [by_probability, by_constant_velocity] = self.summarise(&agents);
+                let covered: Vec<&Coverage> = agents.iter().filter_map(|a| a.coverage.as_ref()).collect();
+                let reach_median = |f: &dyn Fn(&Coverage) -> f32| median(covered.iter().map(|c| f(c)).collect());
+                Some(MotionRank {
+                    motion,
+                    share: agents.len() as f64 / self.agents.len() as f64,
+                    by_probability,
+                    by_constant_velocity,
+                    best_candidate_fde: median(agents.iter().map(|a| a.best_fde).collect()),
+                    constant_velocity_fde: median(agents.iter().map(|a| a.constant_velocity_fde).collect()),
+                    nearest_target: reach_median(&|c| c.nearest_target),
+                    nearest_target_reachable: covered.iter().filter(|c| c.reachable).count() as f64
+                        / covered.len().max(1) as f64,
+                    nearest_trajectory: reach_median(&|c| c.reach.trajectories),
+                    nearest_top_m_target: reach_median(&|c| c.reach.top_m),
+                    nearest_spread_target: std::array::from_fn(|k| reach_median(&|c| c.reach.spread[k])),
+                })
+            })
+            .collect()
+    }
+}
+
+/// Radii, m, of the spread selections of M targets [`spread_top`] measures.
+pub const SPREAD_RADII_M: [f32; 2] = [2.0, 4.0];
+
+/// The M targets a selection keeps: the best by `scores` whose `points` lie at least
+/// `radius` apart, then, if fewer than `m` do, the best of the rest. The head keeps
+/// the plain top M (radius 0); a spread selection keeps the branches of a junction
+/// that a top M crowded onto one lane would drop.
+pub fn spread_top(scores: &[f32], points: &[[f32; 2]], m: usize, radius: f32) -> Vec<usize> {
+    let order = rank_order(scores);
+    let mut kept: Vec<usize> = Vec::with_capacity(m);
+    for &k in &order {
+        if kept.len() == m {
+            return kept;
+        }
+        if kept.iter().all(|&j| distance(points[j], points[k]) >= radius) {
+            kept.push(k);
+        }
+    }
+    for &k in &order {
+        if kept.len() == m {
+            break;
+        }
+        if !kept.contains(&k) {
+            kept.push(k);
+        }
+    }
+    kept
+}
+
+/// How near the truth each step of the heads comes, m, per agent: the nearest end of
+/// the M trajectories, and the nearest predicted endpoint (target + offset) among the
+/// M targets kept by the head's top M and by spread selections.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Reach {
+    trajectories: f32,
+    top_m: f32,
+    spread: [f32; SPREAD_RADII_M.len()],
+}
+
+/// [`Reach`] per sample of `chunk`, agent `x`, of `heads` (computed on those agents' targets).
+fn reach_of(heads: &HeadsOutput, chunk: &[&PairInput], x: usize, config: &ModelConfig) -> Vec<Reach> {
+    let scale = config.coordinate_scale;
+    let [b, m, t, _] = heads.trajectories.dims();
+    let [_, targets] = heads.target_logits.dims();
+    let points = to_vec(heads.trajectories.clone());
+    let logits = to_vec(heads.target_logits.clone());
+    let offsets = to_vec(heads.offsets.clone());
+    (0..b.min(chunk.len()))
+        .map(|i| {
+            let agent = &chunk[i].agents[x];
+            let end = agent.truth.as_ref().expect("pairs with a future").endpoint;
+            let nearest = |ends: &mut dyn Iterator<Item = [f32; 2]>| ends.map(|e| distance(e, end)).fold(f32::INFINITY, f32::min);
+            let at = |k: usize| ((i * m + k) * t + t - 1) * 2;
+            let trajectories = nearest(&mut (0..m).map(|k| [points[at(k)] * scale, points[at(k) + 1] * scale]));
+            // Only the real targets compete (the padding's logits are masked).
+            let real: Vec<usize> = (0..targets.min(agent.target_mask.len())).filter(|&k| agent.target_mask[k]).collect();
+            let predicted: Vec<[f32; 2]> = real
+                .iter()
+                .map(|&k| {
+                    let (p, o) = (&agent.targets[2 * k..2 * k + 2], &offsets[(i * targets + k) * 2..(i * targets + k) * 2 + 2]);
+                    [(p[0] + o[0]) * scale, (p[1] + o[1]) * scale]
+                })
+                .collect();
+            let scores: Vec<f32> = real.iter().map(|&k| logits[i * targets + k]).collect();
+            let kept = |radius: f32| nearest(&mut spread_top(&scores, &predicted, m, radius).into_iter().map(|k| predicted[k]));
+            Reach { trajectories, top_m: kept(0.0), spread: SPREAD_RADII_M.map(kept) }
+        })
+        .collect()
 }
 
 /// The diagnosis of `predictor` on pairs with a future.
@@ -328,8 +585,9 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
                 first_pass.add_trajectories(&heads, chunk, x, config);
             } else {
                 trajectory.add_trajectories(&heads, chunk, x, config);
-                for (sample, c) in chunk.iter().zip(forward::candidates(&heads, config).0) {
-                    candidates.add(&c, &sample.agents[x]);
+                let reach = reach_of(&heads, chunk, x, config);
+                for ((sample, c), reach) in chunk.iter().zip(forward::candidates(&heads, config).0).zip(reach) {
+                    candidates.add(&c, &sample.agents[x], config.coordinate_scale, reach);
                 }
             }
         }
@@ -342,6 +600,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
         for (x, heads) in output.last_heads.iter().enumerate() {
             trajectory.add_trajectories(heads, chunk, x, config);
         }
+        let reach = [0, 1].map(|x| reach_of(&output.last_heads[x], chunk, x, config));
         for (i, sample) in chunk.iter().enumerate() {
             let target = forward::pair_target_of(&output, i, sample, config);
             let logits = &pair_logits[i * n * n..(i + 1) * n * n];
@@ -358,13 +617,14 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
             let paper_target = forward::pair_target_of(&output, i, sample, &paper);
             collisions.add(&colliding, [&paper_target, &softmax(logits), &softmax(&product)]);
             for x in 0..2 {
-                candidates.add(&output.candidates[x][i], &sample.agents[x]);
+                candidates.add(&output.candidates[x][i], &sample.agents[x], config.coordinate_scale, reach[x][i]);
             }
         }
     }
     let joint = config.stage == Stage::Joint;
     let n2 = config.n * config.n;
     let [by_probability, by_constant_velocity] = candidates.rank();
+    let by_motion = candidates.by_motion();
     Diagnosis {
         trajectory_scorer: trajectory.fit(),
         trajectory_scorer_first_pass: joint.then(|| first_pass.fit()),
@@ -375,6 +635,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
         collisions: joint.then(|| collisions.summary()),
         best_candidate_rank: by_probability,
         best_candidate_rank_constant_velocity: by_constant_velocity,
+        by_motion,
     }
 }
 
@@ -414,13 +675,13 @@ mod tests {
         };
         let mut sum = CandidateSum::default();
         // Constant velocity ends on the third candidate: the best (y = 0) comes second.
-        sum.add_ranks(&candidates, &truth, [3.0, -3.0]);
+        sum.add_ranks(&candidates, &truth, [3.0, -3.0], Motion::Straight, None);
         let uniform = Candidates {
             probs: vec![1.0 / 3.0; 3],
             ..candidates.clone()
         };
         // Here it ends beside the best.
-        sum.add_ranks(&uniform, &truth, [3.0, 0.1]);
+        sum.add_ranks(&uniform, &truth, [3.0, 0.1], Motion::Starts, None);
         let [r, cv] = sum.rank();
         assert_eq!((r.agents, r.n), (2, 3));
         // The nearest (y = 0) has the second probability; with equal ones, its index.
@@ -429,6 +690,57 @@ mod tests {
         assert!((r.entropy.unwrap() - h).abs() < 1e-6, "{r:?}");
         assert_eq!((cv.agents, cv.n, cv.mean, cv.first, cv.entropy), (2, 3, 1.5, 0.5, None));
         assert!(nearness_to(&candidates, [3.0, 5.0])[0] == 0.0);
+        let by_motion = sum.by_motion();
+        assert_eq!(by_motion.iter().map(|m| m.motion).collect::<Vec<_>>(), [Motion::Starts, Motion::Straight]);
+        let straight = &by_motion[1];
+        assert_eq!((straight.share, straight.by_probability.median, straight.by_constant_velocity.median), (0.5, 2.0, 2.0));
+        assert!((straight.best_candidate_fde - 0.2).abs() < 1e-6 && (straight.constant_velocity_fde - 3.2).abs() < 1e-6);
+    }
+
+    /// A future of `steps` points at 10 Hz along `path(t)`, t in seconds.
+    fn future(steps: usize, path: impl Fn(f32) -> [f32; 2]) -> Truth {
+        let points: Vec<[f32; 2]> = (1..=steps).map(|k| path(k as f32 / 10.0)).collect();
+        Truth { future: points.iter().flatten().copied().collect(), valid: vec![true; steps], endpoint: points[steps - 1], label: 0 }
+    }
+
+    #[test]
+    fn motion_classes_follow_the_speed_now_and_the_path() {
+        assert_eq!(Motion::of(0.1, &future(80, |t| [0.1 * t, 0.0])), Motion::StaysStopped);
+        assert_eq!(Motion::of(0.1, &future(80, |t| [0.5 * t * t, 0.0])), Motion::Starts);
+        // Brakes from 10 m/s to a halt at 5 s and waits.
+        let braking = |t: f32| [if t < 5.0 { 10.0 * t - t * t } else { 25.0 }, 0.0];
+        assert_eq!(Motion::of(10.0, &future(80, braking)), Motion::Stops);
+        assert_eq!(Motion::of(10.0, &future(80, |t| [10.0 * t, 0.0])), Motion::Straight);
+        // A quarter circle of radius 20 m at 5 m/s: heading 90° off at the end.
+        let turn = |t: f32| {
+            let a = (5.0 * t / 20.0).min(std::f32::consts::FRAC_PI_2);
+            [20.0 * a.sin(), 20.0 - 20.0 * a.cos()]
+        };
+        assert_eq!(Motion::of(5.0, &future(60, turn)), Motion::Turns);
+        // A future without a whole valid second is not a turn nor a stop.
+        assert_eq!(Motion::of(5.0, &future(5, |t| [5.0 * t, 5.0 * t])), Motion::Straight);
+        assert_eq!(median(vec![3.0, 1.0, 2.0, 10.0]), 2.5);
+        assert!(median(Vec::new()).is_nan());
+    }
+
+    #[test]
+    fn a_spread_selection_keeps_the_best_points_the_radius_apart_then_fills_with_the_rest() {
+        // Ten targets 1 m apart on a line, the first scoring highest.
+        let points: Vec<[f32; 2]> = (0..10).map(|k| [k as f32, 0.0]).collect();
+        let scores: Vec<f32> = (0..10).map(|k| -(k as f32)).collect();
+        assert_eq!(spread_top(&scores, &points, 4, 0.0), [0, 1, 2, 3], "radius 0 is the top M");
+        assert_eq!(spread_top(&scores, &points, 4, 2.0), [0, 2, 4, 6]);
+        // Only 0, 4 and 8 lie 4 m apart: the fourth is the best of the rest.
+        assert_eq!(spread_top(&scores, &points, 4, 4.0), [0, 4, 8, 1]);
+        // A branch off the line, scored below everything on it, is kept once spread.
+        let mut branched = points.clone();
+        branched.push([3.0, 5.0]);
+        let mut low = scores.clone();
+        low.push(-100.0);
+        assert!(!spread_top(&low, &branched, 5, 0.0).contains(&10));
+        assert!(spread_top(&low, &branched, 5, 3.0).contains(&10));
+        assert_eq!(spread_top(&scores, &points, 20, 2.0).len(), 10, "no more than there are");
+        assert!(spread_top(&[], &[], 4, 2.0).is_empty());
     }
 
     #[test]
