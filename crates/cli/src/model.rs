@@ -575,6 +575,8 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
         "spread M, 2 m",
         "spread M, 4 m",
         "of the M trajectories",
+        "its score rank of M: median",
+        "within the first N",
         "of the N candidates",
     ]);
     let mut collisions = Table::new([
@@ -732,6 +734,8 @@ fn diagnosis_rows(
             metres(m.nearest_spread_target[0]),
             metres(m.nearest_spread_target[1]),
             metres(m.nearest_trajectory),
+            format!("{:.0}", m.nearest_trajectory_rank),
+            format!("{:.1}%", 100.0 * m.nearest_trajectory_within_n),
             metres(m.best_candidate_fde),
         ]);
     }

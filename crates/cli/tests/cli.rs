@@ -631,6 +631,8 @@ fn diagnose_reports_each_scorers_fit_and_the_best_pairs_rank() {
             let m = |field: &str| c[field].as_f64().unwrap();
             assert!(m("nearest_target") >= 0.0 && m("nearest_trajectory") <= m("best_candidate_fde") + 1e-4, "{model}: {c}");
             assert!((0.0..=1.0).contains(&m("nearest_target_reachable")), "{model}: {c}");
+            assert!((1.0..=50.0).contains(&m("nearest_trajectory_rank")), "{model}: {c}");
+            assert!((0.0..=1.0).contains(&m("nearest_trajectory_within_n")), "{model}: {c}");
             assert_eq!(c["nearest_spread_target"].as_array().unwrap().len(), 2, "{model}: {c}");
         }
     }

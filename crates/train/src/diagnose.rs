@@ -345,6 +345,11 @@ pub struct MotionRank {
     /// Median distance, m, from the true endpoint to the nearest end of the M
     /// trajectories (before duplicate rejection keeps N).
     pub nearest_trajectory: f64,
+    /// The median rank (1 = first) of that nearest trajectory among the M under the
+    /// trajectory scores: duplicate rejection keeps N of the M in score order.
+    pub nearest_trajectory_rank: f64,
+    /// The share of the agents whose nearest trajectory ranks within the first N.
+    pub nearest_trajectory_within_n: f64,
     /// To the nearest predicted endpoint (target + offset) of the head's top M targets.
     pub nearest_top_m_target: f64,
     /// The same for the spread selections of M targets, one per [`SPREAD_RADII_M`].
@@ -484,6 +489,9 @@ impl CandidateSum {
                     nearest_target_reachable: covered.iter().filter(|c| c.reachable).count() as f64
                         / covered.len().max(1) as f64,
                     nearest_trajectory: reach_median(&|c| c.reach.trajectories),
+                    nearest_trajectory_rank: reach_median(&|c| c.reach.trajectory_rank as f32),
+                    nearest_trajectory_within_n: covered.iter().filter(|c| c.reach.trajectory_rank <= self.n).count() as f64
+                        / covered.len().max(1) as f64,
                     nearest_top_m_target: reach_median(&|c| c.reach.top_m),
                     nearest_spread_target: std::array::from_fn(|k| reach_median(&|c| c.reach.spread[k])),
                 })
@@ -527,6 +535,8 @@ pub fn spread_top(scores: &[f32], points: &[[f32; 2]], m: usize, radius: f32) ->
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Reach {
     trajectories: f32,
+    /// The rank (1 = first) of that nearest trajectory among the M under their scores.
+    trajectory_rank: usize,
     top_m: f32,
     spread: [f32; SPREAD_RADII_M.len()],
 }
@@ -537,6 +547,7 @@ fn reach_of(heads: &HeadsOutput, chunk: &[&PairInput], x: usize, config: &ModelC
     let [b, m, t, _] = heads.trajectories.dims();
     let [_, targets] = heads.target_logits.dims();
     let points = to_vec(heads.trajectories.clone());
+    let scores = to_vec(heads.score_logits.clone());
     let logits = to_vec(heads.target_logits.clone());
     let offsets = to_vec(heads.offsets.clone());
     (0..b.min(chunk.len()))
@@ -545,7 +556,12 @@ fn reach_of(heads: &HeadsOutput, chunk: &[&PairInput], x: usize, config: &ModelC
             let end = agent.truth.as_ref().expect("pairs with a future").endpoint;
             let nearest = |ends: &mut dyn Iterator<Item = [f32; 2]>| ends.map(|e| distance(e, end)).fold(f32::INFINITY, f32::min);
             let at = |k: usize| ((i * m + k) * t + t - 1) * 2;
-            let trajectories = nearest(&mut (0..m).map(|k| [points[at(k)] * scale, points[at(k) + 1] * scale]));
+            let ends: Vec<f32> = (0..m).map(|k| distance([points[at(k)] * scale, points[at(k) + 1] * scale], end)).collect();
+            let trajectories = ends.iter().copied().fold(f32::INFINITY, f32::min);
+            let trajectory_rank = ends
+                .iter()
+                .position(|&d| d == trajectories)
+                .map_or(0, |k| rank_of(&scores[i * m..(i + 1) * m], k));
             // Only the real targets compete (the padding's logits are masked).
             let real: Vec<usize> = (0..targets.min(agent.target_mask.len())).filter(|&k| agent.target_mask[k]).collect();
             let predicted: Vec<[f32; 2]> = real
@@ -555,9 +571,10 @@ fn reach_of(heads: &HeadsOutput, chunk: &[&PairInput], x: usize, config: &ModelC
                     [(p[0] + o[0]) * scale, (p[1] + o[1]) * scale]
                 })
                 .collect();
-            let scores: Vec<f32> = real.iter().map(|&k| logits[i * targets + k]).collect();
-            let kept = |radius: f32| nearest(&mut spread_top(&scores, &predicted, m, radius).into_iter().map(|k| predicted[k]));
-            Reach { trajectories, top_m: kept(0.0), spread: SPREAD_RADII_M.map(kept) }
+            let target_scores: Vec<f32> = real.iter().map(|&k| logits[i * targets + k]).collect();
+            let kept =
+                |radius: f32| nearest(&mut spread_top(&target_scores, &predicted, m, radius).into_iter().map(|k| predicted[k]));
+            Reach { trajectories, trajectory_rank, top_m: kept(0.0), spread: SPREAD_RADII_M.map(kept) }
         })
         .collect()
 }
