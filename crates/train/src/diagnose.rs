@@ -367,17 +367,7 @@ struct AgentRanks {
     entropy: f64,
     best_fde: f32,
     constant_velocity_fde: f32,
-    coverage: Option<Coverage>,
-}
-
-/// How near an agent's targets and heads come to its true endpoint.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Coverage {
-    /// To the nearest of its T targets, m.
-    nearest_target: f32,
-    /// Whether the nearest target lies on a lane the agent can reach.
-    reachable: bool,
-    reach: Reach,
+    reach: Option<Reach>,
 }
 
 #[derive(Default)]
@@ -400,20 +390,11 @@ fn median(mut x: Vec<f32>) -> f64 {
 }
 
 impl CandidateSum {
-    /// One agent's final candidates; `scale` is the config's coordinate scale (its
-    /// targets are stored divided by it), `reach` how near its heads came.
-    fn add(&mut self, candidates: &Candidates, agent: &AgentInput, scale: f32, reach: Reach) {
+    /// One agent's final candidates; `reach` how near its targets and heads came.
+    fn add(&mut self, candidates: &Candidates, agent: &AgentInput, reach: Reach) {
         let truth = agent.truth.as_ref().expect("pairs with a future");
         let motion = Motion::of(state_speed(&agent.state), truth);
-        // The nearest real target, and whether the agent can reach its lane (the last
-        // of its features).
-        let (nearest_target, reachable) = (agent.targets.chunks_exact(2).zip(&agent.target_mask))
-            .zip(agent.target_features.chunks_exact(TARGET_FEATURES))
-            .filter(|((_, real), _)| **real)
-            .map(|((t, _), f)| (distance([t[0] * scale, t[1] * scale], truth.endpoint), f[TARGET_FEATURES - 1] > 0.5))
-            .fold((f32::INFINITY, false), |best, next| if next.0 < best.0 { next } else { best });
-        let coverage = Coverage { nearest_target, reachable, reach };
-        self.add_ranks(candidates, truth, agent.constant_velocity_end, motion, Some(coverage));
+        self.add_ranks(candidates, truth, agent.constant_velocity_end, motion, Some(reach));
     }
 
     fn add_ranks(
@@ -422,7 +403,7 @@ impl CandidateSum {
         truth: &Truth,
         constant_velocity_end: [f32; 2],
         motion: Motion,
-        coverage: Option<Coverage>,
+        reach: Option<Reach>,
     ) {
         let future = truth.future_points();
         let distances: Vec<f32> = candidates.trajectories.iter().map(|t| -l_inf(t, &future, &truth.valid)).collect();
@@ -435,7 +416,7 @@ impl CandidateSum {
             entropy: entropy(&candidates.probs),
             best_fde: distance(best_end, truth.endpoint),
             constant_velocity_fde: distance(constant_velocity_end, truth.endpoint),
-            coverage,
+            reach,
         });
         self.n = candidates.probs.len();
     }
@@ -476,8 +457,8 @@ impl CandidateSum {
                     return None;
                 }
                 let [by_probability, by_constant_velocity] = self.summarise(&agents);
-                let covered: Vec<&Coverage> = agents.iter().filter_map(|a| a.coverage.as_ref()).collect();
-                let reach_median = |f: &dyn Fn(&Coverage) -> f32| median(covered.iter().map(|c| f(c)).collect());
+                let covered: Vec<&Reach> = agents.iter().filter_map(|a| a.reach.as_ref()).collect();
+                let reach_median = |f: &dyn Fn(&Reach) -> f32| median(covered.iter().map(|c| f(c)).collect());
                 Some(MotionRank {
                     motion,
                     share: agents.len() as f64 / self.agents.len() as f64,
@@ -488,12 +469,12 @@ impl CandidateSum {
                     nearest_target: reach_median(&|c| c.nearest_target),
                     nearest_target_reachable: covered.iter().filter(|c| c.reachable).count() as f64
                         / covered.len().max(1) as f64,
-                    nearest_trajectory: reach_median(&|c| c.reach.trajectories),
-                    nearest_trajectory_rank: reach_median(&|c| c.reach.trajectory_rank as f32),
-                    nearest_trajectory_within_n: covered.iter().filter(|c| c.reach.trajectory_rank <= self.n).count() as f64
+                    nearest_trajectory: reach_median(&|c| c.trajectories),
+                    nearest_trajectory_rank: reach_median(&|c| c.trajectory_rank as f32),
+                    nearest_trajectory_within_n: covered.iter().filter(|c| c.trajectory_rank <= self.n).count() as f64
                         / covered.len().max(1) as f64,
-                    nearest_top_m_target: reach_median(&|c| c.reach.top_m),
-                    nearest_spread_target: std::array::from_fn(|k| reach_median(&|c| c.reach.spread[k])),
+                    nearest_top_m_target: reach_median(&|c| c.top_m),
+                    nearest_spread_target: std::array::from_fn(|k| reach_median(&|c| c.spread[k])),
                 })
             })
             .collect()
@@ -529,11 +510,16 @@ pub fn spread_top(scores: &[f32], points: &[[f32; 2]], m: usize, radius: f32) ->
     kept
 }
 
-/// How near the truth each step of the heads comes, m, per agent: the nearest end of
-/// the M trajectories, and the nearest predicted endpoint (target + offset) among the
-/// M targets kept by the head's top M and by spread selections.
+/// How near the truth an agent's targets and each step of the heads come, m: the
+/// nearest of its T targets, the nearest end of the M trajectories, and the nearest
+/// predicted endpoint (target + offset) among the M targets kept by the head's top M
+/// and by spread selections.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Reach {
+    nearest_target: f32,
+    /// Whether the nearest target lies on a lane the agent can reach (the last of its
+    /// features).
+    reachable: bool,
     trajectories: f32,
     /// The rank (1 = first) of that nearest trajectory among the M under their scores.
     trajectory_rank: usize,
@@ -571,10 +557,17 @@ fn reach_of(heads: &HeadsOutput, chunk: &[&PairInput], x: usize, config: &ModelC
                     [(p[0] + o[0]) * scale, (p[1] + o[1]) * scale]
                 })
                 .collect();
+            let (nearest_target, reachable) = real
+                .iter()
+                .map(|&k| {
+                    let p = &agent.targets[2 * k..2 * k + 2];
+                    (distance([p[0] * scale, p[1] * scale], end), agent.target_features[(k + 1) * TARGET_FEATURES - 1] > 0.5)
+                })
+                .fold((f32::INFINITY, false), |best, next| if next.0 < best.0 { next } else { best });
             let target_scores: Vec<f32> = real.iter().map(|&k| logits[i * targets + k]).collect();
             let kept =
                 |radius: f32| nearest(&mut spread_top(&target_scores, &predicted, m, radius).into_iter().map(|k| predicted[k]));
-            Reach { trajectories, trajectory_rank, top_m: kept(0.0), spread: SPREAD_RADII_M.map(kept) }
+            Reach { nearest_target, reachable, trajectories, trajectory_rank, top_m: kept(0.0), spread: SPREAD_RADII_M.map(kept) }
         })
         .collect()
 }
@@ -604,7 +597,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
                 trajectory.add_trajectories(&heads, chunk, x, config);
                 let reach = reach_of(&heads, chunk, x, config);
                 for ((sample, c), reach) in chunk.iter().zip(forward::candidates(&heads, config).0).zip(reach) {
-                    candidates.add(&c, &sample.agents[x], config.coordinate_scale, reach);
+                    candidates.add(&c, &sample.agents[x], reach);
                 }
             }
         }
@@ -634,7 +627,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
             let paper_target = forward::pair_target_of(&output, i, sample, &paper);
             collisions.add(&colliding, [&paper_target, &softmax(logits), &softmax(&product)]);
             for x in 0..2 {
-                candidates.add(&output.candidates[x][i], &sample.agents[x], config.coordinate_scale, reach[x][i]);
+                candidates.add(&output.candidates[x][i], &sample.agents[x], reach[x][i]);
             }
         }
     }
