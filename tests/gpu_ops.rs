@@ -103,9 +103,11 @@ fn ops_agree(label: &str, config: &ModelConfig, scenes: &[Scenario]) {
     check(format!("{label}: top-M endpoints"), &rd(gb, &g_top.endpoints), &top.endpoints.data, SELECTION);
     check(format!("{label}: top-M log-probabilities"), &rd(gb, &g_top.log_probs), &top.log_probs.data, SELECTION);
     check(format!("{label}: top-M margins"), &rd(gb, &g_top.margins), &top.margins.data, SELECTION);
+    check(format!("{label}: top-M lane features"), &rd(gb, &g_top.lanes), &top.lanes.data, SELECTION);
     let given_top = TopM {
         endpoints: up(gb, &top.endpoints),
         log_probs: up(gb, &top.log_probs),
+        lanes: up(gb, &top.lanes),
         margins: up(gb, &top.margins),
     };
     let trajectories = cb.motion_head(cp, &agent, &top).unwrap();
@@ -188,6 +190,8 @@ fn every_op_agrees_at_odd_widths_and_counts() {
     // Width 5, 7 polylines of 3 vectors, 97 targets (prime), M = 13, N = 1, one sine,
     // relative to the distance.
     ops_agree("h5", &ModelConfig { motion_basis: 1, motion_relative: true, ..small(5, 7, 3, 97, 13, 1) }, &scenes[3..5]);
+    // The score head reading its targets' lane features.
+    ops_agree("h7-lanes", &ModelConfig { score_lanes: true, ..small(7, 11, 5, 41, 17, 5) }, &scenes[2..4]);
     // Width 67 (past one lane per channel), one polyline of one vector, M = T = 61,
     // 13 relative sines (prime).
     ops_agree("h67", &ModelConfig { subgraph_layers: 2, motion_basis: 13, motion_relative: true, ..small(67, 1, 1, 61, 61, 7) }, &scenes[5..6]);

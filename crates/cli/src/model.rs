@@ -100,6 +100,10 @@ pub struct TrainArgs {
     /// (`ModelConfig::motion_relative`; the shipped weights' are absolute).
     #[arg(long)]
     motion_relative: bool,
+    /// The score head also reads each trajectory's target's lane direction and
+    /// reachability (`ModelConfig::score_lanes`; the shipped weights' does not).
+    #[arg(long)]
+    score_lanes: bool,
     /// Polylines each agent's encoder sees (`FeatureConfig::max_polylines`; the shipped
     /// weights' default: 128). More keep more of the road ahead and cost encoder time.
     #[arg(long)]
@@ -197,6 +201,7 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
     let defaults = ModelConfig::default();
     let mut joint = ModelConfig {
         motion_relative: args.motion_relative,
+        score_lanes: args.score_lanes,
         pair_alpha: args.pair_alpha.unwrap_or(defaults.pair_alpha),
         pair_overlap_penalty: args.pair_overlap_penalty.unwrap_or(defaults.pair_overlap_penalty),
         ..defaults

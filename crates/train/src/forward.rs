@@ -11,7 +11,7 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 pub use prospect_core::model::candidates::Candidates;
 use prospect_core::model::candidates::{PairCandidates, colliding_pairs, select_candidates};
 use prospect_core::model::config::ModelConfig;
-use prospect_core::model::input::{PairInput, point_features};
+use prospect_core::model::input::{LANE_FEATURES, PairInput, point_features};
 use prospect_core::model::pairs::{l_inf, pair_target, product_prior};
 use prospect_core::model::selection::{Margins, top_k};
 use prospect_core::scenario::FUTURE_STEPS;
@@ -102,9 +102,9 @@ pub fn heads_with(
     };
     let device = agent.device();
     let index: Vec<i64> = chosen.iter().flatten().map(|&i| i as i64).collect();
-    let top: Tensor<2, Int> = Tensor::from_data(TensorData::new(index, vec![b, m]), &device);
-    let top_log_probs = log_probs.gather(1, top.clone());
-    let top = top.unsqueeze_dim::<3>(2).expand([b, m, 2]);
+    let top_index: Tensor<2, Int> = Tensor::from_data(TensorData::new(index, vec![b, m]), &device);
+    let top_log_probs = log_probs.gather(1, top_index.clone());
+    let top = top_index.clone().unsqueeze_dim::<3>(2).expand([b, m, 2]);
     let endpoints = (batch.targets.clone().gather(1, top.clone()) + offsets.clone().gather(1, top)).detach();
     let trajectories = model.heads.motion(agent.clone(), endpoints, config.motion_relative);
     // The score head reads the features of each trajectory's end (core's point_features).
@@ -123,9 +123,18 @@ pub fn heads_with(
         TensorData::new(end_features, vec![b, m, prospect_core::model::input::END_FEATURES]),
         &device,
     );
+    // With `score_lanes` also the lane features of each trajectory's target.
+    let lanes = config.score_lanes.then(|| {
+        let [_, _, features] = batch.target_features.dims();
+        batch
+            .target_features
+            .clone()
+            .slice([0..b, 0..t, features - LANE_FEATURES..features])
+            .gather(1, top_index.clone().unsqueeze_dim::<3>(2).expand([b, m, LANE_FEATURES]))
+    });
     let score_logits = model
         .heads
-        .score(agent, trajectories.clone().detach(), end_features, top_log_probs);
+        .score(agent, trajectories.clone().detach(), end_features, top_log_probs, lanes);
     HeadsOutput {
         target_logits,
         offsets,

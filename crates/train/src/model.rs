@@ -14,7 +14,7 @@ use burn::tensor::{Device, Tensor};
 use prospect_core::features::VECTOR_FEATURES;
 use prospect_core::model::config::{ModelConfig, Stage};
 use prospect_core::model::motion;
-use prospect_core::model::input::{END_FEATURES, STATE_FEATURES, TARGET_FEATURES};
+use prospect_core::model::input::{STATE_FEATURES, TARGET_FEATURES};
 use prospect_core::scenario::FUTURE_STEPS;
 
 /// Added to the logit of a padded item: exp() of it is exactly 0 in f32.
@@ -151,7 +151,8 @@ pub struct MarginalHeads {
     pub target: Mlp,
     /// `[agent ; endpoint xy] → motion_basis × xy` sine coefficients.
     pub motion: Mlp,
-    /// `[agent ; trajectory ; end features ; target log-probability] → logit`.
+    /// `[agent ; trajectory ; end features ; target log-probability]`, with
+    /// `score_lanes` `[… ; the target's lane features]` → logit.
     pub score: Mlp,
 }
 
@@ -161,7 +162,7 @@ impl MarginalHeads {
         MarginalHeads {
             target: Mlp::new(h + TARGET_FEATURES, h, 3, device),
             motion: Mlp::new(h + 2, h, 2 * config.motion_basis, device),
-            score: Mlp::new(h + 2 * FUTURE_STEPS + END_FEATURES + 1, h, 1, device),
+            score: Mlp::new(h + config.score_row_width(), h, 1, device),
         }
     }
 
@@ -211,18 +212,22 @@ impl MarginalHeads {
     }
 
     /// `agent [B, h]`, `trajectories [B, M, FUTURE_STEPS, 2]`, the features of their
-    /// ends `[B, M, TARGET_FEATURES]` and their targets' log-probabilities `[B, M]` →
-    /// logits `[B, M]`.
+    /// ends `[B, M, END_FEATURES]`, their targets' log-probabilities `[B, M]` and, for a
+    /// head that reads them (`score_lanes`), their targets' lane features
+    /// `[B, M, LANE_FEATURES]` → logits `[B, M]`.
     pub fn score(
         &self,
         agent: Tensor<2>,
         trajectories: Tensor<4>,
         end_features: Tensor<3>,
         target_log_probs: Tensor<2>,
+        lanes: Option<Tensor<3>>,
     ) -> Tensor<2> {
         let [b, m, _, _] = trajectories.dims();
         let flat = trajectories.reshape([b, m, 2 * FUTURE_STEPS]);
-        let rows = Tensor::cat(vec![flat, end_features, target_log_probs.unsqueeze_dim::<3>(2)], 2);
+        let mut parts = vec![flat, end_features, target_log_probs.unsqueeze_dim::<3>(2)];
+        parts.extend(lanes);
+        let rows = Tensor::cat(parts, 2);
         self.score.forward(with_agent(agent, rows)).reshape([b, m])
     }
 }

@@ -150,6 +150,17 @@ fn every_stage_agrees_with_relative_sine_terms() {
     stages_agree(&path);
 }
 
+/// The stages of a freshly initialised joint model whose score head reads its
+/// targets' lane features (the shipped files' does not).
+#[test]
+fn every_stage_agrees_with_lane_features_at_the_score_head() {
+    let config = ModelConfig { score_lanes: true, ..ModelConfig::default() };
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fresh.safetensors");
+    export::save(&ProspectNet::new(&config, &Device::flex()), &config, &path).unwrap();
+    stages_agree(&path);
+}
+
 fn stages_agree(path: &std::path::Path) {
     let device = Device::flex();
     let burn = Predictor::load(path, &device).unwrap();

@@ -13,7 +13,7 @@ use prospect_core::features::VECTOR_FEATURES;
 use prospect_core::model::backend::{AgentTensors, Backend, CandidateSet, SubgraphInput, SubgraphOutput, TopM};
 use prospect_core::model::candidates::FrameMove;
 use prospect_core::model::config::ModelConfig;
-use prospect_core::model::input::{END_FEATURES, STATE_FEATURES, TARGET_FEATURES};
+use prospect_core::model::input::{STATE_FEATURES, TARGET_FEATURES};
 use prospect_core::model::params::{ModelParams, PAIR_SIDE};
 use prospect_core::scenario::FUTURE_STEPS;
 
@@ -247,7 +247,7 @@ impl GpuBackend {
         let per_row = [
             f.max_polylines * f.max_vectors * h.max(VECTOR_FEATURES),
             f.targets.count * h.max(TARGET_FEATURES),
-            config.m * (2 * FUTURE_STEPS + END_FEATURES + 1).max(h),
+            config.m * config.score_row_width().max(h),
             config.n * config.n * (2 * PAIR_SIDE).max(h),
         ]
         .into_iter()
@@ -454,7 +454,7 @@ impl Backend for GpuBackend {
         inputs: &AgentTensors<GpuTensor>,
         m: usize,
     ) -> impl Future<Output = Result<TopM<GpuTensor>, GpuError>> {
-        ready(self.top_m_kernel(log_probs, offsets, &inputs.targets, m))
+        ready(self.top_m_kernel(log_probs, offsets, inputs, m))
     }
 
     fn motion_head(&self, params: &GpuParams, agent: &GpuTensor, top: &TopM<GpuTensor>) -> Result<GpuTensor, GpuError> {
@@ -476,8 +476,8 @@ impl Backend for GpuBackend {
         let b = agent.batch();
         let m = top.log_probs.shape.get(1).copied().unwrap_or(0);
         expect("score_head", "trajectories", trajectories, &[b, m, FUTURE_STEPS, 2])?;
-        let rows = self.score_rows(params, trajectories, &top.log_probs, &inputs.constant_velocity_end, b, m)?;
-        let width = 2 * FUTURE_STEPS + END_FEATURES + 1;
+        let rows = self.score_rows(params, trajectories, top, &inputs.constant_velocity_end, b, m)?;
+        let width = params.config.score_row_width();
         let logits = self.split_mlp(&params.buffer, &params.score, agent, &rows, m, width)?;
         Ok(GpuTensor {
             shape: vec![b, m],

@@ -15,7 +15,7 @@ use crate::features::VECTOR_FEATURES;
 use crate::model::backend::{AgentTensors, Backend, CandidateSet, SubgraphInput, SubgraphOutput, TopM};
 use crate::model::candidates::{FrameMove, select_candidates};
 use crate::model::config::ModelConfig;
-use crate::model::input::{END_FEATURES, STATE_FEATURES, TARGET_FEATURES, point_features};
+use crate::model::input::{END_FEATURES, LANE_FEATURES, STATE_FEATURES, TARGET_FEATURES, point_features};
 use crate::model::motion;
 use crate::model::params::{AttentionParams, GateParams, LinearParams, MlpParams, ModelParams, PAIR_SIDE};
 use crate::model::selection::top_k;
@@ -461,24 +461,30 @@ impl Backend for CpuBackend {
             let t = log_probs.stride();
             offsets.check_shape("top_m", "offsets", &[batch, t, 2])?;
             inputs.targets.check_shape("top_m", "targets", &[batch, t, 2])?;
+            inputs.target_features.check_shape("top_m", "target features", &[batch, t, TARGET_FEATURES])?;
             let mut endpoints = CpuTensor::zeros(&[batch, m, 2]);
             let mut top_log_probs = CpuTensor::zeros(&[batch, m]);
+            let mut lanes = CpuTensor::zeros(&[batch, m, LANE_FEATURES]);
             let mut margins = CpuTensor::zeros(&[batch, 2]);
             for b in 0..batch {
                 let lp = log_probs.row(b);
                 let top = top_k(lp, m);
                 let (targets, offs) = (inputs.targets.row(b), offsets.row(b));
                 let (e, l) = (endpoints.row_mut(b), &mut top_log_probs.data[b * m..(b + 1) * m]);
+                let (features, lane) = (inputs.target_features.row(b), lanes.row_mut(b));
                 for (k, &i) in top.kept.iter().enumerate() {
                     e[2 * k] = targets[2 * i] + offs[2 * i];
                     e[2 * k + 1] = targets[2 * i + 1] + offs[2 * i + 1];
                     l[k] = lp[i];
+                    lane[k * LANE_FEATURES..(k + 1) * LANE_FEATURES]
+                        .copy_from_slice(&features[(i + 1) * TARGET_FEATURES - LANE_FEATURES..(i + 1) * TARGET_FEATURES]);
                 }
                 margins.row_mut(b).copy_from_slice(&[top.margins.score, top.margins.distance]);
             }
             Ok(TopM {
                 endpoints,
                 log_probs: top_log_probs,
+                lanes,
                 margins,
             })
         })())
@@ -516,7 +522,10 @@ impl Backend for CpuBackend {
         let batch = agent.batch();
         let m = top.log_probs.stride();
         trajectories.check_shape("score_head", "trajectories", &[batch, m, FUTURE_STEPS, 2])?;
-        let width = 2 * FUTURE_STEPS + END_FEATURES + 1;
+        let width = params.config.score_row_width();
+        if params.config.score_lanes {
+            top.lanes.check_shape("score_head", "lane features", &[batch, m, LANE_FEATURES])?;
+        }
         let mut logits = CpuTensor::zeros(&[batch, m]);
         for b in 0..batch {
             let traj = trajectories.row(b);
@@ -533,6 +542,9 @@ impl Backend for CpuBackend {
                 rows.extend_from_slice(&traj[k * 2 * FUTURE_STEPS..(k + 1) * 2 * FUTURE_STEPS]);
                 rows.extend_from_slice(&end_features[k * END_FEATURES..(k + 1) * END_FEATURES]);
                 rows.push(top.log_probs.row(b)[k]);
+                if params.config.score_lanes {
+                    rows.extend_from_slice(&top.lanes.row(b)[k * LANE_FEATURES..(k + 1) * LANE_FEATURES]);
+                }
             }
             let out = self.split_mlp(&params.params.heads.score, agent.row(b), &rows, width);
             logits.row_mut(b).copy_from_slice(&out);

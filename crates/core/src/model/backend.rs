@@ -61,6 +61,9 @@ pub struct TopM<T> {
     pub endpoints: T,
     /// `[B, M]`: the log-probabilities of their targets.
     pub log_probs: T,
+    /// `[B, M, LANE_FEATURES]`: their targets' lane features (the last
+    /// [`crate::model::input::LANE_FEATURES`] of their target features).
+    pub lanes: T,
     /// `[B, 2]`: the decision margins (score, distance) of the selection.
     pub margins: T,
 }
@@ -157,8 +160,8 @@ pub trait Backend {
         top: &TopM<Self::Tensor>,
     ) -> Result<Self::Tensor, Self::Error>;
 
-    /// The score head: `MLP([agent ; trajectory ; end features ; target log-prob])` →
-    /// logits `[B, M]`.
+    /// The score head: `MLP([agent ; trajectory ; end features ; target log-prob])`,
+    /// with `score_lanes` `[… ; the target's lane features]` → logits `[B, M]`.
     fn score_head(
         &self,
         params: &Self::Params,

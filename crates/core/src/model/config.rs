@@ -2,7 +2,7 @@
 //! safetensors metadata), so a weights file carries the shapes it was trained with.
 
 use crate::features::{FeatureConfig, VECTOR_FEATURES};
-use crate::model::input::{END_FEATURES, TARGET_FEATURES};
+use crate::model::input::{END_FEATURES, LANE_FEATURES, TARGET_FEATURES};
 use crate::model::selection::{Confidence, SelectionConfig};
 use crate::scenario::FUTURE_STEPS;
 
@@ -52,6 +52,12 @@ pub struct ModelConfig {
     /// files without the field): absolute, `x(t) = e · τ + Σ_k c_k sin(k π τ)`.
     #[serde(default)]
     pub motion_relative: bool,
+    /// true: the score head also reads the [`LANE_FEATURES`] of each trajectory's target
+    /// (its lane's direction and whether the agent can reach it), which only the target
+    /// head reads otherwise; false (the shipped weights; files without the field): it
+    /// reads the trajectory, its end and the target's log-probability alone.
+    #[serde(default)]
+    pub score_lanes: bool,
     /// Duplicate rejection of the M trajectories down to N.
     pub duplicate: DuplicateConfig,
     /// Temperature of the trajectory-scoring target softmax(−D/α), metres.
@@ -92,6 +98,7 @@ impl Default for ModelConfig {
             n: 16,
             motion_basis: 8,
             motion_relative: false,
+            score_lanes: false,
             duplicate: DuplicateConfig {
                 threshold_m: 2.0,
                 decay: 0.5,
@@ -277,6 +284,13 @@ impl ModelConfig {
         FUTURE_STEPS / self.gru_stride
     }
 
+    /// Width of a score-head row after the agent: the trajectory, its end's
+    /// [`END_FEATURES`], its target's log-probability, then with `score_lanes` the
+    /// target's [`LANE_FEATURES`].
+    pub fn score_row_width(&self) -> usize {
+        2 * FUTURE_STEPS + END_FEATURES + 1 + if self.score_lanes { LANE_FEATURES } else { 0 }
+    }
+
     /// FLOPs of one forward of one pair, both agents included: the marginal stage on
     /// both agents, and for a joint config the Q joint layers (each re-predicting both
     /// agents' candidates) and the pair scoring of N² pairs.
@@ -289,7 +303,7 @@ impl ModelConfig {
         let t = self.features.targets.count as u64;
         let (m, n) = (self.m as u64, self.n as u64);
         let out = 2 * FUTURE_STEPS as u64;
-        let (target_in, end_in) = (TARGET_FEATURES as u64, END_FEATURES as u64);
+        let (target_in, score_in) = (TARGET_FEATURES as u64, self.score_row_width() as u64);
         let mlp = |rows: u64, input: u64, output: u64| 2 * rows * (input * h + h * output);
         // Subgraph: the first layer reads the vector features, the others [x; pool].
         let subgraph = 2 * p * v * h * (VECTOR_FEATURES as u64 + (self.subgraph_layers as u64 - 1) * 2 * h);
@@ -300,7 +314,7 @@ impl ModelConfig {
         // Target prediction over all targets, motion over M (sine coefficients, then the
         // basis: F × K per coordinate), scoring over M.
         let basis = self.motion_basis as u64;
-        let heads_one = mlp(t, h + target_in, 3) + mlp(m, h + 2, 2 * basis) + 2 * m * out * basis + mlp(m, h + out + end_in + 1, 1);
+        let heads_one = mlp(t, h + target_in, 3) + mlp(m, h + 2, 2 * basis) + 2 * m * out * basis + mlp(m, h + score_in, 1);
         let mut count = FlopCount {
             encoder,
             marginal_heads: 2 * heads_one,

@@ -20,7 +20,11 @@ pub const END_FEATURES: usize = 8;
 /// within the horizon (`lanes::reachable`): which way a target's lane runs and whether
 /// it leads away from the agent are what tell a target ahead from one on the opposite
 /// carriageway.
-pub const TARGET_FEATURES: usize = END_FEATURES + 3;
+pub const TARGET_FEATURES: usize = END_FEATURES + LANE_FEATURES;
+/// The last features of a target: its lane's direction (unit x, y) and reachability.
+/// With `ModelConfig::score_lanes` the score head reads them too, of the target each
+/// trajectory was drawn to.
+pub const LANE_FEATURES: usize = 3;
 pub const TARGET_RELATIVE_UNIT_M: f32 = 10.0;
 
 /// The agent's own state now (see [`agent_state`]).

@@ -1,20 +1,24 @@
 // The score head's row per trajectory: [trajectory (F × 2) ; the 8 features of its end
 // point ; its target's log-probability]. The end features are the target features
 // (core's `point_features`): position, offset from the constant-velocity end ÷ 10 m,
-// and the lengths of both with their squares. One invocation per trajectory.
+// and the lengths of both with their squares. With `score_lanes` the row goes on with
+// its target's `lanes` lane features (direction x, y; reachable). One invocation per
+// trajectory.
 
 struct Info {
     rows: u32,  // B · M
     m: u32,
     steps: u32, // F
     scale: f32,
+    lanes: u32, // lane features at the end of a row: 0, or LANE_FEATURES
 }
 
 @group(0) @binding(0) var<uniform> info: Info;
 @group(0) @binding(1) var<storage, read> trajectories: array<f32>; // [B·M, F, 2], scaled
 @group(0) @binding(2) var<storage, read> top: array<f32>;          // [B·M]
 @group(0) @binding(3) var<storage, read> cv_end: array<f32>;       // [B, 2], metres
-@group(0) @binding(4) var<storage, read_write> rows: array<f32>;   // [B·M, 2F + 9]
+@group(0) @binding(4) var<storage, read> lanes: array<f32>;        // [B·M, LANE_FEATURES]
+@group(0) @binding(5) var<storage, read_write> rows: array<f32>;   // [B·M, 2F + 9 + lanes]
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
@@ -23,7 +27,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     let per = 2u * info.steps;
-    let width = per + 9u;
+    let width = per + 9u + info.lanes;
     for (var i = 0u; i < per; i = i + 1u) {
         rows[r * width + i] = trajectories[r * per + i];
     }
@@ -44,4 +48,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     rows[at + 6u] = al;
     rows[at + 7u] = al * al;
     rows[at + 8u] = top[r];
+    for (var f = 0u; f < info.lanes; f = f + 1u) {
+        rows[at + 9u + f] = lanes[r * info.lanes + f];
+    }
 }

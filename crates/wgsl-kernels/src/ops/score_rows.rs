@@ -1,7 +1,9 @@
 //! `score_rows.wgsl`: the score head's input rows (trajectory, end features, target
-//! log-probability). CPU reference: `CpuBackend::score_head` with
+//! log-probability, with `score_lanes` the target's lane features). CPU reference: `CpuBackend::score_head` with
 //! `prospect_core::model::input::point_features`.
 
+use prospect_core::model::backend::TopM;
+use prospect_core::model::input::LANE_FEATURES;
 use prospect_core::scenario::FUTURE_STEPS;
 
 use crate::backend::GpuBackend;
@@ -15,24 +17,28 @@ impl GpuBackend {
         &self,
         params: &GpuParams,
         trajectories: &GpuTensor,
-        top_log_probs: &GpuTensor,
+        top: &TopM<GpuTensor>,
         constant_velocity_end: &GpuTensor,
         b: usize,
         m: usize,
     ) -> Result<GpuTensor, GpuError> {
-        if top_log_probs.len != b * m || constant_velocity_end.len != b * 2 {
+        let lanes = params.config.score_lanes;
+        if top.log_probs.len != b * m || constant_velocity_end.len != b * 2 || (lanes && top.lanes.len != b * m * LANE_FEATURES) {
             return Err(GpuError::Shape {
                 op: "score_rows",
-                message: format!("log-probabilities {:?}, end points {:?}", top_log_probs.shape, constant_velocity_end.shape),
+                message: format!(
+                    "log-probabilities {:?}, lane features {:?}, end points {:?}",
+                    top.log_probs.shape, top.lanes.shape, constant_velocity_end.shape
+                ),
             });
         }
-        let width = 2 * FUTURE_STEPS + prospect_core::model::input::END_FEATURES + 1;
+        let width = params.config.score_row_width();
         let out = self.empty(&[b * m, width])?;
-        let info = [(b * m) as u32, m as u32, FUTURE_STEPS as u32, params.config.coordinate_scale.to_bits()];
+        let info = [(b * m) as u32, m as u32, FUTURE_STEPS as u32, params.config.coordinate_scale.to_bits(), if lanes { LANE_FEATURES as u32 } else { 0 }];
         self.dispatch(
             self.kernels.get("score_rows"),
             &info,
-            &[trajectories, top_log_probs, constant_velocity_end, &out],
+            &[trajectories, &top.log_probs, constant_velocity_end, &top.lanes, &out],
             threads(b * m),
         )?;
         Ok(out)

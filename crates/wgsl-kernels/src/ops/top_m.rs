@@ -1,32 +1,45 @@
 //! `top_m.wgsl`: the M best targets (the CPU's tie-break) and the margin at the
-//! boundary. CPU reference: `prospect_core::model::selection::top_k`.
+//! boundary. CPU reference: `prospect_core::model::selection::top_k`, as
+//! `CpuBackend::top_m` uses it.
 
-use prospect_core::model::backend::TopM;
+use prospect_core::model::backend::{AgentTensors, TopM};
+use prospect_core::model::input::{LANE_FEATURES, TARGET_FEATURES};
 
 use crate::backend::{GpuBackend, MAX_TARGETS};
 use crate::context::GpuError;
 use crate::tensor::GpuTensor;
 
 impl GpuBackend {
-    pub(crate) fn top_m_kernel(&self, log_probs: &GpuTensor, offsets: &GpuTensor, targets: &GpuTensor, m: usize) -> Result<TopM<GpuTensor>, GpuError> {
+    pub(crate) fn top_m_kernel(
+        &self,
+        log_probs: &GpuTensor,
+        offsets: &GpuTensor,
+        inputs: &AgentTensors<GpuTensor>,
+        m: usize,
+    ) -> Result<TopM<GpuTensor>, GpuError> {
         let b = log_probs.batch();
         let t = log_probs.shape.get(1).copied().unwrap_or(0);
-        if offsets.len != b * t * 2 || targets.len != b * t * 2 || t > MAX_TARGETS || m > t {
+        let (targets, features) = (&inputs.targets, &inputs.target_features);
+        if offsets.len != b * t * 2 || targets.len != b * t * 2 || features.len != b * t * TARGET_FEATURES || t > MAX_TARGETS || m > t {
             return Err(GpuError::Shape {
                 op: "top_m",
-                message: format!("top {m} of {t} targets (offsets {:?}, targets {:?}, at most {MAX_TARGETS})", offsets.shape, targets.shape),
+                message: format!(
+                    "top {m} of {t} targets (offsets {:?}, targets {:?}, target features {:?}, at most {MAX_TARGETS})",
+                    offsets.shape, targets.shape, features.shape
+                ),
             });
         }
         let out = TopM {
             endpoints: self.empty(&[b, m, 2])?,
             log_probs: self.empty(&[b, m])?,
+            lanes: self.empty(&[b, m, LANE_FEATURES])?,
             margins: self.empty(&[b, 2])?,
         };
-        let info = [b as u32, t as u32, m as u32, f32::INFINITY.to_bits()];
+        let info = [b as u32, t as u32, m as u32, f32::INFINITY.to_bits(), TARGET_FEATURES as u32, LANE_FEATURES as u32];
         self.dispatch(
             self.kernels.get("top_m"),
             &info,
-            &[log_probs, targets, offsets, &out.endpoints, &out.log_probs, &out.margins],
+            &[log_probs, targets, offsets, &out.endpoints, &out.log_probs, &out.margins, features, &out.lanes],
             b as u64,
         )?;
         Ok(out)
