@@ -59,6 +59,18 @@
 # split only reports it. Before it, a short arm (tools/cities-arms.sh) found by a rule
 # of its own that the city pays on Cologne. By its rule it did not replace them: its mAP
 # on the held-out places is lower (experiments/cities/reports/choose.txt).
+# RUN=score-lanes is signals-long's recipe with the score head reading each
+# trajectory's target's lane direction and reachability (`--score-lanes`,
+# docs/model.md): on a real city the shipped trajectory scorer ranks a turning agent's
+# nearest trajectory at chance, and two fine-tunes of the shipped marginal stage
+# (tools/score-lanes-arms.sh) found by a rule of their own that the lane features pay
+# on Cologne (docs/training.md, "The lane features at the score head"). Its `eval` puts
+# signals-long beside it. The rule that decides whether it replaces the shipped
+# weights, set before it trains: on each of the held-out cities, the held-out
+# signalised places, the held-out places and val (`choose`), neither its minFDE nor its
+# mAP interval (mean over 3/5/8 s, run − shipped) excludes zero against it, and on the
+# held-out cities its joint minFDE interval excludes zero in its favour. The test split
+# only reports it.
 set -e
 cd "$(dirname "$0")/.."
 RUN=${RUN:-places}
@@ -75,7 +87,10 @@ signals-long)
 cities)
   RECIPE=(--max-polylines 128 --data datasets/signals --data datasets/cities --train-features per-batch)
   STEPS=12000 PREVIOUS=experiments/signals-long ;;
-*) echo "RUN=$RUN: the runs are places, polylines128, signals-full, signals-long and cities" >&2; exit 2 ;;
+score-lanes)
+  RECIPE=(--max-polylines 128 --data datasets/signals --train-features per-batch --score-lanes)
+  STEPS=12000 PREVIOUS=experiments/signals-long ;;
+*) echo "RUN=$RUN: the runs are places, polylines128, signals-full, signals-long, cities and score-lanes" >&2; exit 2 ;;
 esac
 OUT=runs/$RUN
 KEEP=experiments/$RUN
@@ -92,7 +107,7 @@ train)
   shift
   dataset full sumo
   dataset places places
-  case $RUN in signals-* | cities) dataset signals signals ;; esac
+  case $RUN in signals-* | cities | score-lanes) dataset signals signals ;; esac
   case $RUN in cities) dataset cities cities ;; esac
   stages=${*:-$STAGES}
   train=(train --data datasets/sumo --data datasets/places --out $OUT

@@ -1,0 +1,101 @@
+#!/bin/bash
+# The lane features at the score head, arm against arm (docs/training.md, "The lane
+# features at the score head"): two fine-tunes of the shipped marginal stage
+# (weights/marginal-stage1.safetensors) as the recipe's `marginal` stage continues it,
+# STEPS steps on the shipped recipe's data (datasets/sumo, places and signals, each
+# batch's features computed from its scenarios), seed 0, alike but for the score head:
+# - `none`: the shipped score head;
+# - `lanes`: `--score-lanes`, its score head's first layer widened by three input rows
+#   (each trajectory's target's lane direction and reachability) set to zero, so both
+#   arms start from the same function.
+# Side by side, a process each; then held-out Cologne (`--plan heldout-cities`) and the
+# validation split score them (`eval` with the interval of lanes − none, and
+# `diagnose`). The test split is not used.
+#
+# The rule, set before either arm trained: the lane features pay if, on held-out
+# Cologne, (a) the turning agents' median score rank of the nearest of the M
+# trajectories is lower by at least 2 places with them, and (b) the minFDE (mean over
+# 3/5/8 s) interval of lanes − none lies below zero; and on the validation split the
+# minFDE interval does not lie above zero. Then the full run with them
+# (`RUN=score-lanes tools/places-run.sh train`) is worth its hours; an arm this short is
+# not shipped.
+#
+# By that rule they paid, (a) at its edge: on Cologne the rank went 22 → 20 and minFDE
+# mean [−0.228, −0.020] m; on val [−0.130, −0.015] m. mAP on Cologne fell, [−0.015,
+# −0.000] (docs/training.md).
+#
+#   tools/score-lanes-arms.sh train [STEPS]   (default 1500) into runs/score-lanes-arms/<arm>
+#   tools/score-lanes-arms.sh eval heldout-cities|val
+set -e
+cd "$(dirname "$0")/.."
+OUT=runs/score-lanes-arms
+ARMS="none lanes"
+source tools/scored-sets.sh
+cargo build --release --package prospect-cli
+P=${CARGO_TARGET_DIR:-target}/release/prospect
+
+# widen FROM TO: FROM's marginal stage with `score_lanes` set and three zero input rows
+# appended to the score head's first layer (`heads.score.input.weight`, [in, out]).
+widen() {
+  python3 - "$1" "$2" <<'EOF'
+import json, struct, sys
+src = open(sys.argv[1], "rb").read()
+n = struct.unpack("<Q", src[:8])[0]
+header, data = json.loads(src[8:8 + n]), src[8 + n:]
+meta = header.pop("__metadata__")
+config = json.loads(meta["prospectnet_config"])
+config["score_lanes"] = True
+meta["prospectnet_config"] = json.dumps(config)
+out, blobs, at = {"__metadata__": meta}, [], 0
+for name, t in sorted(header.items(), key=lambda kv: kv[1]["data_offsets"][0]):
+    blob, shape = data[t["data_offsets"][0]:t["data_offsets"][1]], list(t["shape"])
+    if name == "heads.score.input.weight":
+        blob += bytes(3 * shape[1] * 4)
+        shape[0] += 3
+    out[name] = {"dtype": t["dtype"], "shape": shape, "data_offsets": [at, at + len(blob)]}
+    blobs.append(blob)
+    at += len(blob)
+text = json.dumps(out).encode()
+text += b" " * (-len(text) % 8)
+open(sys.argv[2], "wb").write(struct.pack("<Q", len(text)) + text + b"".join(blobs))
+EOF
+}
+
+case "$1" in
+train)
+  steps=${2:-1500}
+  dataset full sumo
+  dataset places places
+  dataset signals signals
+  pids=()
+  for arm in $ARMS; do
+    mkdir -p $OUT/$arm
+    test -e $OUT/$arm/marginal.safetensors && continue
+    flags=()
+    if [ $arm = lanes ]; then
+      test -e $OUT/$arm/marginal-stage1.safetensors || widen weights/marginal-stage1.safetensors $OUT/$arm/marginal-stage1.safetensors
+      flags=(--score-lanes)
+    else
+      cp -n weights/marginal-stage1.safetensors $OUT/$arm/
+    fi
+    $P train --data datasets/sumo --data datasets/places --data datasets/signals \
+      --train-features per-batch --out $OUT/$arm --stage marginal --joint-steps "$steps" \
+      --eval-every 500 --val-limit 400 --seed 0 "${flags[@]}" > $OUT/$arm/train.log 2>&1 &
+    pids+=($!)
+  done
+  for pid in "${pids[@]}"; do wait $pid; done
+  ;;
+eval)
+  data=$(scored_set "$2" heldout-cities val)
+  models=()
+  for arm in $ARMS; do
+    models+=(--model $arm=$OUT/$arm/marginal.safetensors)
+  done
+  $P eval $data "${models[@]}" --ci lanes-none
+  $P diagnose $data "${models[@]}"
+  ;;
+*)
+  sed -n '2,27p' "$0" >&2
+  exit 2
+  ;;
+esac
