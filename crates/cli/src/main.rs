@@ -135,6 +135,8 @@ pub enum CliError {
     #[error(transparent)]
     Scenario(#[from] prospect_core::ScenarioError),
     #[error(transparent)]
+    ModelInput(#[from] prospect_core::model::input::InputError),
+    #[error(transparent)]
     Dataset(#[from] prospect_data::DatasetError),
     #[error(transparent)]
     Shard(#[from] prospect_data::ShardError),

@@ -153,5 +153,63 @@ pub fn run(args: TargetsArgs) -> Result<(), CliError> {
             objects as f64 / (2 * scenarios.len().max(1)) as f64
         );
     }
+    print!("{}", own_lane_table(&scenarios)?.render());
     Ok(())
+}
+
+/// How far the lane an agent is on tells where it goes, by what its future does
+/// (`Motion`): the default config's targets on the lanes it can reach changing lanes
+/// anywhere (the targets' reachable feature) and on those its own lane leads to, lane
+/// changes only after the first junction; whether the truth's target (the one nearest
+/// its endpoint) lies on each; and the own lane's share of the reachable targets. A
+/// cue worth a feature puts the truth there far more often than that share.
+fn own_lane_table(scenarios: &[prospect_core::Scenario]) -> Result<Table, CliError> {
+    use prospect_core::lanes::{LaneChanges, horizon_reach_m, reachable_with};
+    use prospect_core::model::input::{AgentInput, Motion, state_speed};
+    let config = prospect_core::model::config::ModelConfig::default();
+    // Per class: agents, truth on the reachable lanes, truth on the own lane's, the own
+    // lane's share of the reachable targets (summed over agents with any).
+    let mut by_motion = [(0usize, 0usize, 0usize, 0.0f64, 0usize); Motion::ALL.len()];
+    for s in scenarios {
+        for &agent in &s.interactive_pair {
+            let input = AgentInput::new(s, agent, &config)?;
+            let Some(truth) = &input.truth else { continue };
+            let lane_targets = targets(s, agent, &config.features.targets)?;
+            let Some(truth_lane) = lane_targets.get(truth.label).map(|t| t.lane) else { continue };
+            let speed = state_speed(&input.state);
+            let (origin, heading) = (input.frame.origin, input.frame.heading);
+            let reach = horizon_reach_m(f64::from(speed));
+            let lanes = &s.map.lanes;
+            let anywhere = reachable_with(lanes, origin, heading, reach, LaneChanges::Anywhere);
+            let own = reachable_with(lanes, origin, heading, reach, LaneChanges::AfterFirstJunction);
+            let class = &mut by_motion[Motion::ALL.iter().position(|&m| m == Motion::of(speed, truth)).expect("a class")];
+            class.0 += 1;
+            class.1 += usize::from(anywhere.contains_key(&truth_lane));
+            class.2 += usize::from(own.contains_key(&truth_lane));
+            let on = |lanes: &std::collections::HashMap<usize, f64>| lane_targets.iter().filter(|t| lanes.contains_key(&t.lane)).count();
+            if on(&anywhere) > 0 {
+                class.3 += on(&own) as f64 / on(&anywhere) as f64;
+                class.4 += 1;
+            }
+        }
+    }
+    let mut table = Table::new([
+        "the future",
+        "agents",
+        "truth's target on a reachable lane",
+        "on the own lane's",
+        "own lane's share of the reachable targets",
+    ]);
+    for (motion, &(agents, reachable, own, share, with)) in Motion::ALL.iter().zip(&by_motion) {
+        let of = |k: usize| format!("{:.1}%", 100.0 * k as f64 / agents.max(1) as f64);
+        table.row([
+            motion.name().to_string(),
+            agents.to_string(),
+            of(reachable),
+            of(own),
+            format!("{:.1}%", 100.0 * share / with.max(1) as f64),
+        ]);
+    }
+    println!("the agent's own lane (lane changes only after the first junction) against every reachable lane:");
+    Ok(table)
 }

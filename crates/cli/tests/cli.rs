@@ -465,6 +465,24 @@ fn targets_prints_the_bmd_table() {
     assert!(smaller.contains("(64 polylines, RouteFirst"), "{smaller}");
     assert!(text.contains("(128 polylines, RouteFirst"), "{text}");
     assert!(route_first(&text) >= route_first(&smaller), "{text}\n{smaller}");
+    // The own lane's table: one row per class of future, every agent of the 200 pairs
+    // with a future in one of them; the lanes the own lane leads to are among the
+    // reachable ones, so they hold the truth's target no more often.
+    let own: Vec<Vec<&str>> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("the agent's own lane"))
+        .filter(|l| ["stays stopped", "starts", "stops", "turns", "straight on"].iter().any(|c| l.starts_with(c)))
+        .map(|l| l.split("  ").map(str::trim).filter(|c| !c.is_empty()).collect())
+        .collect();
+    assert_eq!(own.len(), 5, "{text}");
+    let percent = |c: &str| -> f64 { c.trim_end_matches('%').parse().expect(c) };
+    let agents: usize = own.iter().map(|r| r[1].parse::<usize>().expect(r[1])).sum();
+    assert!(agents > 300 && agents <= 400, "{text}");
+    for row in &own {
+        let (reachable, on_own, share) = (percent(row[2]), percent(row[3]), percent(row[4]));
+        assert!(on_own <= reachable && reachable <= 100.0 && (0.0..=100.0).contains(&share), "{row:?}");
+    }
+    assert!(own.iter().any(|r| percent(r[3]) > 0.0), "{text}");
     let refused = prospect(&[&"targets", &"--data", &test_shard(), &"--max-polylines", &"0"]);
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("--max-polylines 0"));

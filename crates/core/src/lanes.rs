@@ -40,11 +40,27 @@ fn length(points: &[Point]) -> f64 {
     points.windows(2).map(|w| distance(w[0], w[1])).sum()
 }
 
+/// Where a lane change may happen on the way to a lane.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LaneChanges {
+    /// Anywhere: every lane of a road the agent drives on counts.
+    Anywhere,
+    /// Only after the first junction: the lanes the agent's own lane leads to, as if it
+    /// kept its lane up to the junction (a lane at a junction approach often allows
+    /// only some of the turns).
+    AfterFirstJunction,
+}
+
 /// Lanes reachable from `p` (heading `heading`) along successors and lane changes to a
 /// neighbour within `reach_m` of
 /// driving: lane index → distance driven to the lane's first point (negative for the
 /// lane the agent is on: its start lies behind). Empty when the agent is on no lane.
 pub fn reachable(lanes: &[Lane], p: Point, heading: f64, reach_m: f64) -> HashMap<usize, f64> {
+    reachable_with(lanes, p, heading, reach_m, LaneChanges::Anywhere)
+}
+
+/// [`reachable`], with lane changes allowed where `changes` says.
+pub fn reachable_with(lanes: &[Lane], p: Point, heading: f64, reach_m: f64, changes: LaneChanges) -> HashMap<usize, f64> {
     let mut found = HashMap::new();
     let Some((start, segment)) = matching_lane(lanes, p, heading) else {
         return found;
@@ -58,33 +74,40 @@ pub fn reachable(lanes: &[Lane], p: Point, heading: f64, reach_m: f64) -> HashMa
     };
     let behind = length(&points[..=segment]) + along;
     let index: HashMap<i64, usize> = lanes.iter().enumerate().map(|(i, l)| (l.id, i)).collect();
-    // Dijkstra over lanes: the nearest way to each lane's start.
-    let mut frontier = vec![(start, -behind)];
+    // Dijkstra over (lane, whether a lane change is allowed there): the nearest way to
+    // each lane's start.
+    let may_change = changes == LaneChanges::Anywhere;
+    let mut settled: HashMap<(usize, bool), f64> = HashMap::new();
+    let mut frontier = vec![(start, may_change, -behind)];
     while let Some(at) = frontier
         .iter()
         .enumerate()
-        .min_by(|x, y| x.1.1.total_cmp(&y.1.1))
+        .min_by(|x, y| x.1.2.total_cmp(&y.1.2))
         .map(|(i, _)| i)
     {
-        let (lane, driven) = frontier.swap_remove(at);
-        if found.get(&lane).is_some_and(|&d| d <= driven) {
+        let (lane, change, driven) = frontier.swap_remove(at);
+        if settled.get(&(lane, change)).is_some_and(|&d| d <= driven) {
             continue;
         }
-        found.insert(lane, driven);
+        settled.insert((lane, change), driven);
+        found.entry(lane).and_modify(|d: &mut f64| *d = d.min(driven)).or_insert(driven);
         let end = driven + length(&lanes[lane].points);
         if end > reach_m {
             continue;
         }
         let here = &lanes[lane];
+        let change_after = change || here.is_junction;
         for next in here.successors.iter().filter_map(|id| index.get(id)) {
-            if !found.contains_key(next) {
-                frontier.push((*next, end));
+            if !settled.contains_key(&(*next, change_after)) {
+                frontier.push((*next, change_after, end));
             }
         }
         // A lane change: the neighbours run beside this lane, from about where it starts.
-        for side in here.left_neighbors.iter().chain(&here.right_neighbors).filter_map(|id| index.get(id)) {
-            if !found.contains_key(side) {
-                frontier.push((*side, driven));
+        if change && !here.is_junction || may_change {
+            for side in here.left_neighbors.iter().chain(&here.right_neighbors).filter_map(|id| index.get(id)) {
+                if !settled.contains_key(&(*side, change)) {
+                    frontier.push((*side, change, driven));
+                }
             }
         }
     }
@@ -131,5 +154,35 @@ mod tests {
         let back = reachable(&lanes, [10.0, 1.5], std::f64::consts::PI, 120.0);
         assert_eq!(back.keys().collect::<Vec<_>>(), [&5], "heading decides the lane");
         assert!(reachable(&lanes, [10.0, 30.0], 0.0, 120.0).is_empty(), "on no lane");
+    }
+
+    #[test]
+    fn the_own_lane_leads_only_to_its_turns_until_the_junction() {
+        // Two approach lanes: the right one (0) turns right through the junction, the
+        // left one (1) goes straight on; beyond the junction the right exit has a second
+        // lane (5) beside it.
+        let mut lanes = vec![
+            lane(10, vec![[0.0, 0.0], [40.0, 0.0]], vec![12]),
+            lane(11, vec![[0.0, 3.0], [40.0, 3.0]], vec![13]),
+            lane(12, vec![[40.0, 0.0], [48.0, -8.0]], vec![14]),
+            lane(13, vec![[40.0, 3.0], [60.0, 3.0]], vec![]),
+            lane(14, vec![[48.0, -8.0], [48.0, -50.0]], vec![]),
+            lane(15, vec![[51.0, -8.0], [51.0, -50.0]], vec![]),
+        ];
+        lanes[0].left_neighbors = vec![11];
+        lanes[1].right_neighbors = vec![10];
+        lanes[2].is_junction = true;
+        lanes[3].is_junction = true;
+        lanes[4].left_neighbors = vec![15];
+        let at = |changes| {
+            let mut r: Vec<usize> = reachable_with(&lanes, [5.0, 0.2], 0.0, 200.0, changes).into_keys().collect();
+            r.sort();
+            r
+        };
+        assert_eq!(at(LaneChanges::Anywhere), [0, 1, 2, 3, 4, 5]);
+        assert_eq!(at(LaneChanges::AfterFirstJunction), [0, 2, 4, 5]);
+        let anywhere = reachable(&lanes, [5.0, 0.2], 0.0, 200.0);
+        assert_eq!(anywhere, reachable_with(&lanes, [5.0, 0.2], 0.0, 200.0, LaneChanges::Anywhere));
+        assert_eq!(anywhere[&1], -5.0, "a lane change costs no distance");
     }
 }

@@ -15,8 +15,8 @@ use burn::tensor::activation::log_softmax;
 use prospect_core::cpu::ops::softmax;
 use prospect_core::model::candidates::{Candidates, PairCandidates, colliding_pairs};
 use prospect_core::model::config::{ModelConfig, Stage};
+pub use prospect_core::model::input::{MOVED_M, Motion, STOPPED_SPEED, TURN_RAD};
 use prospect_core::model::input::{AgentInput, PairInput, TARGET_FEATURES, Truth, state_speed};
-use prospect_core::scenario::STEP_HZ;
 use prospect_core::model::pairs::{l_inf, pair_loss};
 use prospect_core::model::selection::rank_order;
 use serde::Serialize;
@@ -262,67 +262,6 @@ fn nearness_to(candidates: &Candidates, end: [f32; 2]) -> Vec<f32> {
         .collect()
 }
 
-/// What an agent's true future does, from its speed now and its path: classes a
-/// ranking gets right or wrong for different reasons (when a waiting agent starts
-/// hangs on a signal's next phase or on a gap in the cross traffic, which the inputs
-/// show only in part).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
-pub enum Motion {
-    /// Slower than [`STOPPED_SPEED`] now, and moves less than [`MOVED_M`] in the future.
-    StaysStopped,
-    /// Slower than [`STOPPED_SPEED`] now, and moves on.
-    Starts,
-    /// Moving now, and some second of its future covers less than [`STOPPED_SPEED`] · 1 s.
-    Stops,
-    /// Moving throughout, and its last second heads more than [`TURN_RAD`] off its heading now.
-    Turns,
-    /// Moving throughout, about along its heading now.
-    Straight,
-}
-
-impl Motion {
-    pub const ALL: [Motion; 5] = [Motion::StaysStopped, Motion::Starts, Motion::Stops, Motion::Turns, Motion::Straight];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Motion::StaysStopped => "stays stopped",
-            Motion::Starts => "starts",
-            Motion::Stops => "stops",
-            Motion::Turns => "turns",
-            Motion::Straight => "straight on",
-        }
-    }
-
-    /// The class of a future in the agent's frame (origin where it is now, x along its
-    /// heading), `speed` its speed now in m/s.
-    pub fn of(speed: f32, truth: &Truth) -> Motion {
-        let points = truth.future_points();
-        let valid = |k: usize| truth.valid.get(k).copied().unwrap_or(false);
-        let norm = |p: [f32; 2]| p[0].hypot(p[1]);
-        if speed < STOPPED_SPEED {
-            return if norm(truth.endpoint) < MOVED_M { Motion::StaysStopped } else { Motion::Starts };
-        }
-        let second = STEP_HZ as usize;
-        let seconds = || (0..points.len().saturating_sub(second)).filter(move |&k| valid(k) && valid(k + second));
-        let covered = |k: usize| norm([points[k + second][0] - points[k][0], points[k + second][1] - points[k][1]]);
-        if seconds().any(|k| covered(k) < STOPPED_SPEED) {
-            return Motion::Stops;
-        }
-        match seconds().last() {
-            Some(k) if (points[k + second][1] - points[k][1]).atan2(points[k + second][0] - points[k][0]).abs() > TURN_RAD => {
-                Motion::Turns
-            }
-            _ => Motion::Straight,
-        }
-    }
-}
-
-/// Below this speed, m/s, an agent counts as stopped.
-pub const STOPPED_SPEED: f32 = 0.5;
-/// A stopped agent that moves at least this far, m, has started.
-pub const MOVED_M: f32 = 2.0;
-/// 30°: a last second heading further off the heading now is a turn.
-pub const TURN_RAD: f32 = std::f32::consts::FRAC_PI_6;
 
 /// The agents of one [`Motion`] class: their best candidate's rank, as
 /// [`CandidateRank`], and how far the best candidate and constant velocity end from the
@@ -707,28 +646,8 @@ mod tests {
         assert!((straight.best_candidate_fde - 0.2).abs() < 1e-6 && (straight.constant_velocity_fde - 3.2).abs() < 1e-6);
     }
 
-    /// A future of `steps` points at 10 Hz along `path(t)`, t in seconds.
-    fn future(steps: usize, path: impl Fn(f32) -> [f32; 2]) -> Truth {
-        let points: Vec<[f32; 2]> = (1..=steps).map(|k| path(k as f32 / 10.0)).collect();
-        Truth { future: points.iter().flatten().copied().collect(), valid: vec![true; steps], endpoint: points[steps - 1], label: 0 }
-    }
-
     #[test]
-    fn motion_classes_follow_the_speed_now_and_the_path() {
-        assert_eq!(Motion::of(0.1, &future(80, |t| [0.1 * t, 0.0])), Motion::StaysStopped);
-        assert_eq!(Motion::of(0.1, &future(80, |t| [0.5 * t * t, 0.0])), Motion::Starts);
-        // Brakes from 10 m/s to a halt at 5 s and waits.
-        let braking = |t: f32| [if t < 5.0 { 10.0 * t - t * t } else { 25.0 }, 0.0];
-        assert_eq!(Motion::of(10.0, &future(80, braking)), Motion::Stops);
-        assert_eq!(Motion::of(10.0, &future(80, |t| [10.0 * t, 0.0])), Motion::Straight);
-        // A quarter circle of radius 20 m at 5 m/s: heading 90° off at the end.
-        let turn = |t: f32| {
-            let a = (5.0 * t / 20.0).min(std::f32::consts::FRAC_PI_2);
-            [20.0 * a.sin(), 20.0 - 20.0 * a.cos()]
-        };
-        assert_eq!(Motion::of(5.0, &future(60, turn)), Motion::Turns);
-        // A future without a whole valid second is not a turn nor a stop.
-        assert_eq!(Motion::of(5.0, &future(5, |t| [5.0 * t, 5.0 * t])), Motion::Straight);
+    fn the_median_of_an_even_count_is_the_mean_of_the_middle_two() {
         assert_eq!(median(vec![3.0, 1.0, 2.0, 10.0]), 2.5);
         assert!(median(Vec::new()).is_nan());
     }

@@ -196,6 +196,68 @@ impl AgentInput {
     }
 }
 
+/// What an agent's true future does, from its speed now and its path: classes a
+/// ranking gets right or wrong for different reasons (when a waiting agent starts
+/// hangs on a signal's next phase or on a gap in the cross traffic, which the inputs
+/// show only in part).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+pub enum Motion {
+    /// Slower than [`STOPPED_SPEED`] now, and moves less than [`MOVED_M`] in the future.
+    StaysStopped,
+    /// Slower than [`STOPPED_SPEED`] now, and moves on.
+    Starts,
+    /// Moving now, and some second of its future covers less than [`STOPPED_SPEED`] · 1 s.
+    Stops,
+    /// Moving throughout, and its last second heads more than [`TURN_RAD`] off its heading now.
+    Turns,
+    /// Moving throughout, about along its heading now.
+    Straight,
+}
+
+impl Motion {
+    pub const ALL: [Motion; 5] = [Motion::StaysStopped, Motion::Starts, Motion::Stops, Motion::Turns, Motion::Straight];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Motion::StaysStopped => "stays stopped",
+            Motion::Starts => "starts",
+            Motion::Stops => "stops",
+            Motion::Turns => "turns",
+            Motion::Straight => "straight on",
+        }
+    }
+
+    /// The class of a future in the agent's frame (origin where it is now, x along its
+    /// heading), `speed` its speed now in m/s.
+    pub fn of(speed: f32, truth: &Truth) -> Motion {
+        let points = truth.future_points();
+        let valid = |k: usize| truth.valid.get(k).copied().unwrap_or(false);
+        let norm = |p: [f32; 2]| p[0].hypot(p[1]);
+        if speed < STOPPED_SPEED {
+            return if norm(truth.endpoint) < MOVED_M { Motion::StaysStopped } else { Motion::Starts };
+        }
+        let second = STEP_HZ as usize;
+        let seconds = || (0..points.len().saturating_sub(second)).filter(move |&k| valid(k) && valid(k + second));
+        let covered = |k: usize| norm([points[k + second][0] - points[k][0], points[k + second][1] - points[k][1]]);
+        if seconds().any(|k| covered(k) < STOPPED_SPEED) {
+            return Motion::Stops;
+        }
+        match seconds().last() {
+            Some(k) if (points[k + second][1] - points[k][1]).atan2(points[k + second][0] - points[k][0]).abs() > TURN_RAD => {
+                Motion::Turns
+            }
+            _ => Motion::Straight,
+        }
+    }
+}
+
+/// Below this speed, m/s, an agent counts as stopped.
+pub const STOPPED_SPEED: f32 = 0.5;
+/// A stopped agent that moves at least this far, m, has started.
+pub const MOVED_M: f32 = 2.0;
+/// 30°: a last second heading further off the heading now is a turn.
+pub const TURN_RAD: f32 = std::f32::consts::FRAC_PI_6;
+
 /// The agent's future, when it has a valid step (a replay near the end of a scene has
 /// none: it is predicted, not trained on).
 fn truth(track: &Track, frame: &Frame, targets: &[[f32; 2]]) -> Option<Truth> {
@@ -280,6 +342,30 @@ pub fn point_features(points: &[f32], constant_velocity_end: [f32; 2], scale: f3
 mod tests {
     use super::*;
     use crate::synthetic::{SyntheticConfig, junction_scenario};
+
+    /// A future of `steps` points at 10 Hz along `path(t)`, t in seconds.
+    fn future(steps: usize, path: impl Fn(f32) -> [f32; 2]) -> Truth {
+        let points: Vec<[f32; 2]> = (1..=steps).map(|k| path(k as f32 / 10.0)).collect();
+        Truth { future: points.iter().flatten().copied().collect(), valid: vec![true; steps], endpoint: points[steps - 1], label: 0 }
+    }
+
+    #[test]
+    fn motion_classes_follow_the_speed_now_and_the_path() {
+        assert_eq!(Motion::of(0.1, &future(80, |t| [0.1 * t, 0.0])), Motion::StaysStopped);
+        assert_eq!(Motion::of(0.1, &future(80, |t| [0.5 * t * t, 0.0])), Motion::Starts);
+        // Brakes from 10 m/s to a halt at 5 s and waits.
+        let braking = |t: f32| [if t < 5.0 { 10.0 * t - t * t } else { 25.0 }, 0.0];
+        assert_eq!(Motion::of(10.0, &future(80, braking)), Motion::Stops);
+        assert_eq!(Motion::of(10.0, &future(80, |t| [10.0 * t, 0.0])), Motion::Straight);
+        // A quarter circle of radius 20 m at 5 m/s: heading 90° off at the end.
+        let turn = |t: f32| {
+            let a = (5.0 * t / 20.0).min(std::f32::consts::FRAC_PI_2);
+            [20.0 * a.sin(), 20.0 - 20.0 * a.cos()]
+        };
+        assert_eq!(Motion::of(5.0, &future(60, turn)), Motion::Turns);
+        // A future without a whole valid second is not a turn nor a stop.
+        assert_eq!(Motion::of(5.0, &future(5, |t| [5.0 * t, 5.0 * t])), Motion::Straight);
+    }
 
     #[test]
     fn inputs_are_normalised_and_padding_is_zero() {
