@@ -164,7 +164,8 @@ pub fn run(args: TargetsArgs) -> Result<(), CliError> {
 /// its endpoint) lies on each; and the own lane's share of the reachable targets. A
 /// cue worth a feature puts the truth there far more often than that share.
 fn own_lane_table(scenarios: &[prospect_core::Scenario]) -> Result<Table, CliError> {
-    use prospect_core::lanes::{LaneChanges, horizon_reach_m, reachable_with};
+    use prospect_core::features::lanes_ahead;
+    use prospect_core::lanes::{LaneChanges, reachable_with};
     use prospect_core::model::input::{AgentInput, Motion, state_speed};
     let config = prospect_core::model::config::ModelConfig::default();
     // Per class: agents, truth on the reachable lanes, truth on the own lane's, the own
@@ -176,19 +177,20 @@ fn own_lane_table(scenarios: &[prospect_core::Scenario]) -> Result<Table, CliErr
             let Some(truth) = &input.truth else { continue };
             let lane_targets = targets(s, agent, &config.features.targets)?;
             let Some(truth_lane) = lane_targets.get(truth.label).map(|t| t.lane) else { continue };
-            let speed = state_speed(&input.state);
+            // The reachable lanes of the targets' feature, and the own lane's within
+            // the same reach.
+            let ahead = lanes_ahead(s, agent)?;
+            let anywhere = &ahead.driven;
             let (origin, heading) = (input.frame.origin, input.frame.heading);
-            let reach = horizon_reach_m(f64::from(speed));
-            let lanes = &s.map.lanes;
-            let anywhere = reachable_with(lanes, origin, heading, reach, LaneChanges::Anywhere);
-            let own = reachable_with(lanes, origin, heading, reach, LaneChanges::AfterFirstJunction);
-            let class = &mut by_motion[Motion::ALL.iter().position(|&m| m == Motion::of(speed, truth)).expect("a class")];
+            let own = reachable_with(&s.map.lanes, origin, heading, ahead.reach_m, LaneChanges::AfterFirstJunction);
+            let motion = Motion::of(state_speed(&input.state), truth);
+            let class = &mut by_motion[Motion::ALL.iter().position(|&m| m == motion).expect("a class")];
             class.0 += 1;
             class.1 += usize::from(anywhere.contains_key(&truth_lane));
             class.2 += usize::from(own.contains_key(&truth_lane));
             let on = |lanes: &std::collections::HashMap<usize, f64>| lane_targets.iter().filter(|t| lanes.contains_key(&t.lane)).count();
-            if on(&anywhere) > 0 {
-                class.3 += on(&own) as f64 / on(&anywhere) as f64;
+            if on(anywhere) > 0 {
+                class.3 += on(&own) as f64 / on(anywhere) as f64;
                 class.4 += 1;
             }
         }
@@ -197,7 +199,7 @@ fn own_lane_table(scenarios: &[prospect_core::Scenario]) -> Result<Table, CliErr
         "the future",
         "agents",
         "truth's target on a reachable lane",
-        "on the own lane's",
+        "truth's target on a lane the own lane leads to",
         "own lane's share of the reachable targets",
     ]);
     for (motion, &(agents, reachable, own, share, with)) in Motion::ALL.iter().zip(&by_motion) {

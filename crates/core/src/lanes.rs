@@ -175,14 +175,21 @@ mod tests {
         lanes[3].is_junction = true;
         lanes[4].left_neighbors = vec![15];
         let at = |changes| {
-            let mut r: Vec<usize> = reachable_with(&lanes, [5.0, 0.2], 0.0, 200.0, changes).into_keys().collect();
-            r.sort();
+            let mut r: Vec<(usize, f64)> = reachable_with(&lanes, [5.0, 0.2], 0.0, 200.0, changes).into_iter().collect();
+            r.sort_by_key(|x| x.0);
             r
         };
-        assert_eq!(at(LaneChanges::Anywhere), [0, 1, 2, 3, 4, 5]);
-        assert_eq!(at(LaneChanges::AfterFirstJunction), [0, 2, 4, 5]);
-        let anywhere = reachable(&lanes, [5.0, 0.2], 0.0, 200.0);
-        assert_eq!(anywhere, reachable_with(&lanes, [5.0, 0.2], 0.0, 200.0, LaneChanges::Anywhere));
-        assert_eq!(anywhere[&1], -5.0, "a lane change costs no distance");
+        // Driven to each lane's start: a lane change costs no distance, the right turn
+        // through the junction 8√2 m.
+        let exit = 35.0 + 8.0 * std::f64::consts::SQRT_2;
+        let close = |got: Vec<(usize, f64)>, want: &[(usize, f64)]| {
+            assert_eq!(got.iter().map(|x| x.0).collect::<Vec<_>>(), want.iter().map(|x| x.0).collect::<Vec<_>>());
+            assert!(got.iter().zip(want).all(|(g, w)| (g.1 - w.1).abs() < 1e-9), "{got:?}");
+        };
+        close(at(LaneChanges::Anywhere), &[(0, -5.0), (1, -5.0), (2, 35.0), (3, 35.0), (4, exit), (5, exit)]);
+        close(at(LaneChanges::AfterFirstJunction), &[(0, -5.0), (2, 35.0), (4, exit), (5, exit)]);
+        // Short of the junction's end, the exit lanes are not reached.
+        let short: Vec<usize> = reachable_with(&lanes, [5.0, 0.2], 0.0, 40.0, LaneChanges::Anywhere).into_keys().collect();
+        assert!(!short.contains(&4) && short.contains(&2), "{short:?}");
     }
 }

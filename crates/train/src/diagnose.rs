@@ -262,7 +262,6 @@ fn nearness_to(candidates: &Candidates, end: [f32; 2]) -> Vec<f32> {
         .collect()
 }
 
-
 /// The agents of one [`Motion`] class: their best candidate's rank, as
 /// [`CandidateRank`], and how far the best candidate and constant velocity end from the
 /// truth.
