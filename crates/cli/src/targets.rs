@@ -168,9 +168,7 @@ fn own_lane_table(scenarios: &[prospect_core::Scenario]) -> Result<Table, CliErr
     use prospect_core::lanes::{LaneChanges, reachable_with};
     use prospect_core::model::input::{AgentInput, Motion, state_speed};
     let config = prospect_core::model::config::ModelConfig::default();
-    // Per class: agents, truth on the reachable lanes, truth on the own lane's, the own
-    // lane's share of the reachable targets (summed over agents with any).
-    let mut by_motion = [(0usize, 0usize, 0usize, 0.0f64, 0usize); Motion::ALL.len()];
+    let mut by_motion = [OwnLaneCounts::default(); Motion::ALL.len()];
     for s in scenarios {
         for &agent in &s.interactive_pair {
             let input = AgentInput::new(s, agent, &config)?;
@@ -185,13 +183,14 @@ fn own_lane_table(scenarios: &[prospect_core::Scenario]) -> Result<Table, CliErr
             let own = reachable_with(&s.map.lanes, origin, heading, ahead.reach_m, LaneChanges::AfterFirstJunction);
             let motion = Motion::of(state_speed(&input.state), truth);
             let class = &mut by_motion[Motion::ALL.iter().position(|&m| m == motion).expect("a class")];
-            class.0 += 1;
-            class.1 += usize::from(anywhere.contains_key(&truth_lane));
-            class.2 += usize::from(own.contains_key(&truth_lane));
+            class.agents += 1;
+            class.truth_reachable += usize::from(anywhere.contains_key(&truth_lane));
+            class.truth_on_own += usize::from(own.contains_key(&truth_lane));
             let on = |lanes: &std::collections::HashMap<usize, f64>| lane_targets.iter().filter(|t| lanes.contains_key(&t.lane)).count();
-            if on(anywhere) > 0 {
-                class.3 += on(&own) as f64 / on(anywhere) as f64;
-                class.4 += 1;
+            let reachable_targets = on(anywhere);
+            if reachable_targets > 0 {
+                class.own_share_sum += on(&own) as f64 / reachable_targets as f64;
+                class.with_reachable_targets += 1;
             }
         }
     }
@@ -202,16 +201,29 @@ fn own_lane_table(scenarios: &[prospect_core::Scenario]) -> Result<Table, CliErr
         "truth's target on a lane the own lane leads to",
         "own lane's share of the reachable targets",
     ]);
-    for (motion, &(agents, reachable, own, share, with)) in Motion::ALL.iter().zip(&by_motion) {
-        let of = |k: usize| format!("{:.1}%", 100.0 * k as f64 / agents.max(1) as f64);
+    for (motion, class) in Motion::ALL.iter().zip(&by_motion) {
+        let of = |k: usize| format!("{:.1}%", 100.0 * k as f64 / class.agents.max(1) as f64);
         table.row([
             motion.name().to_string(),
-            agents.to_string(),
-            of(reachable),
-            of(own),
-            format!("{:.1}%", 100.0 * share / with.max(1) as f64),
+            class.agents.to_string(),
+            of(class.truth_reachable),
+            of(class.truth_on_own),
+            format!("{:.1}%", 100.0 * class.own_share_sum / class.with_reachable_targets.max(1) as f64),
         ]);
     }
     println!("the agent's own lane (lane changes only after the first junction) against every reachable lane:");
     Ok(table)
+}
+
+/// One class of future's counts in [`own_lane_table`].
+#[derive(Debug, Clone, Copy, Default)]
+struct OwnLaneCounts {
+    agents: usize,
+    /// Agents whose truth's target lies on a reachable lane.
+    truth_reachable: usize,
+    /// Agents whose truth's target lies on a lane their own lane leads to.
+    truth_on_own: usize,
+    /// The own lane's share of the reachable targets, summed over the agents with any.
+    own_share_sum: f64,
+    with_reachable_targets: usize,
 }
