@@ -14,6 +14,7 @@ mod scaling_bench;
 mod soak;
 mod table;
 mod targets;
+mod turn_cues;
 mod womd;
 
 use clap::{Parser, Subcommand, ValueEnum};

@@ -46,7 +46,7 @@ pub enum ModeArg {
     MarginalPool,
 }
 
-/// How a weights file runs: `predict` and `eval` flatten these in.
+/// How a weights file runs: `predict`, `eval` and `targets` flatten these in.
 #[derive(Args, Clone, Copy, Debug)]
 pub struct RunArgs {
     /// With a weights file: `joint`, `marginal` or `marginal-pool` (default: the file's

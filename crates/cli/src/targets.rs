@@ -24,6 +24,12 @@ pub struct TargetsArgs {
     /// default config's).
     #[arg(long)]
     max_polylines: Option<usize>,
+    /// A model (a weights file, `FILE:MODE`, or a built-in predictor; repeatable)
+    /// whose N candidates' probability on turning is scored beside the turn cues.
+    #[arg(long = "model")]
+    models: Vec<String>,
+    #[command(flatten)]
+    run: crate::run::RunArgs,
 }
 
 /// The parameter sets compared: (targets, [x_min, x_max, y_min, y_max], lane radius).
@@ -154,6 +160,46 @@ pub fn run(args: TargetsArgs) -> Result<(), CliError> {
         );
     }
     print!("{}", own_lane_table(&scenarios)?.render());
+    turn_cue_table(&scenarios, &args.models, &args.run)
+}
+
+/// [`crate::turn_cues`]' table: what tells a turn at the junction ahead from going
+/// straight on through it.
+fn turn_cue_table(scenarios: &[prospect_core::Scenario], models: &[String], run: &crate::run::RunArgs) -> Result<(), CliError> {
+    use crate::turn_cues::{branch_table, candidate_branches, samples, tables};
+    let samples = samples(scenarios)?;
+    let mut masses = Vec::new();
+    for spec in models {
+        let records = crate::run::predict_model(spec, *run, scenarios)?;
+        let by_id: std::collections::HashMap<&str, _> = records.iter().map(|r| (r.scenario_id.as_str(), r)).collect();
+        let mass = samples
+            .iter()
+            .map(|s| {
+                let scenario = &scenarios[s.scenario];
+                let record = by_id.get(scenario.scenario_id.as_str()).ok_or_else(|| {
+                    prospect_core::metrics::eval::EvalError::MissingPrediction {
+                        method: spec.clone(),
+                        scenario_id: scenario.scenario_id.clone(),
+                    }
+                })?;
+                candidate_branches(scenario, s, record)
+            })
+            .collect::<Result<Vec<_>, CliError>>()?;
+        masses.push((spec.clone(), mass));
+    }
+    let turning = samples.iter().filter(|s| s.turns).count();
+    println!(
+        "a junction ahead on the own lane: {turning} agents turn at it, {} go straight on through it; what tells them apart:",
+        samples.len() - turning
+    );
+    let [turns, sides] = tables(&samples, &masses);
+    print!("{}", turns.render());
+    println!("of those that turn, {} turn left: what tells the side:", samples.iter().filter(|s| s.left).count());
+    print!("{}", sides.render());
+    if !masses.is_empty() {
+        println!("each model's N candidates by branch (left, straight on, right by the last second):");
+        print!("{}", branch_table(&samples, &masses).render());
+    }
     Ok(())
 }
 

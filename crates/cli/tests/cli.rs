@@ -436,7 +436,7 @@ fn prospect_data_manifest(dir: &Path) -> serde_json::Value {
 
 #[test]
 fn targets_prints_the_bmd_table() {
-    let text = ok(&prospect(&[&"targets", &"--data", &test_shard()]));
+    let text = ok(&prospect(&[&"targets", &"--data", &test_shard(), &"--model", &"kinematic"]));
     assert!(
         text.contains("best-mode displacement (m) over 200 scenarios"),
         "{text}"
@@ -483,6 +483,52 @@ fn targets_prints_the_bmd_table() {
         assert!(on_own <= reachable && reachable <= 100.0 && (0.0..=100.0).contains(&share), "{row:?}");
     }
     assert!(own.iter().any(|r| percent(r[3]) > 0.0), "{text}");
+    // The turn cues: of the agents with a junction ahead, those that turn and those that
+    // go straight on; a row per cue, the regression's and the model's, each AUC in
+    // [0, 1] with a positive interval; the same rows for the side of the turn.
+    let count_after = |prefix: &str| -> usize {
+        let line = text.lines().find(|l| l.starts_with(prefix)).expect(prefix);
+        line[prefix.len()..].split_whitespace().next().and_then(|n| n.parse().ok()).expect(line)
+    };
+    let (turning, left) = (count_after("a junction ahead on the own lane: "), count_after("of those that turn, "));
+    assert!(turning > 0 && left <= turning, "{text}");
+    for heading in ["AUC (turns high)", "AUC (left turns high)"] {
+        let rows: Vec<&str> = text
+            .lines()
+            .skip_while(|l| !(l.starts_with("cue") && l.contains(heading)))
+            .skip(2)
+            .take_while(|l| !l.is_empty() && !l.starts_with("of those") && !l.starts_with("each model's"))
+            .collect();
+        assert_eq!(rows.len(), 13 + 2, "{heading}: {text}");
+        assert!(rows[13].starts_with("logistic regression on all (five folds by scenario)"), "{text}");
+        assert!(rows[14].starts_with("kinematic: its N candidates'"), "{text}");
+        for row in rows {
+            let cells: Vec<f64> = row.split_whitespace().rev().take(2).map(|c| c.parse().expect(row)).collect();
+            let (interval, auc) = (cells[0], cells[1]);
+            assert!((0.0..=1.0).contains(&auc) && interval > 0.0, "{row}");
+        }
+    }
+    // The kinematic baseline's candidates by the truth's branch: a row per branch whose
+    // agents add up to those with a junction ahead, each share and rank in [0, 1].
+    let branches: Vec<Vec<&str>> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("each model's N candidates by branch"))
+        .filter(|l| l.starts_with("kinematic"))
+        .map(|l| l.split("  ").map(str::trim).filter(|c| !c.is_empty()).collect())
+        .collect();
+    assert_eq!(branches.len(), 3, "{text}");
+    let straight: usize = text
+        .lines()
+        .find_map(|l| l.split(" agents turn at it, ").nth(1))
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .expect("the straight-on count");
+    assert_eq!(branches.iter().map(|r| r[2].parse::<usize>().expect(r[2])).sum::<usize>(), turning + straight, "{text}");
+    for row in &branches {
+        for cell in [row[3], row[4]] {
+            assert!(cell == "–" || (0.0..=1.0).contains(&cell.parse::<f64>().expect(cell)), "{row:?}");
+        }
+    }
     let refused = prospect(&[&"targets", &"--data", &test_shard(), &"--max-polylines", &"0"]);
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("--max-polylines 0"));

@@ -84,6 +84,16 @@ impl Truth {
     pub fn future_points(&self) -> Vec<[f32; 2]> {
         self.future.chunks_exact(2).map(|p| [p[0], p[1]]).collect()
     }
+
+    /// The heading of the last whole second of the future (both ends valid) off the
+    /// heading now, radians, left positive; None without one.
+    pub fn last_second_heading(&self) -> Option<f32> {
+        let second = STEP_HZ as usize;
+        let valid = |k: usize| self.valid.get(k).copied().unwrap_or(false);
+        let k = (0..self.valid.len().saturating_sub(second)).rev().find(|&k| valid(k) && valid(k + second))?;
+        let (a, b) = (&self.future[2 * k..2 * k + 2], &self.future[2 * (k + second)..2 * (k + second) + 2]);
+        Some((b[1] - a[1]).atan2(b[0] - a[0]))
+    }
 }
 
 /// Both agents of a scenario's interactive pair.
@@ -242,10 +252,8 @@ impl Motion {
         if seconds().any(|k| covered(k) < STOPPED_SPEED) {
             return Motion::Stops;
         }
-        match seconds().last() {
-            Some(k) if (points[k + second][1] - points[k][1]).atan2(points[k + second][0] - points[k][0]).abs() > TURN_RAD => {
-                Motion::Turns
-            }
+        match truth.last_second_heading() {
+            Some(heading) if heading.abs() > TURN_RAD => Motion::Turns,
             _ => Motion::Straight,
         }
     }

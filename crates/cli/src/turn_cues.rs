@@ -1,0 +1,552 @@
+//! Which cues of what the model sees tell an agent that turns at the junction ahead
+//! from one that goes straight on through it (`prospect targets`): each cue's AUC,
+//! a logistic regression on all of them scored on folds it was not fitted on, and,
+//! for `--model`, the probability the model's N candidates put on turning. A scorer
+//! can rank a turn no better than the cues that tell it, so the regression's AUC is
+//! about what the inputs hold, and the model's beside it what the model makes of them.
+
+use crate::CliError;
+use crate::table::Table;
+use prospect_core::Scenario;
+use prospect_core::features::{lanes_ahead, targets};
+use prospect_core::geometry::wrap_angle;
+use prospect_core::lanes::{LaneChanges, matching_lane, reachable_with};
+use prospect_core::metrics::eval::PredictionRecord;
+use prospect_core::model::config::ModelConfig;
+use prospect_core::model::input::{AgentInput, Motion, STOPPED_SPEED, TURN_RAD, state_speed};
+use prospect_core::scenario::{Lane, STEP_HZ};
+use std::collections::HashMap;
+
+/// The cues, each computed from the history and the map as of now.
+pub const CUES: [&str; 13] = [
+    "speed now (m/s)",
+    "speed change over the last second (m/s)",
+    "heading change over the last second (|rad|)",
+    "heading change over the last second (rad, left +)",
+    "to the junction along the own lane (m)",
+    "time to the junction at the speed now (s)",
+    "speed over the own lane's limit",
+    "offset from the own lane's centre (m, left +)",
+    "lanes between the own lane and the road's edge",
+    "lanes to the right minus lanes to the left",
+    "lanes of the road",
+    "turning targets' share of the own lane's",
+    "left-turning targets' share of the own lane's turning ones",
+];
+/// One agent that moves throughout its future with a junction ahead on its own lane.
+#[derive(Debug, Clone)]
+pub struct TurnSample {
+    pub scenario: usize,
+    pub slot: usize,
+    pub network: String,
+    pub turns: bool,
+    /// A turn to the left (its last second heads left of its heading now).
+    pub left: bool,
+    /// Where it is at its last valid future step, in its frame, metres.
+    pub endpoint: [f64; 2],
+    /// Its valid future positions, in its frame: the path the endpoint errors are
+    /// split against.
+    pub path: Vec<[f64; 2]>,
+    /// [`CUES`]; NaN where the map does not tell (a lane without a speed limit).
+    pub cues: [f64; CUES.len()],
+}
+
+/// The agents of `scenarios` that turn or go straight on (`Motion`) and whose own lane
+/// leads to a junction within the reach of their 8 s.
+pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
+    let config = ModelConfig::default();
+    let mut out = Vec::new();
+    for (index, s) in scenarios.iter().enumerate() {
+        for (slot, &agent) in s.interactive_pair.iter().enumerate() {
+            let input = AgentInput::new(s, agent, &config)?;
+            let Some(truth) = &input.truth else { continue };
+            let speed = f64::from(state_speed(&input.state));
+            let turns = match Motion::of(state_speed(&input.state), truth) {
+                Motion::Turns => true,
+                Motion::Straight => false,
+                _ => continue,
+            };
+            let left = turns && truth.last_second_heading().is_some_and(|h| h > 0.0);
+            let lanes = &s.map.lanes;
+            let (origin, heading) = (input.frame.origin, input.frame.heading);
+            let reach_m = lanes_ahead(s, agent)?.reach_m;
+            let own = reachable_with(lanes, origin, heading, reach_m, LaneChanges::AfterFirstJunction);
+            let Some(to_junction) = own
+                .iter()
+                .filter(|&(&lane, _)| lanes[lane].is_junction)
+                .map(|(_, &driven)| driven.max(0.0))
+                .min_by(f64::total_cmp)
+            else {
+                continue;
+            };
+            let Some((lane, segment)) = matching_lane(lanes, origin, heading) else { continue };
+            let here = &lanes[lane];
+            let (a, b) = (here.points[segment], here.points[segment + 1]);
+            let offset = {
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                (dx * (origin[1] - a[1]) - dy * (origin[0] - a[0])) / dx.hypot(dy).max(1e-9)
+            };
+            let index_of: HashMap<i64, usize> = lanes.iter().enumerate().map(|(i, l)| (l.id, i)).collect();
+            let lanes_left = beside(lanes, &index_of, lane, |l| &l.left_neighbors);
+            let lanes_right = beside(lanes, &index_of, lane, |l| &l.right_neighbors);
+            let lane_targets = targets(s, agent, &config.features.targets)?;
+            let on_own: Vec<_> = lane_targets.iter().filter(|t| own.contains_key(&t.lane)).collect();
+            let direction = |t: &&&prospect_core::features::Target| f64::from(t.direction[1]).atan2(f64::from(t.direction[0]));
+            let turning: Vec<_> = on_own.iter().filter(|t| direction(t).abs() > f64::from(TURN_RAD)).collect();
+            let turning_left = turning.iter().filter(|t| direction(t) > 0.0).count();
+            let share = |part: usize, of: usize| if of == 0 { f64::NAN } else { part as f64 / of as f64 };
+            out.push(TurnSample {
+                scenario: index,
+                slot,
+                network: s.source.network.clone(),
+                turns,
+                left,
+                endpoint: truth.endpoint.map(f64::from),
+                path: truth
+                    .future_points()
+                    .iter()
+                    .zip(&truth.valid)
+                    .filter(|&(_, &v)| v)
+                    .map(|(p, _)| p.map(f64::from))
+                    .collect(),
+                cues: [
+                    speed,
+                    10.0 * f64::from(input.state[2]),
+                    f64::from(input.state[3]).abs(),
+                    f64::from(input.state[3]),
+                    to_junction,
+                    to_junction / speed.max(1.0),
+                    here.speed_limit_mps.filter(|&l| l > 0.0).map_or(f64::NAN, |l| speed / f64::from(l)),
+                    offset,
+                    lanes_left.min(lanes_right) as f64,
+                    lanes_right as f64 - lanes_left as f64,
+                    (lanes_left + lanes_right + 1) as f64,
+                    share(turning.len(), on_own.len()),
+                    share(turning_left, turning.len()),
+                ],
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// How many lanes lie beside `lane` on one side, following the first neighbour.
+fn beside(lanes: &[Lane], index_of: &HashMap<i64, usize>, lane: usize, side: impl Fn(&Lane) -> &Vec<i64>) -> usize {
+    let (mut at, mut count) = (lane, 0);
+    // A bound, for maps whose neighbour links form a cycle.
+    while count < 16 {
+        match side(&lanes[at]).first().and_then(|id| index_of.get(id)) {
+            Some(&next) if next != lane => {
+                at = next;
+                count += 1;
+            }
+            _ => break,
+        }
+    }
+    count
+}
+
+/// The area under the ROC curve of `score` for telling `positive` from the rest
+/// (Mann–Whitney, ties counted half; NaN scores left out), with its standard error
+/// (Hanley and McNeil); None without both classes.
+pub fn auc(scores: &[f64], positive: &[bool]) -> Option<(f64, f64)> {
+    let mut ranked: Vec<(f64, bool)> = scores.iter().zip(positive).filter(|(s, _)| !s.is_nan()).map(|(&s, &p)| (s, p)).collect();
+    ranked.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let (n1, n0) = {
+        let n1 = ranked.iter().filter(|r| r.1).count();
+        (n1 as f64, (ranked.len() - n1) as f64)
+    };
+    if n1 == 0.0 || n0 == 0.0 {
+        return None;
+    }
+    // Mid-ranks over runs of equal scores.
+    let mut rank_sum = 0.0;
+    let mut i = 0;
+    while i < ranked.len() {
+        let j = (i..ranked.len()).find(|&j| ranked[j].0 != ranked[i].0).unwrap_or(ranked.len());
+        let mid = (i + j + 1) as f64 / 2.0;
+        rank_sum += mid * ranked[i..j].iter().filter(|r| r.1).count() as f64;
+        i = j;
+    }
+    let a = (rank_sum - n1 * (n1 + 1.0) / 2.0) / (n1 * n0);
+    let (q1, q2) = (a / (2.0 - a), 2.0 * a * a / (1.0 + a));
+    let variance = (a * (1.0 - a) + (n1 - 1.0) * (q1 - a * a) + (n0 - 1.0) * (q2 - a * a)) / (n1 * n0);
+    Some((a, variance.max(0.0).sqrt()))
+}
+
+/// The regression's inputs: each cue standardised on the fitting rows (NaN → the mean)
+/// and its square, so that a cue whose both ends tell (the offset's sign) counts too.
+struct Standardise {
+    mean: Vec<f64>,
+    sd: Vec<f64>,
+}
+
+impl Standardise {
+    fn fit(rows: &[&[f64; CUES.len()]]) -> Standardise {
+        let column = |c: usize| rows.iter().map(move |r| r[c]).filter(|v| !v.is_nan());
+        let mean: Vec<f64> = (0..CUES.len())
+            .map(|c| column(c).sum::<f64>() / column(c).count().max(1) as f64)
+            .collect();
+        let sd = (0..CUES.len())
+            .map(|c| {
+                let n = column(c).count().max(1) as f64;
+                (column(c).map(|v| (v - mean[c]).powi(2)).sum::<f64>() / n).sqrt().max(1e-9)
+            })
+            .collect();
+        Standardise { mean, sd }
+    }
+
+    fn apply(&self, cues: &[f64; CUES.len()]) -> Vec<f64> {
+        let z: Vec<f64> = (0..CUES.len())
+            .map(|c| if cues[c].is_nan() { 0.0 } else { (cues[c] - self.mean[c]) / self.sd[c] })
+            .collect();
+        z.iter().copied().chain(z.iter().map(|v| v * v)).collect()
+    }
+}
+
+/// A logistic regression fitted by gradient descent with a small L2 penalty: the
+/// weights, the bias last.
+fn fit_logistic(x: &[Vec<f64>], y: &[bool]) -> Vec<f64> {
+    let features = x.first().map_or(0, Vec::len);
+    let mut w = vec![0.0; features + 1];
+    let n = x.len().max(1) as f64;
+    for _ in 0..500 {
+        let mut gradient = vec![0.0; features + 1];
+        for (row, &label) in x.iter().zip(y) {
+            let error = logistic(&w, row) - f64::from(u8::from(label));
+            for (g, v) in gradient.iter_mut().zip(row.iter().chain([1.0].iter())) {
+                *g += error * v;
+            }
+        }
+        for (k, (wk, g)) in w.iter_mut().zip(&gradient).enumerate() {
+            let penalty = if k < features { 1e-3 * *wk } else { 0.0 };
+            *wk -= 0.5 * (g / n + penalty);
+        }
+    }
+    w
+}
+
+fn logistic(w: &[f64], row: &[f64]) -> f64 {
+    let z: f64 = row.iter().zip(w).map(|(v, wk)| v * wk).sum::<f64>() + w[w.len() - 1];
+    1.0 / (1.0 + (-z.clamp(-30.0, 30.0)).exp())
+}
+
+/// How the samples are split into folds: by network when they come from several
+/// (each network scored by a fit on the others), else five folds by scenario.
+pub fn folds(samples: &[TurnSample]) -> (Vec<usize>, &'static str) {
+    let mut networks: Vec<&str> = samples.iter().map(|s| s.network.as_str()).collect();
+    networks.sort_unstable();
+    networks.dedup();
+    if networks.len() >= 2 {
+        let fold = samples.iter().map(|s| networks.binary_search(&s.network.as_str()).expect("listed")).collect();
+        (fold, "one network left out at a time")
+    } else {
+        (samples.iter().map(|s| s.scenario % 5).collect(), "five folds by scenario")
+    }
+}
+
+/// Each sample's probability of `label` from a regression fitted on the other folds.
+pub fn held_out_probabilities(samples: &[TurnSample], label: fn(&TurnSample) -> bool) -> (Vec<f64>, &'static str) {
+    let (fold, how) = folds(samples);
+    let mut out = vec![f64::NAN; samples.len()];
+    for k in 0..=fold.iter().copied().max().unwrap_or(0) {
+        let fitting: Vec<&TurnSample> = samples.iter().zip(&fold).filter(|&(_, &f)| f != k).map(|(s, _)| s).collect();
+        if fitting.is_empty() {
+            continue;
+        }
+        let standardise = Standardise::fit(&fitting.iter().map(|s| &s.cues).collect::<Vec<_>>());
+        let x: Vec<Vec<f64>> = fitting.iter().map(|s| standardise.apply(&s.cues)).collect();
+        let y: Vec<bool> = fitting.iter().map(|s| label(s)).collect();
+        let w = fit_logistic(&x, &y);
+        for (i, _) in fold.iter().enumerate().filter(|&(_, &f)| f == k) {
+            out[i] = logistic(&w, &standardise.apply(&samples[i].cues));
+        }
+    }
+    (out, how)
+}
+
+/// Where a trajectory goes by its last second: more than [`TURN_RAD`] left or right of
+/// the heading now, or on about straight (as does one that covers less than
+/// [`STOPPED_SPEED`] in it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Branch {
+    Left,
+    Straight,
+    Right,
+}
+
+impl Branch {
+    pub const ALL: [Branch; 3] = [Branch::Left, Branch::Straight, Branch::Right];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Branch::Left => "turns left",
+            Branch::Straight => "straight on",
+            Branch::Right => "turns right",
+        }
+    }
+
+    fn of_last_second(from: [f64; 2], to: [f64; 2]) -> Branch {
+        let (dx, dy) = (to[0] - from[0], to[1] - from[1]);
+        let heading = wrap_angle(dy.atan2(dx));
+        if dx.hypot(dy) < f64::from(STOPPED_SPEED) || heading.abs() <= f64::from(TURN_RAD) {
+            Branch::Straight
+        } else if heading > 0.0 {
+            Branch::Left
+        } else {
+            Branch::Right
+        }
+    }
+
+    fn of_sample(sample: &TurnSample) -> Branch {
+        match (sample.turns, sample.left) {
+            (false, _) => Branch::Straight,
+            (true, true) => Branch::Left,
+            (true, false) => Branch::Right,
+        }
+    }
+}
+
+/// What an agent's N candidates say of where it goes; NaN where they do not tell
+/// (no candidates, no turning mass, fewer than two on its branch).
+#[derive(Debug, Clone, Copy)]
+pub struct CandidateBranches {
+    /// The probability on trajectories that turn.
+    pub turns: f64,
+    /// The share of that on turns to the left.
+    pub left_of_turns: f64,
+    /// The probability on the truth's branch.
+    pub on_truth_branch: f64,
+    /// The rank by probability of the truth's branch's candidate nearest the truth's
+    /// endpoint among that branch's, 0 for the first, 1 for the last (a guess: ½).
+    pub nearest_rank_in_branch: f64,
+    /// The endpoint error of that candidate, metres.
+    pub nearest_in_branch_m: f64,
+    /// The part of it across the truth's path: its endpoint's distance from the path.
+    pub nearest_in_branch_across_m: f64,
+    /// The part along it: how far along the path its endpoint lies, less the path's
+    /// length (negative: short of where the truth ends).
+    pub nearest_in_branch_along_m: f64,
+}
+
+pub fn candidate_branches(scenario: &Scenario, sample: &TurnSample, record: &PredictionRecord) -> Result<CandidateBranches, CliError> {
+    let nan = f64::NAN;
+    let none = CandidateBranches {
+        turns: nan,
+        left_of_turns: nan,
+        on_truth_branch: nan,
+        nearest_rank_in_branch: nan,
+        nearest_in_branch_m: nan,
+        nearest_in_branch_across_m: nan,
+        nearest_in_branch_along_m: nan,
+    };
+    let Some(candidates) = &record.candidates else { return Ok(none) };
+    let frame = prospect_core::features::agent_frame(scenario, scenario.interactive_pair[sample.slot])?;
+    let own = &candidates[sample.slot];
+    let second = STEP_HZ as usize;
+    let truth_branch = Branch::of_sample(sample);
+    // (probability, branch, endpoint error, its place against the truth's path) of each candidate.
+    let read: Vec<(f64, Branch, f64, PathOffset)> = own
+        .probs
+        .iter()
+        .zip(&own.trajectories)
+        .filter(|(_, t)| t.len() > second)
+        .map(|(&p, t)| {
+            let n = t.len();
+            let end = frame.to_local(t[n - 1]);
+            let branch = Branch::of_last_second(frame.to_local(t[n - 1 - second]), end);
+            (p, branch, (end[0] - sample.endpoint[0]).hypot(end[1] - sample.endpoint[1]), PathOffset::of(&sample.path, end))
+        })
+        .collect();
+    let mass = |keep: &dyn Fn(Branch) -> bool| read.iter().filter(|c| keep(c.1)).map(|c| c.0).sum::<f64>();
+    let (total, left, right) = (mass(&|_| true), mass(&|b| b == Branch::Left), mass(&|b| b == Branch::Right));
+    let share = |part: f64, of: f64| if of > 0.0 { part / of } else { nan };
+    let mut branch: Vec<&(f64, Branch, f64, PathOffset)> = read.iter().filter(|c| c.1 == truth_branch).collect();
+    branch.sort_by(|x, y| y.0.total_cmp(&x.0));
+    let nearest = (0..branch.len()).min_by(|&i, &j| branch[i].2.total_cmp(&branch[j].2));
+    Ok(CandidateBranches {
+        turns: share(left + right, total),
+        left_of_turns: share(left, left + right),
+        on_truth_branch: share(mass(&|b| b == truth_branch), total),
+        nearest_rank_in_branch: match nearest {
+            Some(i) if branch.len() >= 2 => i as f64 / (branch.len() - 1) as f64,
+            _ => nan,
+        },
+        nearest_in_branch_m: nearest.map_or(nan, |i| branch[i].2),
+        nearest_in_branch_across_m: nearest.map_or(nan, |i| branch[i].3.across_m),
+        nearest_in_branch_along_m: nearest.map_or(nan, |i| branch[i].3.along_m),
+    })
+}
+
+/// Where a point lies against a path: its distance from it, and how far along it its
+/// foot lies less the path's length (the first and last segments extended, so a point
+/// short of the start or past the end counts along the path, not across it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathOffset {
+    pub across_m: f64,
+    pub along_m: f64,
+}
+
+impl PathOffset {
+    pub fn of(path: &[[f64; 2]], p: [f64; 2]) -> PathOffset {
+        let total: f64 = path.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+        let (mut best, mut driven) = (PathOffset { across_m: f64::INFINITY, along_m: f64::NAN }, 0.0);
+        let last = path.len().saturating_sub(2);
+        for (i, w) in path.windows(2).enumerate() {
+            let (dx, dy) = (w[1][0] - w[0][0], w[1][1] - w[0][1]);
+            let len = dx.hypot(dy);
+            if len > 1e-9 {
+                let t = ((p[0] - w[0][0]) * dx + (p[1] - w[0][1]) * dy) / (len * len);
+                let t = t.clamp(if i == 0 { f64::NEG_INFINITY } else { 0.0 }, if i == last { f64::INFINITY } else { 1.0 });
+                let across = (p[0] - w[0][0] - t * dx).hypot(p[1] - w[0][1] - t * dy);
+                if across < best.across_m {
+                    best = PathOffset { across_m: across, along_m: driven + t * len - total };
+                }
+            }
+            driven += len;
+        }
+        if best.across_m.is_infinite() {
+            // A path of one point (or of points all in one place): all of it is across.
+            let at = path.first().copied().unwrap_or(p);
+            best = PathOffset { across_m: (p[0] - at[0]).hypot(p[1] - at[1]), along_m: 0.0 };
+        }
+        best
+    }
+}
+
+/// Per branch of the truth and model: the agents, the mean probability on the truth's
+/// branch, and for those with two or more candidates on it the mean rank of the
+/// nearest of them (0 first, 1 last; ½ a guess) and the median endpoint error of the
+/// nearest, its distance from the truth's path and its place along it ([`PathOffset`]:
+/// where the candidate goes, and how far it gets).
+pub fn branch_table(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)]) -> Table {
+    let mut table = Table::new([
+        "model",
+        "the truth",
+        "agents",
+        "probability on its branch",
+        "nearest of its branch: rank (0 first, ½ a guess)",
+        "agents with ≥ 2 there",
+        "nearest of its branch: endpoint error, median (m)",
+        "its distance from the truth's path, median (m)",
+        "along the path, median (m, − short of the truth)",
+    ]);
+    for (name, read) in models {
+        for branch in Branch::ALL {
+            let rows: Vec<&CandidateBranches> =
+                samples.iter().zip(read).filter(|(s, _)| Branch::of_sample(s) == branch).map(|(_, r)| r).collect();
+            let finite = |f: fn(&CandidateBranches) -> f64| -> Vec<f64> { rows.iter().map(|r| f(r)).filter(|v| v.is_finite()).collect() };
+            let mean = |v: &[f64]| if v.is_empty() { nan_cell() } else { format!("{:.3}", v.iter().sum::<f64>() / v.len() as f64) };
+            let ranks = finite(|r| r.nearest_rank_in_branch);
+            let median = |mut v: Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                if v.is_empty() { nan_cell() } else { format!("{:.2}", v[v.len() / 2]) }
+            };
+            table.row([
+                name.clone(),
+                branch.name().to_string(),
+                rows.len().to_string(),
+                mean(&finite(|r| r.on_truth_branch)),
+                mean(&ranks),
+                ranks.len().to_string(),
+                median(finite(|r| r.nearest_in_branch_m)),
+                median(finite(|r| r.nearest_in_branch_across_m)),
+                median(finite(|r| r.nearest_in_branch_along_m)),
+            ]);
+        }
+    }
+    table
+}
+
+fn nan_cell() -> String {
+    "–".to_string()
+}
+
+/// The two tables: what tells a turn from straight on (every sample), and a turn to
+/// the left from one to the right (the turning samples); one row per cue, the
+/// regression's, and each model's.
+pub fn tables(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)]) -> [Table; 2] {
+    let turning: Vec<usize> = (0..samples.len()).filter(|&i| samples[i].turns).collect();
+    let questions: [(&str, Vec<usize>, fn(&TurnSample) -> bool, fn(&CandidateBranches) -> f64, &str); 2] = [
+        ("AUC (turns high)", (0..samples.len()).collect(), |s| s.turns, |m| m.turns, "mass on turns"),
+        ("AUC (left turns high)", turning, |s| s.left, |m| m.left_of_turns, "share of that mass to the left"),
+    ];
+    questions.map(|(heading, rows, label, mass, what)| {
+        let chosen: Vec<TurnSample> = rows.iter().map(|&i| samples[i].clone()).collect();
+        let positive: Vec<bool> = chosen.iter().map(label).collect();
+        let mut table = Table::new(["cue", heading, "± 95 %"]);
+        let mut row = |name: &str, scores: &[f64]| {
+            let (a, se) = auc(scores, &positive).map_or((f64::NAN, f64::NAN), |(a, se)| (a, 1.96 * se));
+            table.row([name.to_string(), format!("{a:.3}"), format!("{se:.3}")]);
+        };
+        for (c, name) in CUES.iter().enumerate() {
+            row(name, &chosen.iter().map(|s| s.cues[c]).collect::<Vec<_>>());
+        }
+        let (fitted, how) = held_out_probabilities(&chosen, label);
+        row(&format!("logistic regression on all ({how})"), &fitted);
+        for (name, masses) in models {
+            row(&format!("{name}: its N candidates' {what}"), &rows.iter().map(|&i| mass(&masses[i])).collect::<Vec<_>>());
+        }
+        table
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auc_counts_pairs_and_ties() {
+        // Perfectly separated, reversed, and all tied.
+        assert_eq!(auc(&[1.0, 2.0, 3.0, 4.0], &[false, false, true, true]).unwrap().0, 1.0);
+        assert_eq!(auc(&[1.0, 2.0, 3.0, 4.0], &[true, true, false, false]).unwrap().0, 0.0);
+        assert_eq!(auc(&[5.0; 4], &[true, false, true, false]).unwrap().0, 0.5);
+        // Of the four (positive, negative) pairs, 3 ordered right: 2 > 1, 4 > 3, 4 > 1, not 2 > 3.
+        assert_eq!(auc(&[1.0, 2.0, 3.0, 4.0], &[false, true, false, true]).unwrap().0, 0.75);
+        // NaN scores are left out; one class alone has no AUC.
+        assert_eq!(auc(&[f64::NAN, 1.0, 2.0], &[false, false, true]).unwrap().0, 1.0);
+        assert!(auc(&[1.0, 2.0], &[true, true]).is_none());
+        assert!(auc(&[], &[]).is_none());
+    }
+
+    #[test]
+    fn a_point_against_a_path_splits_into_across_and_along() {
+        // An L: 10 m east, then 10 m north.
+        let path = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]];
+        let near = |p: [f64; 2], across: f64, along: f64| {
+            let got = PathOffset::of(&path, p);
+            assert!((got.across_m - across).abs() < 1e-9 && (got.along_m - along).abs() < 1e-9, "{p:?}: {got:?}");
+        };
+        near([10.0, 10.0], 0.0, 0.0);
+        near([10.0, 6.0], 0.0, -4.0);
+        near([5.0, 1.0], 1.0, -15.0);
+        // Past the end and short of the start: along the extended ends, not across.
+        near([10.0, 13.0], 0.0, 3.0);
+        near([-2.0, 0.0], 0.0, -22.0);
+        assert_eq!(PathOffset::of(&[[1.0, 1.0]], [4.0, 5.0]), PathOffset { across_m: 5.0, along_m: 0.0 });
+    }
+
+    fn sample(scenario: usize, network: &str, turns: bool, cue: f64) -> TurnSample {
+        let mut cues = [0.0; CUES.len()];
+        cues[0] = cue;
+        TurnSample { scenario, slot: 0, network: network.into(), turns, left: false, endpoint: [0.0; 2], path: vec![], cues }
+    }
+
+    #[test]
+    fn the_regression_learns_a_cue_that_tells_and_is_scored_on_held_out_folds() {
+        // Turning agents are slow: the fits on the other networks find it on each.
+        let samples: Vec<TurnSample> = (0..60)
+            .map(|i| sample(i, ["a", "b", "c"][i % 3], i % 2 == 0, if i % 2 == 0 { 2.0 } else { 9.0 } + (i % 7) as f64 * 0.1))
+            .collect();
+        let (p, how) = held_out_probabilities(&samples, |s| s.turns);
+        assert_eq!(how, "one network left out at a time");
+        let positive: Vec<bool> = samples.iter().map(|s| s.turns).collect();
+        assert!(auc(&p, &positive).unwrap().0 > 0.99, "{p:?}");
+        // A cue that tells nothing (the class alternates within each value) scores near chance.
+        let noise: Vec<TurnSample> = (0..200).map(|i| sample(i, "a", (i / 2) % 2 == 0, (i % 2) as f64)).collect();
+        let (p, how) = held_out_probabilities(&noise, |s| s.turns);
+        assert_eq!(how, "five folds by scenario");
+        let positive: Vec<bool> = noise.iter().map(|s| s.turns).collect();
+        assert!((auc(&p, &positive).unwrap().0 - 0.5).abs() < 0.15, "{p:?}");
+    }
+}
