@@ -166,7 +166,7 @@ pub fn run(args: TargetsArgs) -> Result<(), CliError> {
 /// [`crate::turn_cues`]' table: what tells a turn at the junction ahead from going
 /// straight on through it.
 fn turn_cue_table(scenarios: &[prospect_core::Scenario], models: &[String], run: &crate::run::RunArgs) -> Result<(), CliError> {
-    use crate::turn_cues::{branch_table, candidate_branches, samples, tables};
+    use crate::turn_cues::{branch_table, candidate_branches, order_table, samples, speed_table, tables};
     let samples = samples(scenarios)?;
     let mut masses = Vec::new();
     for spec in models {
@@ -199,7 +199,11 @@ fn turn_cue_table(scenarios: &[prospect_core::Scenario], models: &[String], run:
     if !masses.is_empty() {
         println!("each model's N candidates by branch (left, straight on, right by the last second):");
         print!("{}", branch_table(&samples, &masses).render());
+        println!("… and by who of the pair gets first to where their futures meet (within {} m):", crate::turn_cues::Order::MEET_M);
+        print!("{}", order_table(&samples, &masses).render());
     }
+    println!("how fast they go through it (the model's columns: the most probable candidate's place along the truth's path against the junction lane's limit):");
+    print!("{}", speed_table(&samples, &masses).render());
     Ok(())
 }
 

@@ -14,7 +14,7 @@ use prospect_core::lanes::{LaneChanges, matching_lane, reachable_with};
 use prospect_core::metrics::eval::PredictionRecord;
 use prospect_core::model::config::ModelConfig;
 use prospect_core::model::input::{AgentInput, Motion, STOPPED_SPEED, TURN_RAD, state_speed};
-use prospect_core::scenario::{Lane, STEP_HZ};
+use prospect_core::scenario::{HISTORY_STEPS, Lane, STEP_HZ};
 use std::collections::HashMap;
 
 /// The cues, each computed from the history and the map as of now.
@@ -47,9 +47,23 @@ pub struct TurnSample {
     /// Its valid future positions, in its frame: the path the endpoint errors are
     /// split against.
     pub path: Vec<[f64; 2]>,
+    /// Whether it reaches the place where the two agents' futures meet before the
+    /// other agent does.
+    pub order: Order,
+    /// Its speed now and its mean speed over its future, m/s.
+    pub speed_now: f64,
+    pub future_speed: f64,
+    /// The speed limit of the junction lane its future drives through (of those its own
+    /// lane leads to, the one lying nearest its path: within [`ON_PATH_M`] on average),
+    /// m/s; NaN where none lies on its path or the map gives no limit.
+    pub junction_limit: f64,
     /// [`CUES`]; NaN where the map does not tell (a lane without a speed limit).
     pub cues: [f64; CUES.len()],
 }
+
+/// How near, on average, a junction lane's points lie to an agent's future path for
+/// the agent to have driven it, metres.
+pub const ON_PATH_M: f64 = 1.5;
 
 /// The agents of `scenarios` that turn or go straight on (`Motion`) and whose own lane
 /// leads to a junction within the reach of their 8 s.
@@ -80,6 +94,35 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
                 continue;
             };
             let Some((lane, segment)) = matching_lane(lanes, origin, heading) else { continue };
+            let path: Vec<[f64; 2]> = truth
+                .future_points()
+                .iter()
+                .zip(&truth.valid)
+                .filter(|&(_, &v)| v)
+                .map(|(p, _)| p.map(f64::from))
+                .collect();
+            let driven_junction = own
+                .keys()
+                .filter(|&&l| lanes[l].is_junction && !lanes[l].points.is_empty())
+                .map(|&l| {
+                    let points = &lanes[l].points;
+                    let off = points.iter().map(|&p| PathOffset::of(&path, input.frame.to_local(p)).across_m).sum::<f64>();
+                    (off / points.len() as f64, l)
+                })
+                .filter(|&(off, _)| off <= ON_PATH_M)
+                .min_by(|x, y| x.0.total_cmp(&y.0));
+            let junction_limit = driven_junction
+                .and_then(|(_, l)| lanes[l].speed_limit_mps)
+                .filter(|&v| v > 0.0)
+                .map_or(f64::NAN, f64::from);
+            let valid_steps = truth.valid.iter().rposition(|&v| v).map_or(0, |k| k + 1);
+            let length: f64 = std::iter::once([0.0, 0.0])
+                .chain(path.iter().copied())
+                .collect::<Vec<_>>()
+                .windows(2)
+                .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+                .sum();
+            let future_speed = if valid_steps > 0 { length * STEP_HZ / valid_steps as f64 } else { f64::NAN };
             let here = &lanes[lane];
             let (a, b) = (here.points[segment], here.points[segment + 1]);
             let offset = {
@@ -102,13 +145,11 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
                 turns,
                 left,
                 endpoint: truth.endpoint.map(f64::from),
-                path: truth
-                    .future_points()
-                    .iter()
-                    .zip(&truth.valid)
-                    .filter(|&(_, &v)| v)
-                    .map(|(p, _)| p.map(f64::from))
-                    .collect(),
+                order: Order::of(s, slot)?,
+                speed_now: speed,
+                future_speed,
+                junction_limit,
+                path,
                 cues: [
                     speed,
                     10.0 * f64::from(input.state[2]),
@@ -128,6 +169,51 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
         }
     }
     Ok(out)
+}
+
+/// Who of the pair gets first to where their futures meet: the nearest approach of the
+/// two paths (positions at any two future steps), if within [`Order::MEET_M`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Order {
+    GoesFirst,
+    GoesSecond,
+    PathsApart,
+}
+
+impl Order {
+    pub const ALL: [Order; 3] = [Order::GoesFirst, Order::GoesSecond, Order::PathsApart];
+    pub const MEET_M: f64 = 2.0;
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Order::GoesFirst => "goes first",
+            Order::GoesSecond => "goes second",
+            Order::PathsApart => "paths apart",
+        }
+    }
+
+    fn of(scenario: &Scenario, slot: usize) -> Result<Order, CliError> {
+        let future = |agent: i64| -> Result<Vec<(usize, [f64; 2])>, CliError> {
+            let track = scenario
+                .track(agent)
+                .ok_or(prospect_core::ScenarioError::PairTrackMissing { track_id: agent })?;
+            Ok((HISTORY_STEPS..track.valid.len()).filter(|&k| track.is_valid_at(k)).map(|k| (k, track.position(k))).collect())
+        };
+        let (own, other) = (future(scenario.interactive_pair[slot])?, future(scenario.interactive_pair[1 - slot])?);
+        let mut nearest: Option<(f64, usize, usize)> = None;
+        for &(i, p) in &own {
+            for &(j, q) in &other {
+                let d = (p[0] - q[0]).hypot(p[1] - q[1]);
+                if nearest.is_none_or(|n| d < n.0) {
+                    nearest = Some((d, i, j));
+                }
+            }
+        }
+        Ok(match nearest {
+            Some((d, i, j)) if d <= Order::MEET_M => if i <= j { Order::GoesFirst } else { Order::GoesSecond },
+            _ => Order::PathsApart,
+        })
+    }
 }
 
 /// How many lanes lie beside `lane` on one side, following the first neighbour.
@@ -327,6 +413,10 @@ pub struct CandidateBranches {
     /// The part along it: how far along the path its endpoint lies, less the path's
     /// length (negative: short of where the truth ends).
     pub nearest_in_branch_along_m: f64,
+    /// The most probable candidate's endpoint error, metres, and its place along the
+    /// truth's path when it is on the truth's branch.
+    pub first_m: f64,
+    pub first_along_m: f64,
 }
 
 pub fn candidate_branches(scenario: &Scenario, sample: &TurnSample, record: &PredictionRecord) -> Result<CandidateBranches, CliError> {
@@ -339,6 +429,8 @@ pub fn candidate_branches(scenario: &Scenario, sample: &TurnSample, record: &Pre
         nearest_in_branch_m: nan,
         nearest_in_branch_across_m: nan,
         nearest_in_branch_along_m: nan,
+        first_m: nan,
+        first_along_m: nan,
     };
     let Some(candidates) = &record.candidates else { return Ok(none) };
     let frame = prospect_core::features::agent_frame(scenario, scenario.interactive_pair[sample.slot])?;
@@ -364,6 +456,7 @@ pub fn candidate_branches(scenario: &Scenario, sample: &TurnSample, record: &Pre
     let mut branch: Vec<&(f64, Branch, f64, PathOffset)> = read.iter().filter(|c| c.1 == truth_branch).collect();
     branch.sort_by(|x, y| y.0.total_cmp(&x.0));
     let nearest = (0..branch.len()).min_by(|&i, &j| branch[i].2.total_cmp(&branch[j].2));
+    let first = read.iter().max_by(|x, y| x.0.total_cmp(&y.0));
     Ok(CandidateBranches {
         turns: share(left + right, total),
         left_of_turns: share(left, left + right),
@@ -375,6 +468,8 @@ pub fn candidate_branches(scenario: &Scenario, sample: &TurnSample, record: &Pre
         nearest_in_branch_m: nearest.map_or(nan, |i| branch[i].2),
         nearest_in_branch_across_m: nearest.map_or(nan, |i| branch[i].3.across_m),
         nearest_in_branch_along_m: nearest.map_or(nan, |i| branch[i].3.along_m),
+        first_m: first.map_or(nan, |c| c.2),
+        first_along_m: first.filter(|c| c.1 == truth_branch).map_or(nan, |c| c.3.along_m),
     })
 }
 
@@ -438,10 +533,7 @@ pub fn branch_table(samples: &[TurnSample], models: &[(String, Vec<CandidateBran
             let finite = |f: fn(&CandidateBranches) -> f64| -> Vec<f64> { rows.iter().map(|r| f(r)).filter(|v| v.is_finite()).collect() };
             let mean = |v: &[f64]| if v.is_empty() { nan_cell() } else { format!("{:.3}", v.iter().sum::<f64>() / v.len() as f64) };
             let ranks = finite(|r| r.nearest_rank_in_branch);
-            let median = |mut v: Vec<f64>| {
-                v.sort_by(f64::total_cmp);
-                if v.is_empty() { nan_cell() } else { format!("{:.2}", v[v.len() / 2]) }
-            };
+            let median = median_cell;
             table.row([
                 name.clone(),
                 branch.name().to_string(),
@@ -456,6 +548,118 @@ pub fn branch_table(samples: &[TurnSample], models: &[(String, Vec<CandidateBran
         }
     }
     table
+}
+
+/// Per model, class of the truth (turns, straight on) and who of the pair gets first
+/// to where their futures meet ([`Order`]): the agents, the most probable candidate's
+/// endpoint error and its place along the truth's path (on the truth's branch), and the
+/// same of the truth's branch's nearest candidate, medians. Where an agent waits for
+/// the other, a joint model that reads the other's candidates can know it.
+pub fn order_table(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)]) -> Table {
+    let mut table = Table::new([
+        "model",
+        "the truth",
+        "of the pair",
+        "agents",
+        "most probable: endpoint error (m)",
+        "along the path (m)",
+        "nearest of its branch: endpoint error (m)",
+        "along the path (m)",
+    ]);
+    for (name, read) in models {
+        for turns in [true, false] {
+            for order in Order::ALL {
+                let rows: Vec<&CandidateBranches> = samples
+                    .iter()
+                    .zip(read)
+                    .filter(|(s, _)| s.turns == turns && s.order == order)
+                    .map(|(_, r)| r)
+                    .collect();
+                let median = |f: fn(&CandidateBranches) -> f64| median_cell(rows.iter().map(|r| f(r)).collect());
+                table.row([
+                    name.clone(),
+                    if turns { "turns" } else { "straight on" }.to_string(),
+                    order.name().to_string(),
+                    rows.len().to_string(),
+                    median(|r| r.first_m),
+                    median(|r| r.first_along_m),
+                    median(|r| r.nearest_in_branch_m),
+                    median(|r| r.nearest_in_branch_along_m),
+                ]);
+            }
+        }
+    }
+    table
+}
+
+/// How fast the agents go through the junction ahead, against what the map says and
+/// what a model predicts: per class of the truth, the median speed now, over the
+/// future and the limit of the junction lane driven; the correlation of the future
+/// speed with the speed now and with that limit; and per model the correlation of the
+/// most probable candidate's place along the truth's path (negative: short of it) with
+/// the limit, where its candidate is on the truth's branch. A model that reads the
+/// limit falls short no more on a fast junction lane than on a slow one.
+pub fn speed_table(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)]) -> Table {
+    let mut headings = vec![
+        "the truth".to_string(),
+        "agents".to_string(),
+        "with a junction lane on the path".to_string(),
+        "speed now (m/s)".to_string(),
+        "over the future".to_string(),
+        "junction lane's limit".to_string(),
+        "future ~ now (r)".to_string(),
+        "future ~ limit (r)".to_string(),
+    ];
+    headings.extend(models.iter().map(|(name, _)| format!("{name}: shortfall ~ limit (r)")));
+    let mut table = Table::new(headings);
+    for turns in [true, false] {
+        let rows: Vec<usize> = (0..samples.len()).filter(|&i| samples[i].turns == turns).collect();
+        let column = |f: &dyn Fn(usize) -> f64| rows.iter().map(|&i| f(i)).collect::<Vec<f64>>();
+        let (now, future, limit) = (
+            column(&|i| samples[i].speed_now),
+            column(&|i| samples[i].future_speed),
+            column(&|i| samples[i].junction_limit),
+        );
+        let mut cells = vec![
+            if turns { "turns" } else { "straight on" }.to_string(),
+            rows.len().to_string(),
+            limit.iter().filter(|v| v.is_finite()).count().to_string(),
+            median_cell(now.clone()),
+            median_cell(future.clone()),
+            median_cell(limit.clone()),
+            correlation_cell(&future, &now),
+            correlation_cell(&future, &limit),
+        ];
+        for (_, read) in models {
+            cells.push(correlation_cell(&column(&|i| read[i].first_along_m), &limit));
+        }
+        table.row(cells);
+    }
+    table
+}
+
+/// Pearson's r over the pairs where both are finite, to two decimals.
+fn correlation_cell(x: &[f64], y: &[f64]) -> String {
+    let pairs: Vec<(f64, f64)> = x.iter().zip(y).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(&a, &b)| (a, b)).collect();
+    let n = pairs.len() as f64;
+    if pairs.len() < 3 {
+        return nan_cell();
+    }
+    let (mx, my) = (pairs.iter().map(|p| p.0).sum::<f64>() / n, pairs.iter().map(|p| p.1).sum::<f64>() / n);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in &pairs {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx).powi(2);
+        syy += (b - my).powi(2);
+    }
+    if sxx <= 0.0 || syy <= 0.0 { nan_cell() } else { format!("{:+.2}", sxy / (sxx * syy).sqrt()) }
+}
+
+/// The median of the finite values, to two decimals.
+fn median_cell(mut values: Vec<f64>) -> String {
+    values.retain(|v| v.is_finite());
+    values.sort_by(f64::total_cmp);
+    if values.is_empty() { nan_cell() } else { format!("{:.2}", values[values.len() / 2]) }
 }
 
 fn nan_cell() -> String {
@@ -529,7 +733,7 @@ mod tests {
     fn sample(scenario: usize, network: &str, turns: bool, cue: f64) -> TurnSample {
         let mut cues = [0.0; CUES.len()];
         cues[0] = cue;
-        TurnSample { scenario, slot: 0, network: network.into(), turns, left: false, endpoint: [0.0; 2], path: vec![], cues }
+        TurnSample { scenario, slot: 0, network: network.into(), turns, left: false, endpoint: [0.0; 2], path: vec![], order: Order::PathsApart, speed_now: 0.0, future_speed: 0.0, junction_limit: f64::NAN, cues }
     }
 
     #[test]

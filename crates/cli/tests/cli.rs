@@ -471,6 +471,7 @@ fn targets_prints_the_bmd_table() {
     let own: Vec<Vec<&str>> = text
         .lines()
         .skip_while(|l| !l.starts_with("the agent's own lane"))
+        .take_while(|l| !l.starts_with("a junction ahead"))
         .filter(|l| ["stays stopped", "starts", "stops", "turns", "straight on"].iter().any(|c| l.starts_with(c)))
         .map(|l| l.split("  ").map(str::trim).filter(|c| !c.is_empty()).collect())
         .collect();
@@ -513,6 +514,7 @@ fn targets_prints_the_bmd_table() {
     let branches: Vec<Vec<&str>> = text
         .lines()
         .skip_while(|l| !l.starts_with("each model's N candidates by branch"))
+        .take_while(|l| !l.starts_with("… and by who"))
         .filter(|l| l.starts_with("kinematic"))
         .map(|l| l.split("  ").map(str::trim).filter(|c| !c.is_empty()).collect())
         .collect();
@@ -528,6 +530,29 @@ fn targets_prints_the_bmd_table() {
         for cell in [row[3], row[4]] {
             assert!(cell == "–" || (0.0..=1.0).contains(&cell.parse::<f64>().expect(cell)), "{row:?}");
         }
+    }
+    // Who goes first (a row per class and order, the agents adding up) and how fast
+    // they go: a row per class, its agents those of the branches.
+    let orders: Vec<usize> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("… and by who of the pair gets first"))
+        .filter(|l| l.starts_with("kinematic"))
+        .map(|l| l.split("  ").map(str::trim).filter(|c| !c.is_empty()).nth(3).and_then(|n| n.parse().ok()).expect(l))
+        .collect();
+    assert_eq!((orders.len(), orders.iter().sum::<usize>()), (6, turning + straight), "{text}");
+    let speeds: Vec<Vec<&str>> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("how fast they go through it"))
+        .filter(|l| l.starts_with("turns ") || l.starts_with("straight on "))
+        .map(|l| l.split("  ").map(str::trim).filter(|c| !c.is_empty()).collect())
+        .collect();
+    assert_eq!(speeds.len(), 2, "{text}");
+    assert_eq!(speeds[0][1].parse::<usize>().unwrap() + speeds[1][1].parse::<usize>().unwrap(), turning + straight);
+    for row in &speeds {
+        let on_path: usize = row[2].parse().expect(row[2]);
+        assert!(on_path <= row[1].parse().unwrap(), "{row:?}");
+        let speed_now: f64 = row[3].parse().expect(row[3]);
+        assert!(speed_now > 0.5, "{row:?}");
     }
     let refused = prospect(&[&"targets", &"--data", &test_shard(), &"--max-polylines", &"0"]);
     assert!(!refused.status.success());
