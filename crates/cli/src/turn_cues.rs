@@ -1,9 +1,15 @@
-//! Which cues of what the model sees tell an agent that turns at the junction ahead
-//! from one that goes straight on through it (`prospect targets`): each cue's AUC,
-//! a logistic regression on all of them scored on folds it was not fitted on, and,
-//! for `--model`, the probability the model's N candidates put on turning. A scorer
-//! can rank a turn no better than the cues that tell it, so the regression's AUC is
-//! about what the inputs hold, and the model's beside it what the model makes of them.
+//! What decides a turn at the junction ahead, and where a model's candidates miss it
+//! (`prospect targets`), on the agents that turn at it or go straight on through it:
+//! - which cues of what the model sees tell a turn from straight on, and a left turn
+//!   from a right one: each cue's AUC, a logistic regression on all of them scored on
+//!   folds it was not fitted on, and, for `--model`, the probability the model's N
+//!   candidates put on turning and to the left. A scorer can rank a turn no better
+//!   than the cues that tell it, so the regression's AUC is about what the inputs
+//!   hold, and the model's beside it what the model makes of them;
+//! - the candidates by the truth's branch (left, straight on, right): the probability
+//!   on it, the rank of its nearest candidate, and that candidate's error across and
+//!   along the truth's path, also split by who of the pair goes first;
+//! - how fast the agents go through the junction, against the junction lane's limit.
 
 use crate::CliError;
 use crate::table::Table;
@@ -33,6 +39,7 @@ pub const CUES: [&str; 13] = [
     "turning targets' share of the own lane's",
     "left-turning targets' share of the own lane's turning ones",
 ];
+
 /// One agent that moves throughout its future with a junction ahead on its own lane.
 #[derive(Debug, Clone)]
 pub struct TurnSample {
