@@ -14,13 +14,13 @@
 use crate::CliError;
 use crate::table::Table;
 use prospect_core::Scenario;
-use prospect_core::features::{lanes_ahead, targets};
+use prospect_core::features::targets;
 use prospect_core::geometry::wrap_angle;
-use prospect_core::lanes::{LaneChanges, matching_lane, reachable_with};
+use prospect_core::lanes::{LaneChanges, horizon_reach_m, matching_lane, reachable_with};
 use prospect_core::metrics::eval::PredictionRecord;
 use prospect_core::model::config::ModelConfig;
 use prospect_core::model::input::{AgentInput, Motion, STOPPED_SPEED, TURN_RAD, state_speed};
-use prospect_core::scenario::{HISTORY_STEPS, Lane, STEP_HZ};
+use prospect_core::scenario::{CURRENT_STEP, HISTORY_STEPS, Lane, STEP_HZ};
 use std::collections::HashMap;
 
 /// The cues, each computed from the history and the map as of now.
@@ -78,11 +78,12 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
     let config = ModelConfig::default();
     let mut out = Vec::new();
     for (index, s) in scenarios.iter().enumerate() {
+        let index_of: HashMap<i64, usize> = s.map.lanes.iter().enumerate().map(|(i, l)| (l.id, i)).collect();
         for (slot, &agent) in s.interactive_pair.iter().enumerate() {
             let input = AgentInput::new(s, agent, &config)?;
             let Some(truth) = &input.truth else { continue };
-            let speed = f64::from(state_speed(&input.state));
-            let turns = match Motion::of(state_speed(&input.state), truth) {
+            let speed = state_speed(&input.state);
+            let turns = match Motion::of(speed, truth) {
                 Motion::Turns => true,
                 Motion::Straight => false,
                 _ => continue,
@@ -90,7 +91,10 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
             let left = turns && truth.last_second_heading().is_some_and(|h| h > 0.0);
             let lanes = &s.map.lanes;
             let (origin, heading) = (input.frame.origin, input.frame.heading);
-            let reach_m = lanes_ahead(s, agent)?.reach_m;
+            let speed = f64::from(speed);
+            // The reach of the targets' reachable feature (`features::lanes_ahead`).
+            let track = s.track(agent).ok_or(prospect_core::ScenarioError::PairTrackMissing { track_id: agent })?;
+            let reach_m = horizon_reach_m(track.speed(CURRENT_STEP));
             let own = reachable_with(lanes, origin, heading, reach_m, LaneChanges::AfterFirstJunction);
             let Some(to_junction) = own
                 .iter()
@@ -123,12 +127,10 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
                 .filter(|&v| v > 0.0)
                 .map_or(f64::NAN, f64::from);
             let valid_steps = truth.valid.iter().rposition(|&v| v).map_or(0, |k| k + 1);
-            let length: f64 = std::iter::once([0.0, 0.0])
-                .chain(path.iter().copied())
-                .collect::<Vec<_>>()
-                .windows(2)
-                .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
-                .sum();
+            // Driven from where it is now (its frame's origin).
+            let (length, _) = path.iter().fold((0.0, [0.0, 0.0]), |(sum, at): (f64, [f64; 2]), &p| {
+                (sum + (p[0] - at[0]).hypot(p[1] - at[1]), p)
+            });
             let future_speed = if valid_steps > 0 { length * STEP_HZ / valid_steps as f64 } else { f64::NAN };
             let here = &lanes[lane];
             let (a, b) = (here.points[segment], here.points[segment + 1]);
@@ -136,7 +138,6 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
                 let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
                 (dx * (origin[1] - a[1]) - dy * (origin[0] - a[0])) / dx.hypot(dy).max(1e-9)
             };
-            let index_of: HashMap<i64, usize> = lanes.iter().enumerate().map(|(i, l)| (l.id, i)).collect();
             let lanes_left = beside(lanes, &index_of, lane, |l| &l.left_neighbors);
             let lanes_right = beside(lanes, &index_of, lane, |l| &l.right_neighbors);
             let lane_targets = targets(s, agent, &config.features.targets)?;
