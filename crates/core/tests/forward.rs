@@ -9,7 +9,7 @@ use prospect_core::cpu::{CpuBackend, CpuParams, CpuTensor};
 use prospect_core::features::VECTOR_FEATURES;
 use prospect_core::model::backend::{Backend, CandidateSet, SubgraphInput, SubgraphOutput};
 use prospect_core::model::config::{ModelConfig, Stage};
-use prospect_core::model::input::{PairInput, STATE_FEATURES, TARGET_FEATURES};
+use prospect_core::model::input::{END_FEATURES, PairInput, STATE_FEATURES};
 use prospect_core::model::params::{MlpParams, PAIR_SIDE};
 use prospect_core::model::{Mode, Model, Weights, block_on};
 use prospect_core::scenario::{CURRENT_STEP, FUTURE_STEPS, Scenario};
@@ -194,8 +194,15 @@ fn global_graph_equals_masked_attention_in_plain_loops() {
 
 #[test]
 fn heads_equal_their_mlps_over_the_concatenated_rows() {
-    // Relative sine terms: the written-out decoding below covers both forms.
-    let config = ModelConfig { motion_relative: true, ..small(Stage::Marginal) };
+    // Relative sine terms: the written-out decoding below covers both forms. Then the
+    // score head reading the lane features, the lane's speed limit among them.
+    let plain = ModelConfig { motion_relative: true, ..small(Stage::Marginal) };
+    heads_equal_their_mlps(&plain);
+    heads_equal_their_mlps(&ModelConfig { score_lanes: true, lane_speed: true, ..plain });
+}
+
+fn heads_equal_their_mlps(config: &ModelConfig) {
+    let config = config.clone();
     let p = params(&config, 5);
     let backend = CpuBackend::new();
     let scenario = junction_scenario(2, &SyntheticConfig::default());
@@ -207,9 +214,9 @@ fn heads_equal_their_mlps_over_the_concatenated_rows() {
     let agent = &encoded.agent.data;
     let (log_probs, offsets) = backend.target_head(&p, &encoded.agent, &inputs).unwrap();
     let a = &pair.agents[0];
-    let real = a.target_count();
+    let (real, width) = (a.target_count(), config.target_features());
     let rows: Vec<f32> = (0..real)
-        .flat_map(|t| agent.iter().chain(&a.target_features[t * TARGET_FEATURES..(t + 1) * TARGET_FEATURES]).copied().collect::<Vec<_>>())
+        .flat_map(|t| agent.iter().chain(&a.target_features[t * width..(t + 1) * width]).copied().collect::<Vec<_>>())
         .collect();
     let out = mlp_reference(&p.params.heads.target, &rows);
     let logits: Vec<f32> = out.chunks(3).map(|o| o[0]).collect();
@@ -248,11 +255,15 @@ fn heads_equal_their_mlps_over_the_concatenated_rows() {
         assert_close("trajectory", got, &want, 1e-5);
         let last = [got[2 * FUTURE_STEPS - 2], got[2 * FUTURE_STEPS - 1]];
         let features = prospect_core::model::input::point_features(&last, a.constant_velocity_end, config.coordinate_scale);
+        // With `score_lanes` the target's lane features, all after its END_FEATURES.
+        let lanes = if config.score_lanes { &a.target_features[i * width + END_FEATURES..(i + 1) * width] } else { &[] };
+        assert_eq!(&top.lanes.data[k * (width - END_FEATURES)..(k + 1) * (width - END_FEATURES)], &a.target_features[i * width + END_FEATURES..(i + 1) * width]);
         let row: Vec<f32> = agent
             .iter()
             .chain(got)
             .chain(&features)
             .chain(&[log_probs.data[i]])
+            .chain(lanes)
             .copied()
             .collect();
         assert_close("score", &scores.data[k..k + 1], &mlp_reference(&p.params.heads.score, &row), 1e-5);
@@ -397,7 +408,7 @@ fn padding_is_never_computed() {
                 if !m {
                     padded += 1;
                     a.targets[2 * i] = r.next() * 1e3;
-                    a.target_features[i * TARGET_FEATURES] = r.next() * 1e3;
+                    a.target_features[i * config.target_features()] = r.next() * 1e3;
                 }
             }
         }
@@ -458,6 +469,7 @@ fn odd_configs_and_scenes_predict() {
         ModelConfig { joint_layers: 2, ..small(Stage::Joint) },
         ModelConfig { subgraph_layers: 1, ..small(Stage::Joint) },
         ModelConfig { attend_other_candidates: false, ..small(Stage::Joint) },
+        ModelConfig { score_lanes: true, lane_speed: true, ..small(Stage::Joint) },
     ] {
         let records = predict_all(&config, &scenarios, Mode::Joint);
         for r in &records {

@@ -16,7 +16,7 @@ use prospect_core::cpu::ops::softmax;
 use prospect_core::model::candidates::{Candidates, PairCandidates, colliding_pairs};
 use prospect_core::model::config::{ModelConfig, Stage};
 pub use prospect_core::model::input::{MOVED_M, Motion, STOPPED_SPEED, TURN_RAD};
-use prospect_core::model::input::{AgentInput, PairInput, TARGET_FEATURES, Truth, state_speed};
+use prospect_core::model::input::{AgentInput, LANE_REACHABLE, PairInput, Truth, state_speed};
 use prospect_core::model::pairs::{l_inf, pair_loss};
 use prospect_core::model::selection::rank_order;
 use serde::Serialize;
@@ -499,7 +499,7 @@ fn reach_of(heads: &HeadsOutput, chunk: &[&PairInput], x: usize, config: &ModelC
                 .iter()
                 .map(|&k| {
                     let p = &agent.targets[2 * k..2 * k + 2];
-                    (distance([p[0] * scale, p[1] * scale], end), agent.target_features[(k + 1) * TARGET_FEATURES - 1] > 0.5)
+                    (distance([p[0] * scale, p[1] * scale], end), agent.target_features[k * config.target_features() + LANE_REACHABLE] > 0.5)
                 })
                 .fold((f32::INFINITY, false), |best, next| if next.0 < best.0 { next } else { best });
             let target_scores: Vec<f32> = real.iter().map(|&k| logits[i * targets + k]).collect();

@@ -11,7 +11,7 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 pub use prospect_core::model::candidates::Candidates;
 use prospect_core::model::candidates::{PairCandidates, colliding_pairs, select_candidates};
 use prospect_core::model::config::ModelConfig;
-use prospect_core::model::input::{LANE_FEATURES, PairInput, point_features};
+use prospect_core::model::input::{END_FEATURES, PairInput, point_features};
 use prospect_core::model::pairs::{l_inf, pair_target, product_prior};
 use prospect_core::model::selection::{Margins, top_k};
 use prospect_core::scenario::FUTURE_STEPS;
@@ -123,14 +123,15 @@ pub fn heads_with(
         TensorData::new(end_features, vec![b, m, prospect_core::model::input::END_FEATURES]),
         &device,
     );
-    // With `score_lanes` also the lane features of each trajectory's target.
+    // With `score_lanes` also the lane features of each trajectory's target: all of its
+    // features after its END_FEATURES.
     let lanes = config.score_lanes.then(|| {
         let [_, _, features] = batch.target_features.dims();
         batch
             .target_features
             .clone()
-            .slice([0..b, 0..t, features - LANE_FEATURES..features])
-            .gather(1, top_index.clone().unsqueeze_dim::<3>(2).expand([b, m, LANE_FEATURES]))
+            .slice([0..b, 0..t, END_FEATURES..features])
+            .gather(1, top_index.clone().unsqueeze_dim::<3>(2).expand([b, m, features - END_FEATURES]))
     });
     let score_logits = model
         .heads

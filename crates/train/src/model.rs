@@ -14,7 +14,7 @@ use burn::tensor::{Device, Tensor};
 use prospect_core::features::VECTOR_FEATURES;
 use prospect_core::model::config::{ModelConfig, Stage};
 use prospect_core::model::motion;
-use prospect_core::model::input::{STATE_FEATURES, TARGET_FEATURES};
+use prospect_core::model::input::STATE_FEATURES;
 use prospect_core::scenario::FUTURE_STEPS;
 
 /// Added to the logit of a padded item: exp() of it is exactly 0 in f32.
@@ -160,13 +160,13 @@ impl MarginalHeads {
     pub fn new(config: &ModelConfig, device: &Device) -> MarginalHeads {
         let h = config.hidden;
         MarginalHeads {
-            target: Mlp::new(h + TARGET_FEATURES, h, 3, device),
+            target: Mlp::new(h + config.target_features(), h, 3, device),
             motion: Mlp::new(h + 2, h, 2 * config.motion_basis, device),
             score: Mlp::new(h + config.score_row_width(), h, 1, device),
         }
     }
 
-    /// `agent [B, h]`, `targets [B, T, TARGET_FEATURES]`, `target_mask [B, T]` →
+    /// `agent [B, h]`, `targets [B, T, ModelConfig::target_features]`, `target_mask [B, T]` →
     /// (masked logits `[B, T]`, offsets `[B, T, 2]`).
     pub fn targets(
         &self,
@@ -214,7 +214,7 @@ impl MarginalHeads {
     /// `agent [B, h]`, `trajectories [B, M, FUTURE_STEPS, 2]`, the features of their
     /// ends `[B, M, END_FEATURES]`, their targets' log-probabilities `[B, M]` and, for a
     /// head that reads them (`score_lanes`), their targets' lane features
-    /// `[B, M, LANE_FEATURES]` → logits `[B, M]`.
+    /// `[B, M, ModelConfig::lane_features]` → logits `[B, M]`.
     pub fn score(
         &self,
         agent: Tensor<2>,

@@ -5,7 +5,7 @@
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use prospect_core::features::VECTOR_FEATURES;
 use prospect_core::model::config::ModelConfig;
-use prospect_core::model::input::{AgentInput, STATE_FEATURES, TARGET_FEATURES, Truth};
+use prospect_core::model::input::{AgentInput, STATE_FEATURES, Truth};
 use prospect_core::scenario::FUTURE_STEPS;
 
 /// A batch of agents as tensors (the layouts of `AgentInput`).
@@ -17,7 +17,7 @@ pub struct AgentBatch {
     pub vector_mask: Tensor<3>,
     /// `[B, T, 2]`, scaled.
     pub targets: Tensor<3>,
-    /// `[B, T, TARGET_FEATURES]`: what the target head reads of a target.
+    /// `[B, T, ModelConfig::target_features]`: what the target head reads of a target.
     pub target_features: Tensor<3>,
     /// `[B, T]`.
     pub target_mask: Tensor<2>,
@@ -75,7 +75,7 @@ impl AgentBatch {
             vectors: floats(cat(&|a| a.vectors.clone()), [b, p, v, VECTOR_FEATURES], device),
             vector_mask: floats(cat(&|a| mask(&a.vector_mask).collect()), [b, p, v], device),
             targets: floats(cat(&|a| a.targets.clone()), [b, t, 2], device),
-            target_features: floats(cat(&|a| a.target_features.clone()), [b, t, TARGET_FEATURES], device),
+            target_features: floats(cat(&|a| a.target_features.clone()), [b, t, config.target_features()], device),
             target_mask: floats(cat(&|a| mask(&a.target_mask).collect()), [b, t], device),
             state: floats(cat(&|a| a.state.to_vec()), [b, STATE_FEATURES], device),
             constant_velocity_end: agents.iter().map(|a| a.constant_velocity_end).collect(),

@@ -13,7 +13,7 @@ use prospect_core::features::VECTOR_FEATURES;
 use prospect_core::model::backend::{AgentTensors, Backend, CandidateSet, SubgraphInput, SubgraphOutput, TopM};
 use prospect_core::model::candidates::FrameMove;
 use prospect_core::model::config::ModelConfig;
-use prospect_core::model::input::{STATE_FEATURES, TARGET_FEATURES};
+use prospect_core::model::input::STATE_FEATURES;
 use prospect_core::model::params::{ModelParams, PAIR_SIDE};
 use prospect_core::scenario::FUTURE_STEPS;
 
@@ -246,7 +246,7 @@ impl GpuBackend {
         let h = config.hidden;
         let per_row = [
             f.max_polylines * f.max_vectors * h.max(VECTOR_FEATURES),
-            f.targets.count * h.max(TARGET_FEATURES),
+            f.targets.count * h.max(config.target_features()),
             config.m * config.score_row_width().max(h),
             config.n * config.n * (2 * PAIR_SIDE).max(h),
         ]
@@ -442,8 +442,8 @@ impl Backend for GpuBackend {
         let (t, h) = (c.features.targets.count, c.hidden);
         let b = agent.batch();
         expect("target_head", "agent", agent, &[b, h])?;
-        expect("target_head", "target features", &inputs.target_features, &[b, t, TARGET_FEATURES])?;
-        let head = self.split_mlp(&params.buffer, &params.target, agent, &inputs.target_features, t, TARGET_FEATURES)?;
+        expect("target_head", "target features", &inputs.target_features, &[b, t, c.target_features()])?;
+        let head = self.split_mlp(&params.buffer, &params.target, agent, &inputs.target_features, t, c.target_features())?;
         self.target_outputs(&head, &inputs.target_mask, b, t)
     }
 

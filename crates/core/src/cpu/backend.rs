@@ -15,7 +15,7 @@ use crate::features::VECTOR_FEATURES;
 use crate::model::backend::{AgentTensors, Backend, CandidateSet, SubgraphInput, SubgraphOutput, TopM};
 use crate::model::candidates::{FrameMove, select_candidates};
 use crate::model::config::ModelConfig;
-use crate::model::input::{END_FEATURES, LANE_FEATURES, STATE_FEATURES, TARGET_FEATURES, point_features};
+use crate::model::input::{END_FEATURES, STATE_FEATURES, point_features};
 use crate::model::motion;
 use crate::model::params::{AttentionParams, GateParams, LinearParams, MlpParams, ModelParams, PAIR_SIDE};
 use crate::model::selection::top_k;
@@ -420,10 +420,10 @@ impl Backend for CpuBackend {
     }
 
     fn target_head(&self, params: &CpuParams, agent: &CpuTensor, inputs: &AgentTensors<CpuTensor>) -> Result<(CpuTensor, CpuTensor), CpuError> {
-        let (h, t) = (params.config.hidden, params.config.features.targets.count);
+        let (h, t, width) = (params.config.hidden, params.config.features.targets.count, params.config.target_features());
         let batch = agent.batch();
         agent.check_shape("target_head", "agent", &[batch, h])?;
-        inputs.target_features.check_shape("target_head", "target features", &[batch, t, TARGET_FEATURES])?;
+        inputs.target_features.check_shape("target_head", "target features", &[batch, t, width])?;
         inputs.target_mask.check_shape("target_head", "target mask", &[batch, t])?;
         let mut log_probs = CpuTensor::zeros(&[batch, t]);
         let mut offsets = CpuTensor::zeros(&[batch, t, 2]);
@@ -431,11 +431,11 @@ impl Backend for CpuBackend {
             let mask = inputs.target_mask.row(b);
             let rows: Vec<usize> = real(mask).collect();
             let features = inputs.target_features.row(b);
-            let mut x = Vec::with_capacity(rows.len() * TARGET_FEATURES);
+            let mut x = Vec::with_capacity(rows.len() * width);
             for &i in &rows {
-                x.extend_from_slice(&features[i * TARGET_FEATURES..(i + 1) * TARGET_FEATURES]);
+                x.extend_from_slice(&features[i * width..(i + 1) * width]);
             }
-            let out = self.split_mlp(&params.params.heads.target, agent.row(b), &x, TARGET_FEATURES);
+            let out = self.split_mlp(&params.params.heads.target, agent.row(b), &x, width);
             let mut logits = vec![0.0; t];
             let offs = offsets.row_mut(b);
             for (&i, o) in rows.iter().zip(out.chunks_exact(3)) {
@@ -461,10 +461,13 @@ impl Backend for CpuBackend {
             let t = log_probs.stride();
             offsets.check_shape("top_m", "offsets", &[batch, t, 2])?;
             inputs.targets.check_shape("top_m", "targets", &[batch, t, 2])?;
-            inputs.target_features.check_shape("top_m", "target features", &[batch, t, TARGET_FEATURES])?;
+            // A target's lane features are all of its features after its END_FEATURES.
+            let width = inputs.target_features.shape.last().copied().unwrap_or(0);
+            let lane_width = width.saturating_sub(END_FEATURES);
+            inputs.target_features.check_shape("top_m", "target features", &[batch, t, END_FEATURES + lane_width])?;
             let mut endpoints = CpuTensor::zeros(&[batch, m, 2]);
             let mut top_log_probs = CpuTensor::zeros(&[batch, m]);
-            let mut lanes = CpuTensor::zeros(&[batch, m, LANE_FEATURES]);
+            let mut lanes = CpuTensor::zeros(&[batch, m, lane_width]);
             let mut margins = CpuTensor::zeros(&[batch, 2]);
             for b in 0..batch {
                 let lp = log_probs.row(b);
@@ -476,8 +479,8 @@ impl Backend for CpuBackend {
                     e[2 * k] = targets[2 * i] + offs[2 * i];
                     e[2 * k + 1] = targets[2 * i + 1] + offs[2 * i + 1];
                     l[k] = lp[i];
-                    lane[k * LANE_FEATURES..(k + 1) * LANE_FEATURES]
-                        .copy_from_slice(&features[(i + 1) * TARGET_FEATURES - LANE_FEATURES..(i + 1) * TARGET_FEATURES]);
+                    lane[k * lane_width..(k + 1) * lane_width]
+                        .copy_from_slice(&features[(i + 1) * width - lane_width..(i + 1) * width]);
                 }
                 margins.row_mut(b).copy_from_slice(&[top.margins.score, top.margins.distance]);
             }
@@ -522,9 +525,9 @@ impl Backend for CpuBackend {
         let batch = agent.batch();
         let m = top.log_probs.stride();
         trajectories.check_shape("score_head", "trajectories", &[batch, m, FUTURE_STEPS, 2])?;
-        let width = params.config.score_row_width();
+        let (width, lane_width) = (params.config.score_row_width(), params.config.lane_features());
         if params.config.score_lanes {
-            top.lanes.check_shape("score_head", "lane features", &[batch, m, LANE_FEATURES])?;
+            top.lanes.check_shape("score_head", "lane features", &[batch, m, lane_width])?;
         }
         let mut logits = CpuTensor::zeros(&[batch, m]);
         for b in 0..batch {
@@ -543,7 +546,7 @@ impl Backend for CpuBackend {
                 rows.extend_from_slice(&end_features[k * END_FEATURES..(k + 1) * END_FEATURES]);
                 rows.push(top.log_probs.row(b)[k]);
                 if params.config.score_lanes {
-                    rows.extend_from_slice(&top.lanes.row(b)[k * LANE_FEATURES..(k + 1) * LANE_FEATURES]);
+                    rows.extend_from_slice(&top.lanes.row(b)[k * lane_width..(k + 1) * lane_width]);
                 }
             }
             let out = self.split_mlp(&params.params.heads.score, agent.row(b), &rows, width);

@@ -30,7 +30,7 @@ pub struct AgentTensors<T> {
     pub polyline_mask: T,
     /// `[B, T, 2]`, scaled.
     pub targets: T,
-    /// `[B, T, TARGET_FEATURES]`.
+    /// `[B, T, ModelConfig::target_features]`.
     pub target_features: T,
     /// `[B, T]`.
     pub target_mask: T,
@@ -61,8 +61,8 @@ pub struct TopM<T> {
     pub endpoints: T,
     /// `[B, M]`: the log-probabilities of their targets.
     pub log_probs: T,
-    /// `[B, M, LANE_FEATURES]`: their targets' lane features (the last
-    /// [`crate::model::input::LANE_FEATURES`] of their target features).
+    /// `[B, M, ModelConfig::lane_features]`: their targets' lane features (all of their
+    /// target features after the [`crate::model::input::END_FEATURES`]).
     pub lanes: T,
     /// `[B, 2]`: the decision margins (score, distance) of the selection.
     pub margins: T,

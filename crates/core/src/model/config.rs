@@ -2,7 +2,7 @@
 //! safetensors metadata), so a weights file carries the shapes it was trained with.
 
 use crate::features::{FeatureConfig, VECTOR_FEATURES};
-use crate::model::input::{END_FEATURES, LANE_FEATURES, TARGET_FEATURES};
+use crate::model::input::{END_FEATURES, LANE_FEATURES};
 use crate::model::selection::{Confidence, SelectionConfig};
 use crate::scenario::FUTURE_STEPS;
 
@@ -58,6 +58,13 @@ pub struct ModelConfig {
     /// reads the trajectory, its end and the target's log-probability alone.
     #[serde(default)]
     pub score_lanes: bool,
+    /// true: a target's lane features end with that lane's speed limit (in
+    /// [`crate::model::input::LANE_SPEED_UNIT_MPS`], 0 where the map has none), which
+    /// the target head reads, and with `score_lanes` the score head; how far an agent
+    /// gets through a junction follows the limit of the lanes it drives. false (the
+    /// shipped weights; files without the field): direction and reachability alone.
+    #[serde(default)]
+    pub lane_speed: bool,
     /// Duplicate rejection of the M trajectories down to N.
     pub duplicate: DuplicateConfig,
     /// Temperature of the trajectory-scoring target softmax(−D/α), metres.
@@ -99,6 +106,7 @@ impl Default for ModelConfig {
             motion_basis: 8,
             motion_relative: false,
             score_lanes: false,
+            lane_speed: false,
             duplicate: DuplicateConfig {
                 threshold_m: 2.0,
                 decay: 0.5,
@@ -284,11 +292,23 @@ impl ModelConfig {
         FUTURE_STEPS / self.gru_stride
     }
 
+    /// Features of a target's lane: its direction and reachability ([`LANE_FEATURES`]),
+    /// then with `lane_speed` its speed limit.
+    pub fn lane_features(&self) -> usize {
+        LANE_FEATURES + usize::from(self.lane_speed)
+    }
+
+    /// Features of a target at the target head: its [`END_FEATURES`], then its lane's
+    /// [`ModelConfig::lane_features`].
+    pub fn target_features(&self) -> usize {
+        END_FEATURES + self.lane_features()
+    }
+
     /// Width of a score-head row after the agent: the trajectory, its end's
     /// [`END_FEATURES`], its target's log-probability, then with `score_lanes` the
-    /// target's [`LANE_FEATURES`].
+    /// target's [`ModelConfig::lane_features`].
     pub fn score_row_width(&self) -> usize {
-        2 * FUTURE_STEPS + END_FEATURES + 1 + if self.score_lanes { LANE_FEATURES } else { 0 }
+        2 * FUTURE_STEPS + END_FEATURES + 1 + if self.score_lanes { self.lane_features() } else { 0 }
     }
 
     /// FLOPs of one forward of one pair, both agents included: the marginal stage on
@@ -303,7 +323,7 @@ impl ModelConfig {
         let t = self.features.targets.count as u64;
         let (m, n) = (self.m as u64, self.n as u64);
         let out = 2 * FUTURE_STEPS as u64;
-        let (target_in, score_in) = (TARGET_FEATURES as u64, self.score_row_width() as u64);
+        let (target_in, score_in) = (self.target_features() as u64, self.score_row_width() as u64);
         let mlp = |rows: u64, input: u64, output: u64| 2 * rows * (input * h + h * output);
         // Subgraph: the first layer reads the vector features, the others [x; pool].
         let subgraph = 2 * p * v * h * (VECTOR_FEATURES as u64 + (self.subgraph_layers as u64 - 1) * 2 * h);

@@ -11,7 +11,7 @@ use crate::model::candidates::{
     Candidates, FrameMove, PairCandidates, joint_selection, marginal_pool_selection, marginal_selection,
 };
 use crate::model::config::{ModelConfig, Stage};
-use crate::model::input::{AgentInput, PairInput, STATE_FEATURES, TARGET_FEATURES};
+use crate::model::input::{AgentInput, PairInput, STATE_FEATURES};
 use crate::model::pairs::product_prior;
 use crate::model::selection::Margins;
 use crate::scenario::FUTURE_STEPS;
@@ -94,7 +94,7 @@ impl<B: Backend> Forward<'_, B> {
                 &[b, p],
             )?,
             targets: up(stack(&|a| a.targets.clone()), &[b, t, 2])?,
-            target_features: up(stack(&|a| a.target_features.clone()), &[b, t, TARGET_FEATURES])?,
+            target_features: up(stack(&|a| a.target_features.clone()), &[b, t, self.config.target_features()])?,
             target_mask: up(stack(&|a| mask(&a.target_mask)), &[b, t])?,
             state: up(stack(&|a| a.state.to_vec()), &[b, STATE_FEATURES])?,
             constant_velocity_end: up(stack(&|a| a.constant_velocity_end.to_vec()), &[b, 2])?,

@@ -15,16 +15,21 @@ use crate::scenario::{CURRENT_STEP, FUTURE_STEPS, HISTORY_STEPS, STEP_HZ, Scenar
 /// a lane"), which a function of the coordinates alone cannot.
 pub const END_FEATURES: usize = 8;
 
-/// Features of a target at the target head: its [`END_FEATURES`], then the direction
-/// of its lane (unit x, y in the agent frame) and 1 when the agent can reach that lane
-/// within the horizon (`lanes::reachable`): which way a target's lane runs and whether
-/// it leads away from the agent are what tell a target ahead from one on the opposite
-/// carriageway.
-pub const TARGET_FEATURES: usize = END_FEATURES + LANE_FEATURES;
-/// The last features of a target: its lane's direction (unit x, y) and reachability.
-/// With `ModelConfig::score_lanes` the score head reads them too, of the target each
-/// trajectory was drawn to.
+/// Features of a target at the target head: its [`END_FEATURES`], then its lane's: the
+/// direction (unit x, y in the agent frame), 1 when the agent can reach that lane
+/// within the horizon (`lanes::reachable`), and with `ModelConfig::lane_speed` the
+/// lane's speed limit (`ModelConfig::target_features` counts them). Which way a
+/// target's lane runs and whether it leads away from the agent tell a target ahead from
+/// one on the opposite carriageway; the limit, how far along it an agent gets.
+///
+/// The first lane features of a target, which every config has: its lane's direction
+/// (unit x, y) and reachability. With `ModelConfig::score_lanes` the score head reads
+/// all of a target's lane features too, of the target each trajectory was drawn to.
 pub const LANE_FEATURES: usize = 3;
+/// Index of the reachability flag in a target's features.
+pub const LANE_REACHABLE: usize = END_FEATURES + 2;
+/// The unit of a lane's speed limit among a target's features, m/s.
+pub const LANE_SPEED_UNIT_MPS: f32 = 10.0;
 pub const TARGET_RELATIVE_UNIT_M: f32 = 10.0;
 
 /// The agent's own state now (see [`agent_state`]).
@@ -52,7 +57,7 @@ pub struct AgentInput {
     pub vector_mask: Vec<bool>,
     /// `[T, 2]`, ÷ `coordinate_scale`.
     pub targets: Vec<f32>,
-    /// `[T, TARGET_FEATURES]` (see [`TARGET_FEATURES`]).
+    /// `[T, ModelConfig::target_features]` (see [`LANE_FEATURES`]).
     pub target_features: Vec<f32>,
     /// `[T]`.
     pub target_mask: Vec<bool>,
@@ -149,17 +154,21 @@ impl AgentInput {
 
         let count = config.features.targets.count;
         let lane_targets = features::targets(scenario, agent, &config.features.targets)?;
-        // [direction x, direction y, reachable] per target; the fallback targets run
-        // along the agent's heading.
-        let mut lane_features: Vec<[f32; 3]> = lane_targets
+        // [direction x, direction y, reachable, speed limit] per target; the fallback
+        // targets run along the agent's heading, on no lane.
+        let lane_width = config.lane_features();
+        let mut lane_features: Vec<[f32; 4]> = lane_targets
             .iter()
-            .map(|t| [t.direction[0], t.direction[1], f32::from(u8::from(ahead.driven.contains_key(&t.lane)))])
+            .map(|t| {
+                let limit = scenario.map.lanes[t.lane].speed_limit_mps.unwrap_or(0.0) / LANE_SPEED_UNIT_MPS;
+                [t.direction[0], t.direction[1], f32::from(u8::from(ahead.driven.contains_key(&t.lane))), limit]
+            })
             .collect();
         let mut points: Vec<[f32; 2]> = lane_targets.iter().map(|t| t.point).collect();
         let mut k = 0;
         while points.len() < config.m.min(count) {
             points.push([k as f32 * FALLBACK_TARGET_SPACING_M, 0.0]);
-            lane_features.push([1.0, 0.0, 0.0]);
+            lane_features.push([1.0, 0.0, 0.0, 0.0]);
             k += 1;
         }
         let mut targets = vec![0.0; count * 2];
@@ -178,11 +187,12 @@ impl AgentInput {
         ]);
         let constant_velocity_end = [end[0] as f32, end[1] as f32];
         let ends = point_features(&targets, constant_velocity_end, scale);
-        let mut target_features = vec![0.0; count * TARGET_FEATURES];
+        let width = config.target_features();
+        let mut target_features = vec![0.0; count * width];
         for (i, lane) in lane_features.iter().enumerate() {
-            let f = &mut target_features[i * TARGET_FEATURES..(i + 1) * TARGET_FEATURES];
+            let f = &mut target_features[i * width..(i + 1) * width];
             f[..END_FEATURES].copy_from_slice(&ends[i * END_FEATURES..(i + 1) * END_FEATURES]);
-            f[END_FEATURES..].copy_from_slice(lane);
+            f[END_FEATURES..].copy_from_slice(&lane[..lane_width]);
         }
         let truth = if scenario.has_future { truth(track, &frame, &points) } else { None };
         Ok(AgentInput {
@@ -386,7 +396,7 @@ mod tests {
         assert!(t >= config.m && t <= config.features.targets.count);
         assert!(a.target_mask[..t].iter().all(|&m| m) && a.target_mask[t..].iter().all(|&m| !m));
         assert!(a.targets[2 * t..].iter().all(|&x| x == 0.0));
-        assert!(a.target_features[t * TARGET_FEATURES..].iter().all(|&x| x == 0.0));
+        assert!(a.target_features[t * config.target_features()..].iter().all(|&x| x == 0.0));
         // The last history vector of the agent ends at the origin: start ≈ −displacement.
         let v = &a.vectors[(config.features.max_vectors - 1) * VECTOR_FEATURES..][..VECTOR_FEATURES];
         assert_eq!(v[vector::IS_AGENT], 1.0);
@@ -449,14 +459,42 @@ mod tests {
         let s = junction_scenario(3, &SyntheticConfig::default());
         let config = ModelConfig::default();
         let a = &PairInput::new(&s, &config).unwrap().agents[0];
-        let rows: Vec<&[f32]> = a.target_features.chunks_exact(TARGET_FEATURES).take(a.target_count()).collect();
+        let rows: Vec<&[f32]> = a.target_features.chunks_exact(config.target_features()).take(a.target_count()).collect();
         for f in &rows {
             let (dx, dy) = (f[END_FEATURES], f[END_FEATURES + 1]);
             assert!(((dx * dx + dy * dy).sqrt() - 1.0).abs() < 1e-4, "{f:?}");
-            assert!(f[END_FEATURES + 2] == 0.0 || f[END_FEATURES + 2] == 1.0);
+            assert!(f[LANE_REACHABLE] == 0.0 || f[LANE_REACHABLE] == 1.0);
         }
-        let reachable = rows.iter().filter(|f| f[END_FEATURES + 2] == 1.0).count();
+        let reachable = rows.iter().filter(|f| f[LANE_REACHABLE] == 1.0).count();
         assert!(reachable > 0 && reachable < rows.len(), "{reachable} of {}", rows.len());
+    }
+
+    #[test]
+    fn with_lane_speed_targets_end_with_their_lanes_limit() {
+        let s = junction_scenario(3, &SyntheticConfig::default());
+        let plain = ModelConfig::default();
+        let config = ModelConfig { lane_speed: true, ..plain.clone() };
+        assert_eq!((plain.target_features(), config.target_features()), (END_FEATURES + 3, END_FEATURES + 4));
+        let limited = |s: &Scenario| PairInput::new(s, &config).unwrap().agents[0].clone();
+        let (a, without) = (limited(&s), &PairInput::new(&s, &plain).unwrap().agents[0]);
+        let (w, t) = (config.target_features(), a.target_count());
+        assert_eq!(a.target_features.len(), a.target_mask.len() * w);
+        // The same features as without, the limit appended: the synthetic lanes' 13.89 m/s.
+        for (x, y) in a.target_features.chunks_exact(w).zip(without.target_features.chunks_exact(plain.target_features())).take(t) {
+            assert_eq!(&x[..w - 1], y);
+            assert!((x[w - 1] - 13.89 / LANE_SPEED_UNIT_MPS).abs() < 1e-6, "{x:?}");
+        }
+        // Every lane slowed, then none with a limit: the last feature follows, the rest stay.
+        let last = |s: &Scenario| -> Vec<f32> { limited(s).target_features.chunks_exact(w).take(t).map(|f| f[w - 1]).collect() };
+        for (limit, want) in [(Some(5.0), 0.5), (None, 0.0)] {
+            let mut slowed = s.clone();
+            slowed.map.lanes.iter_mut().for_each(|l| l.speed_limit_mps = limit);
+            assert_eq!(last(&slowed), vec![want; t]);
+            let b = limited(&slowed);
+            assert_eq!(b.targets, a.targets);
+            let head = |x: &AgentInput| -> Vec<f32> { x.target_features.chunks_exact(w).flat_map(|f| f[..w - 1].to_vec()).collect() };
+            assert_eq!(head(&b), head(&a));
+        }
     }
 
     #[test]

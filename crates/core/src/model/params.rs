@@ -7,7 +7,7 @@
 
 use crate::features::VECTOR_FEATURES;
 use crate::model::config::{ModelConfig, Stage};
-use crate::model::input::{STATE_FEATURES, TARGET_FEATURES};
+use crate::model::input::STATE_FEATURES;
 use crate::scenario::FUTURE_STEPS;
 
 /// Gives the schema walk its tensors.
@@ -172,7 +172,7 @@ pub fn build(config: &ModelConfig, source: &mut dyn TensorSource) -> ModelParams
         state: w.mlp("encoder.state", STATE_FEATURES, h, h),
     };
     let heads = HeadsParams {
-        target: w.mlp("heads.target", h + TARGET_FEATURES, h, 3),
+        target: w.mlp("heads.target", h + config.target_features(), h, 3),
         motion: w.mlp("heads.motion", h + 2, h, 2 * config.motion_basis),
         score: w.mlp("heads.score", h + config.score_row_width(), h, 1),
     };

@@ -2,22 +2,22 @@
 // point ; its target's log-probability]. The end features are the target features
 // (core's `point_features`): position, offset from the constant-velocity end ÷ 10 m,
 // and the lengths of both with their squares. With `score_lanes` the row goes on with
-// its target's `lanes` lane features (direction x, y; reachable). One invocation per
-// trajectory.
+// its target's `lanes` lane features (direction x, y; reachable; with `lane_speed` the
+// lane's speed limit). One invocation per trajectory.
 
 struct Info {
     rows: u32,  // B · M
     m: u32,
     steps: u32, // F
     scale: f32,
-    lanes: u32, // lane features at the end of a row: 0, or LANE_FEATURES
+    lanes: u32, // lane features at the end of a row: 0, or ModelConfig::lane_features
 }
 
 @group(0) @binding(0) var<uniform> info: Info;
 @group(0) @binding(1) var<storage, read> trajectories: array<f32>; // [B·M, F, 2], scaled
 @group(0) @binding(2) var<storage, read> top: array<f32>;          // [B·M]
 @group(0) @binding(3) var<storage, read> cv_end: array<f32>;       // [B, 2], metres
-@group(0) @binding(4) var<storage, read> lanes: array<f32>;        // [B·M, LANE_FEATURES]
+@group(0) @binding(4) var<storage, read> lanes: array<f32>;        // [B·M, lanes]
 @group(0) @binding(5) var<storage, read_write> rows: array<f32>;   // [B·M, 2F + 9 + lanes]
 
 @compute @workgroup_size(64)

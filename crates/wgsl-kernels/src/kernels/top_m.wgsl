@@ -12,8 +12,8 @@ struct Info {
     targets: u32,
     m: u32,
     inf: u32, // bits of +∞
-    features: u32, // TARGET_FEATURES
-    lane_features: u32, // LANE_FEATURES, the last of them
+    features: u32, // ModelConfig::target_features
+    lane_features: u32, // ModelConfig::lane_features, the last of them
 }
 
 @group(0) @binding(0) var<uniform> info: Info;

@@ -3,7 +3,6 @@
 //! `prospect_core::model::input::point_features`.
 
 use prospect_core::model::backend::TopM;
-use prospect_core::model::input::LANE_FEATURES;
 use prospect_core::scenario::FUTURE_STEPS;
 
 use crate::backend::GpuBackend;
@@ -22,8 +21,8 @@ impl GpuBackend {
         b: usize,
         m: usize,
     ) -> Result<GpuTensor, GpuError> {
-        let lanes = params.config.score_lanes;
-        if top.log_probs.len != b * m || constant_velocity_end.len != b * 2 || (lanes && top.lanes.len != b * m * LANE_FEATURES) {
+        let lanes = if params.config.score_lanes { params.config.lane_features() } else { 0 };
+        if top.log_probs.len != b * m || constant_velocity_end.len != b * 2 || (lanes > 0 && top.lanes.len != b * m * lanes) {
             return Err(GpuError::Shape {
                 op: "score_rows",
                 message: format!(
@@ -34,7 +33,7 @@ impl GpuBackend {
         }
         let width = params.config.score_row_width();
         let out = self.empty(&[b * m, width])?;
-        let info = [(b * m) as u32, m as u32, FUTURE_STEPS as u32, params.config.coordinate_scale.to_bits(), if lanes { LANE_FEATURES as u32 } else { 0 }];
+        let info = [(b * m) as u32, m as u32, FUTURE_STEPS as u32, params.config.coordinate_scale.to_bits(), lanes as u32];
         self.dispatch(
             self.kernels.get("score_rows"),
             &info,

@@ -3,7 +3,7 @@
 //! `CpuBackend::top_m` uses it.
 
 use prospect_core::model::backend::{AgentTensors, TopM};
-use prospect_core::model::input::{LANE_FEATURES, TARGET_FEATURES};
+use prospect_core::model::input::{END_FEATURES, LANE_FEATURES};
 
 use crate::backend::{GpuBackend, MAX_TARGETS};
 use crate::context::GpuError;
@@ -20,7 +20,11 @@ impl GpuBackend {
         let b = log_probs.batch();
         let t = log_probs.shape.get(1).copied().unwrap_or(0);
         let (targets, features) = (&inputs.targets, &inputs.target_features);
-        if offsets.len != b * t * 2 || targets.len != b * t * 2 || features.len != b * t * TARGET_FEATURES || t > MAX_TARGETS || m > t {
+        // A target's lane features are all of its features after its END_FEATURES.
+        let width = features.shape.last().copied().unwrap_or(0);
+        let lane_width = width.saturating_sub(END_FEATURES);
+        let widths_fit = width >= END_FEATURES + LANE_FEATURES && features.len == b * t * width;
+        if offsets.len != b * t * 2 || targets.len != b * t * 2 || !widths_fit || t > MAX_TARGETS || m > t {
             return Err(GpuError::Shape {
                 op: "top_m",
                 message: format!(
@@ -32,10 +36,10 @@ impl GpuBackend {
         let out = TopM {
             endpoints: self.empty(&[b, m, 2])?,
             log_probs: self.empty(&[b, m])?,
-            lanes: self.empty(&[b, m, LANE_FEATURES])?,
+            lanes: self.empty(&[b, m, lane_width])?,
             margins: self.empty(&[b, 2])?,
         };
-        let info = [b as u32, t as u32, m as u32, f32::INFINITY.to_bits(), TARGET_FEATURES as u32, LANE_FEATURES as u32];
+        let info = [b as u32, t as u32, m as u32, f32::INFINITY.to_bits(), width as u32, lane_width as u32];
         self.dispatch(
             self.kernels.get("top_m"),
             &info,
