@@ -34,33 +34,6 @@ source tools/scored-sets.sh
 cargo build --release --package prospect-cli
 P=${CARGO_TARGET_DIR:-target}/release/prospect
 
-# widen FROM TO: FROM's marginal stage with `score_lanes` set and three zero input rows
-# appended to the score head's first layer (`heads.score.input.weight`, [in, out]).
-widen() {
-  python3 - "$1" "$2" <<'EOF'
-import json, struct, sys
-src = open(sys.argv[1], "rb").read()
-n = struct.unpack("<Q", src[:8])[0]
-header, data = json.loads(src[8:8 + n]), src[8 + n:]
-meta = header.pop("__metadata__")
-config = json.loads(meta["prospectnet_config"])
-config["score_lanes"] = True
-meta["prospectnet_config"] = json.dumps(config)
-out, blobs, at = {"__metadata__": meta}, [], 0
-for name, t in sorted(header.items(), key=lambda kv: kv[1]["data_offsets"][0]):
-    blob, shape = data[t["data_offsets"][0]:t["data_offsets"][1]], list(t["shape"])
-    if name == "heads.score.input.weight":
-        blob += bytes(3 * shape[1] * 4)
-        shape[0] += 3
-    out[name] = {"dtype": t["dtype"], "shape": shape, "data_offsets": [at, at + len(blob)]}
-    blobs.append(blob)
-    at += len(blob)
-text = json.dumps(out).encode()
-text += b" " * (-len(text) % 8)
-open(sys.argv[2], "wb").write(struct.pack("<Q", len(text)) + text + b"".join(blobs))
-EOF
-}
-
 case "$1" in
 train)
   steps=${2:-1500}
@@ -73,7 +46,7 @@ train)
     test -e $OUT/$arm/marginal.safetensors && continue
     flags=()
     if [ $arm = lanes ]; then
-      test -e $OUT/$arm/marginal-stage1.safetensors || widen weights/marginal-stage1.safetensors $OUT/$arm/marginal-stage1.safetensors
+      test -e $OUT/$arm/marginal-stage1.safetensors || tools/widen.py weights/marginal-stage1.safetensors $OUT/$arm/marginal-stage1.safetensors --score-lanes
       flags=(--score-lanes)
     else
       cp -n weights/marginal-stage1.safetensors $OUT/$arm/

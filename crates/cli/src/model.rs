@@ -104,11 +104,11 @@ pub struct TrainArgs {
     /// reachability (`ModelConfig::score_lanes`; the shipped weights' does not).
     #[arg(long)]
     score_lanes: bool,
-    /// A target's lane features end with the lane's speed limit, which the target head
-    /// reads, and with `--score-lanes` the score head (`ModelConfig::lane_speed`; the
-    /// shipped weights' do not).
+    /// A target's lane features end with the time the way to it takes at the lanes'
+    /// speed limits, which the target head reads, and with `--score-lanes` the score
+    /// head (`ModelConfig::route_time`; the shipped weights' do not).
     #[arg(long)]
-    lane_speed: bool,
+    route_time: bool,
     /// Polylines each agent's encoder sees (`FeatureConfig::max_polylines`; the shipped
     /// weights' default: 128). More keep more of the road ahead and cost encoder time.
     #[arg(long)]
@@ -207,7 +207,7 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
     let mut joint = ModelConfig {
         motion_relative: args.motion_relative,
         score_lanes: args.score_lanes,
-        lane_speed: args.lane_speed,
+        route_time: args.route_time,
         pair_alpha: args.pair_alpha.unwrap_or(defaults.pair_alpha),
         pair_overlap_penalty: args.pair_overlap_penalty.unwrap_or(defaults.pair_overlap_penalty),
         ..defaults

@@ -227,6 +227,9 @@ pub fn polylines(
 pub struct LanesAhead {
     /// Lane index → distance driven to its start (`lanes::reachable`).
     pub driven: HashMap<usize, f64>,
+    /// Lane index → seconds the same way takes at its lanes' speed limits
+    /// (`lanes::routes`), for the lanes whose way has a limit throughout.
+    pub time_s: HashMap<usize, f64>,
     /// How far ahead the lanes matter (`lanes::horizon_reach_m` of the current speed).
     pub reach_m: f64,
 }
@@ -238,8 +241,10 @@ pub fn lanes_ahead(scenario: &Scenario, agent: i64) -> Result<LanesAhead, Scenar
         .track(agent)
         .ok_or(ScenarioError::PairTrackMissing { track_id: agent })?;
     let reach_m = crate::lanes::horizon_reach_m(track.speed(CURRENT_STEP));
+    let routes = crate::lanes::routes(&scenario.map.lanes, frame.origin, frame.heading, reach_m);
     Ok(LanesAhead {
-        driven: crate::lanes::reachable(&scenario.map.lanes, frame.origin, frame.heading, reach_m),
+        driven: routes.iter().map(|(&lane, r)| (lane, r.driven_m)).collect(),
+        time_s: routes.iter().filter_map(|(&lane, r)| Some((lane, r.time_s?))).collect(),
         reach_m,
     })
 }
@@ -400,6 +405,8 @@ pub struct Target {
     /// Unit vector along the lane's driving direction.
     pub direction: [f32; 2],
     pub lane: usize,
+    /// Metres along the lane from its first point.
+    pub along_m: f64,
 }
 
 /// Target candidates of `agent` in its frame: points spread evenly along the lane
@@ -413,8 +420,9 @@ pub fn targets(
     let frame = agent_frame(scenario, agent)?;
     let [x0, x1, y0, y1] = config.range;
     let inside = |q: Point| q[0] >= x0 && q[0] <= x1 && q[1] >= y0 && q[1] <= y1;
-    // Pieces of centerline inside the box, in the agent frame, with their lane.
-    let mut segments: Vec<(Point, Point, usize)> = Vec::new();
+    // Pieces of centerline inside the box, in the agent frame, with their lane and how
+    // far along it they start.
+    let mut segments: Vec<(Point, Point, usize, f64)> = Vec::new();
     for (li, lane) in scenario.map.lanes.iter().enumerate() {
         if !lane
             .points
@@ -423,14 +431,16 @@ pub fn targets(
         {
             continue;
         }
+        let mut along = 0.0;
         for w in resample(&lane.points, 1.0).windows(2) {
             let (a, b) = (frame.to_local(w[0]), frame.to_local(w[1]));
             if inside(a) && inside(b) {
-                segments.push((a, b, li));
+                segments.push((a, b, li, along));
             }
+            along += distance(w[0], w[1]);
         }
     }
-    let total: f64 = segments.iter().map(|(a, b, _)| distance(*a, *b)).sum();
+    let total: f64 = segments.iter().map(|(a, b, _, _)| distance(*a, *b)).sum();
     if segments.is_empty() || config.count == 0 {
         return Ok(Vec::new());
     }
@@ -439,7 +449,7 @@ pub fn targets(
     // Walk all pieces as one long line, dropping a target every `spacing` metres.
     let mut next = spacing / 2.0;
     let mut walked = 0.0;
-    for (a, b, lane) in segments {
+    for (a, b, lane, start) in segments {
         let len = distance(a, b);
         let direction = if len > 0.0 {
             [((b[0] - a[0]) / len) as f32, ((b[1] - a[1]) / len) as f32]
@@ -459,6 +469,7 @@ pub fn targets(
                 ],
                 direction,
                 lane,
+                along_m: start + len * t,
             });
             next += spacing;
         }

@@ -61,7 +61,32 @@ pub fn reachable(lanes: &[Lane], p: Point, heading: f64, reach_m: f64) -> HashMa
 
 /// [`reachable`], with lane changes allowed where `changes` says.
 pub fn reachable_with(lanes: &[Lane], p: Point, heading: f64, reach_m: f64, changes: LaneChanges) -> HashMap<usize, f64> {
-    let mut found = HashMap::new();
+    routes_with(lanes, p, heading, reach_m, changes).into_iter().map(|(lane, r)| (lane, r.driven_m)).collect()
+}
+
+/// The shortest way to a reachable lane's first point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Route {
+    /// Metres driven (negative for the lane the agent is on: its start lies behind).
+    pub driven_m: f64,
+    /// Seconds the same way takes at its lanes' speed limits (a lane change takes none);
+    /// None when a lane on it has no limit.
+    pub time_s: Option<f64>,
+}
+
+/// [`reachable`] with the time of each way at the lanes' speed limits.
+pub fn routes(lanes: &[Lane], p: Point, heading: f64, reach_m: f64) -> HashMap<usize, Route> {
+    routes_with(lanes, p, heading, reach_m, LaneChanges::Anywhere)
+}
+
+/// Seconds to drive `metres` of `lane` at its speed limit; None without one.
+pub fn time_at_limit(lane: &Lane, metres: f64) -> Option<f64> {
+    lane.speed_limit_mps.filter(|&v| v > 0.0).map(|v| metres / f64::from(v))
+}
+
+/// [`routes`], with lane changes allowed where `changes` says.
+pub fn routes_with(lanes: &[Lane], p: Point, heading: f64, reach_m: f64, changes: LaneChanges) -> HashMap<usize, Route> {
+    let mut found: HashMap<usize, Route> = HashMap::new();
     let Some((start, segment)) = matching_lane(lanes, p, heading) else {
         return found;
     };
@@ -78,24 +103,30 @@ pub fn reachable_with(lanes: &[Lane], p: Point, heading: f64, reach_m: f64, chan
     // each lane's start.
     let may_change = changes == LaneChanges::Anywhere;
     let mut settled: HashMap<(usize, bool), f64> = HashMap::new();
-    let mut frontier = vec![(start, may_change, -behind)];
+    let start_route = Route { driven_m: -behind, time_s: time_at_limit(&lanes[start], -behind) };
+    let mut frontier = vec![(start, may_change, start_route)];
     while let Some(at) = frontier
         .iter()
         .enumerate()
-        .min_by(|x, y| x.1.2.total_cmp(&y.1.2))
+        .min_by(|x, y| x.1.2.driven_m.total_cmp(&y.1.2.driven_m))
         .map(|(i, _)| i)
     {
-        let (lane, change, driven) = frontier.swap_remove(at);
+        let (lane, change, route) = frontier.swap_remove(at);
+        let driven = route.driven_m;
         if settled.get(&(lane, change)).is_some_and(|&d| d <= driven) {
             continue;
         }
         settled.insert((lane, change), driven);
-        found.entry(lane).and_modify(|d: &mut f64| *d = d.min(driven)).or_insert(driven);
-        let end = driven + length(&lanes[lane].points);
-        if end > reach_m {
+        found.entry(lane).and_modify(|r| if driven < r.driven_m { *r = route }).or_insert(route);
+        let here = &lanes[lane];
+        let lane_length = length(&here.points);
+        let end = Route {
+            driven_m: driven + lane_length,
+            time_s: route.time_s.zip(time_at_limit(here, lane_length)).map(|(t, dt)| t + dt),
+        };
+        if end.driven_m > reach_m {
             continue;
         }
-        let here = &lanes[lane];
         let change_after = change || here.is_junction;
         for next in here.successors.iter().filter_map(|id| index.get(id)) {
             if !settled.contains_key(&(*next, change_after)) {
@@ -106,7 +137,7 @@ pub fn reachable_with(lanes: &[Lane], p: Point, heading: f64, reach_m: f64, chan
         if change && !here.is_junction || may_change {
             for side in here.left_neighbors.iter().chain(&here.right_neighbors).filter_map(|id| index.get(id)) {
                 if !settled.contains_key(&(*side, change)) {
-                    frontier.push((*side, change, driven));
+                    frontier.push((*side, change, route));
                 }
             }
         }
@@ -154,6 +185,31 @@ mod tests {
         let back = reachable(&lanes, [10.0, 1.5], std::f64::consts::PI, 120.0);
         assert_eq!(back.keys().collect::<Vec<_>>(), [&5], "heading decides the lane");
         assert!(reachable(&lanes, [10.0, 30.0], 0.0, 120.0).is_empty(), "on no lane");
+    }
+
+    #[test]
+    fn routes_add_up_their_lanes_times_at_the_limits() {
+        let mut lanes = vec![
+            lane(1, vec![[0.0, 0.0], [50.0, 0.0]], vec![2, 3]),
+            lane(2, vec![[50.0, 0.0], [100.0, 0.0]], vec![4]),
+            lane(3, vec![[50.0, 0.0], [50.0, 50.0]], vec![]),
+            lane(4, vec![[100.0, 0.0], [200.0, 0.0]], vec![]),
+        ];
+        for (l, v) in lanes.iter_mut().zip([10.0, 5.0, 2.0, 20.0]) {
+            l.speed_limit_mps = Some(v);
+        }
+        let r = routes(&lanes, [10.0, 0.5], 0.0, 120.0);
+        let time = |i: usize| r[&i].time_s.unwrap();
+        // 10 m behind at 10 m/s; 40 m at 10 m/s; then 50 m at 5 m/s.
+        assert!((time(0) + 1.0).abs() < 1e-12 && (time(1) - 4.0).abs() < 1e-12 && (time(2) - 4.0).abs() < 1e-12);
+        assert!((time(3) - 14.0).abs() < 1e-12, "{:?}", r[&3]);
+        assert_eq!(r[&3].driven_m, 90.0);
+        assert_eq!(reachable(&lanes, [10.0, 0.5], 0.0, 120.0), r.iter().map(|(&l, r)| (l, r.driven_m)).collect());
+        // A lane without a limit leaves the ways through it without a time.
+        lanes[1].speed_limit_mps = None;
+        let r = routes(&lanes, [10.0, 0.5], 0.0, 120.0);
+        assert!(r[&1].time_s.is_some() && r[&3].time_s.is_none() && r[&2].time_s.is_some());
+        assert_eq!(time_at_limit(&lanes[0], 25.0), Some(2.5));
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! The core forward and the CPU backend: every op against a plain-loop reference on
 //! awkward shapes, the split pair scorer against the naive one, padding that is never
-//! computed, and whole forwards of the shipped weights and of odd configs.
+//! computed, whole forwards of the shipped weights and of odd configs, and the route
+//! time of the targets on real road nets.
 
 use std::path::PathBuf;
 
@@ -9,7 +10,7 @@ use prospect_core::cpu::{CpuBackend, CpuParams, CpuTensor};
 use prospect_core::features::VECTOR_FEATURES;
 use prospect_core::model::backend::{Backend, CandidateSet, SubgraphInput, SubgraphOutput};
 use prospect_core::model::config::{ModelConfig, Stage};
-use prospect_core::model::input::{END_FEATURES, PairInput, STATE_FEATURES};
+use prospect_core::model::input::{END_FEATURES, LANE_REACHABLE, PairInput, ROUTE_TIME_MAX, ROUTE_TIME_UNIT_S, STATE_FEATURES};
 use prospect_core::model::params::{MlpParams, PAIR_SIDE};
 use prospect_core::model::{Mode, Model, Weights, block_on};
 use prospect_core::scenario::{CURRENT_STEP, FUTURE_STEPS, Scenario};
@@ -195,10 +196,10 @@ fn global_graph_equals_masked_attention_in_plain_loops() {
 #[test]
 fn heads_equal_their_mlps_over_the_concatenated_rows() {
     // Relative sine terms: the written-out decoding below covers both forms. Then the
-    // score head reading the lane features, the lane's speed limit among them.
+    // score head reading the lane features, the route time among them.
     let plain = ModelConfig { motion_relative: true, ..small(Stage::Marginal) };
     heads_equal_their_mlps(&plain);
-    heads_equal_their_mlps(&ModelConfig { score_lanes: true, lane_speed: true, ..plain });
+    heads_equal_their_mlps(&ModelConfig { score_lanes: true, route_time: true, ..plain });
 }
 
 fn heads_equal_their_mlps(config: &ModelConfig) {
@@ -382,6 +383,39 @@ fn predict_all(config: &ModelConfig, scenarios: &[Scenario], mode: Mode) -> Vec<
     model.predict_many(scenarios, mode, 1).unwrap()
 }
 
+/// On the demo's SUMO scenes every lane has a limit, so every reachable target has a
+/// time, and no way ahead is faster than the fastest limit of the map.
+#[test]
+fn route_times_on_real_nets_are_never_faster_than_the_fastest_limit() {
+    let config = ModelConfig { route_time: true, ..ModelConfig::default() };
+    let (w, scale) = (config.target_features(), f64::from(config.coordinate_scale));
+    let (mut timed, mut ahead) = (0, 0);
+    for s in demo_scenarios() {
+        let fastest = s.map.lanes.iter().filter_map(|l| l.speed_limit_mps).fold(0.0f32, f32::max);
+        assert!(fastest > 0.0, "{}: no limits", s.scenario_id);
+        for a in PairInput::new(&s, &config).unwrap().agents {
+            for (k, f) in a.target_features.chunks_exact(w).take(a.target_count()).enumerate() {
+                let time = f64::from(f[w - 1]) * ROUTE_TIME_UNIT_S;
+                if f[LANE_REACHABLE] == 0.0 {
+                    assert_eq!(time, 0.0);
+                    continue;
+                }
+                assert!(time != 0.0 && time.abs() <= ROUTE_TIME_MAX * ROUTE_TIME_UNIT_S + 1e-3, "{time}");
+                timed += 1;
+                let (x, y) = (f64::from(a.targets[2 * k]) * scale, f64::from(a.targets[2 * k + 1]) * scale);
+                if time > 0.0 && time < ROUTE_TIME_MAX * ROUTE_TIME_UNIT_S {
+                    // A lane change takes no time, so only the way ahead (x) bounds it;
+                    // 3 m for where neighbouring lanes start and the agent beside its
+                    // centerline.
+                    assert!(time * f64::from(fastest) >= x - 3.0, "{}: {time} s to ({x}, {y}) at {fastest} m/s", s.scenario_id);
+                    ahead += 1;
+                }
+            }
+        }
+    }
+    assert!(timed > 100 && ahead > 100, "{timed} timed, {ahead} ahead");
+}
+
 #[test]
 fn padding_is_never_computed() {
     // Caps the scenes do not fill: padded vectors and targets to fill with garbage.
@@ -469,7 +503,7 @@ fn odd_configs_and_scenes_predict() {
         ModelConfig { joint_layers: 2, ..small(Stage::Joint) },
         ModelConfig { subgraph_layers: 1, ..small(Stage::Joint) },
         ModelConfig { attend_other_candidates: false, ..small(Stage::Joint) },
-        ModelConfig { score_lanes: true, lane_speed: true, ..small(Stage::Joint) },
+        ModelConfig { score_lanes: true, route_time: true, ..small(Stage::Joint) },
     ] {
         let records = predict_all(&config, &scenarios, Mode::Joint);
         for r in &records {

@@ -161,11 +161,11 @@ fn every_stage_agrees_with_lane_features_at_the_score_head() {
     stages_agree(&path);
 }
 
-/// The same with the lane's speed limit among the targets' lane features, which the
-/// target head and the score head read.
+/// The same with the route time among the targets' lane features, which the target
+/// head and the score head read.
 #[test]
-fn every_stage_agrees_with_the_lane_speed_limit() {
-    let config = ModelConfig { score_lanes: true, lane_speed: true, ..ModelConfig::default() };
+fn every_stage_agrees_with_the_route_time() {
+    let config = ModelConfig { score_lanes: true, route_time: true, ..ModelConfig::default() };
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("fresh.safetensors");
     export::save(&ProspectNet::new(&config, &Device::flex()), &config, &path).unwrap();

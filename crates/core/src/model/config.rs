@@ -58,13 +58,14 @@ pub struct ModelConfig {
     /// reads the trajectory, its end and the target's log-probability alone.
     #[serde(default)]
     pub score_lanes: bool,
-    /// true: a target's lane features end with that lane's speed limit (in
-    /// [`crate::model::input::LANE_SPEED_UNIT_MPS`], 0 where the map has none), which
-    /// the target head reads, and with `score_lanes` the score head; how far an agent
-    /// gets through a junction follows the limit of the lanes it drives. false (the
-    /// shipped weights; files without the field): direction and reachability alone.
+    /// true: a target's lane features end with the time the way to it takes at the
+    /// speed limits of the lanes it drives (`model::input::route_time`), which the
+    /// target head reads, and with `score_lanes` the score head: how far an agent gets
+    /// through a junction follows the limits of the lanes it drives, which the
+    /// geometry alone does not tell. false (the shipped weights; files without the
+    /// field): direction and reachability alone.
     #[serde(default)]
-    pub lane_speed: bool,
+    pub route_time: bool,
     /// Duplicate rejection of the M trajectories down to N.
     pub duplicate: DuplicateConfig,
     /// Temperature of the trajectory-scoring target softmax(−D/α), metres.
@@ -106,7 +107,7 @@ impl Default for ModelConfig {
             motion_basis: 8,
             motion_relative: false,
             score_lanes: false,
-            lane_speed: false,
+            route_time: false,
             duplicate: DuplicateConfig {
                 threshold_m: 2.0,
                 decay: 0.5,
@@ -293,9 +294,9 @@ impl ModelConfig {
     }
 
     /// Features of a target's lane: its direction and reachability ([`LANE_FEATURES`]),
-    /// then with `lane_speed` its speed limit.
+    /// then with `route_time` the time of the way to it.
     pub fn lane_features(&self) -> usize {
-        LANE_FEATURES + usize::from(self.lane_speed)
+        LANE_FEATURES + usize::from(self.route_time)
     }
 
     /// Features of a target at the target head: its [`END_FEATURES`], then its lane's

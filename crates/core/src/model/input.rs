@@ -17,10 +17,11 @@ pub const END_FEATURES: usize = 8;
 
 /// Features of a target at the target head: its [`END_FEATURES`], then its lane's: the
 /// direction (unit x, y in the agent frame), 1 when the agent can reach that lane
-/// within the horizon (`lanes::reachable`), and with `ModelConfig::lane_speed` the
-/// lane's speed limit (`ModelConfig::target_features` counts them). Which way a
-/// target's lane runs and whether it leads away from the agent tell a target ahead from
-/// one on the opposite carriageway; the limit, how far along it an agent gets.
+/// within the horizon (`lanes::reachable`), and with `ModelConfig::route_time` the
+/// time of the way there at the lanes' speed limits ([`route_time`];
+/// `ModelConfig::target_features` counts them). Which way a target's lane runs and
+/// whether it leads away from the agent tell a target ahead from one on the opposite
+/// carriageway; the time, how far along the way an agent gets.
 ///
 /// The first lane features of a target, which every config has: its lane's direction
 /// (unit x, y) and reachability. With `ModelConfig::score_lanes` the score head reads
@@ -28,8 +29,22 @@ pub const END_FEATURES: usize = 8;
 pub const LANE_FEATURES: usize = 3;
 /// Index of the reachability flag in a target's features.
 pub const LANE_REACHABLE: usize = END_FEATURES + 2;
-/// The unit of a lane's speed limit among a target's features, m/s.
-pub const LANE_SPEED_UNIT_MPS: f32 = 10.0;
+/// The unit of a target's route time: the horizon, seconds.
+pub const ROUTE_TIME_UNIT_S: f64 = FUTURE_STEPS as f64 / STEP_HZ;
+/// The route time is clamped to this many horizons either way: a target far behind on
+/// the agent's own lane, or beyond a slow lane, is simply out of time.
+pub const ROUTE_TIME_MAX: f64 = 4.0;
+
+/// Seconds the way from the agent to a target takes at the speed limits of the lanes
+/// it drives (`lanes::routes`, then the target's lane up to the target), in
+/// [`ROUTE_TIME_UNIT_S`] and clamped to ±[`ROUTE_TIME_MAX`]; negative for a target
+/// behind on the agent's lane; 0 when the target's lane is not reachable or a lane on
+/// the way has no limit (the reachability feature tells the first).
+pub fn route_time(scenario: &Scenario, ahead: &features::LanesAhead, target: &features::Target) -> f32 {
+    let lane = &scenario.map.lanes[target.lane];
+    let time = ahead.time_s.get(&target.lane).zip(crate::lanes::time_at_limit(lane, target.along_m));
+    time.map_or(0.0, |(to_lane, on_lane)| ((to_lane + on_lane) / ROUTE_TIME_UNIT_S).clamp(-ROUTE_TIME_MAX, ROUTE_TIME_MAX) as f32)
+}
 pub const TARGET_RELATIVE_UNIT_M: f32 = 10.0;
 
 /// The agent's own state now (see [`agent_state`]).
@@ -154,14 +169,14 @@ impl AgentInput {
 
         let count = config.features.targets.count;
         let lane_targets = features::targets(scenario, agent, &config.features.targets)?;
-        // [direction x, direction y, reachable, speed limit] per target; the fallback
+        // [direction x, direction y, reachable, route time] per target; the fallback
         // targets run along the agent's heading, on no lane.
         let lane_width = config.lane_features();
         let mut lane_features: Vec<[f32; 4]> = lane_targets
             .iter()
             .map(|t| {
-                let limit = scenario.map.lanes[t.lane].speed_limit_mps.unwrap_or(0.0) / LANE_SPEED_UNIT_MPS;
-                [t.direction[0], t.direction[1], f32::from(u8::from(ahead.driven.contains_key(&t.lane))), limit]
+                let reachable = f32::from(u8::from(ahead.driven.contains_key(&t.lane)));
+                [t.direction[0], t.direction[1], reachable, route_time(scenario, &ahead, t)]
             })
             .collect();
         let mut points: Vec<[f32; 2]> = lane_targets.iter().map(|t| t.point).collect();
@@ -470,30 +485,47 @@ mod tests {
     }
 
     #[test]
-    fn with_lane_speed_targets_end_with_their_lanes_limit() {
+    fn with_route_time_targets_end_with_the_time_of_their_way() {
         let s = junction_scenario(3, &SyntheticConfig::default());
         let plain = ModelConfig::default();
-        let config = ModelConfig { lane_speed: true, ..plain.clone() };
+        let config = ModelConfig { route_time: true, ..plain.clone() };
         assert_eq!((plain.target_features(), config.target_features()), (END_FEATURES + 3, END_FEATURES + 4));
-        let limited = |s: &Scenario| PairInput::new(s, &config).unwrap().agents[0].clone();
-        let (a, without) = (limited(&s), &PairInput::new(&s, &plain).unwrap().agents[0]);
+        let timed = |s: &Scenario| PairInput::new(s, &config).unwrap().agents[0].clone();
+        let (a, without) = (timed(&s), &PairInput::new(&s, &plain).unwrap().agents[0]);
         let (w, t) = (config.target_features(), a.target_count());
         assert_eq!(a.target_features.len(), a.target_mask.len() * w);
-        // The same features as without, the limit appended: the synthetic lanes' 13.89 m/s.
-        for (x, y) in a.target_features.chunks_exact(w).zip(without.target_features.chunks_exact(plain.target_features())).take(t) {
+        let rows = |x: &AgentInput| -> Vec<Vec<f32>> { x.target_features.chunks_exact(w).take(t).map(<[f32]>::to_vec).collect() };
+        // The same features as without, the time appended.
+        for (x, y) in rows(&a).iter().zip(without.target_features.chunks_exact(plain.target_features())) {
             assert_eq!(&x[..w - 1], y);
-            assert!((x[w - 1] - 13.89 / LANE_SPEED_UNIT_MPS).abs() < 1e-6, "{x:?}");
         }
-        // Every lane slowed, then none with a limit: the last feature follows, the rest stay.
-        let last = |s: &Scenario| -> Vec<f32> { limited(s).target_features.chunks_exact(w).take(t).map(|f| f[w - 1]).collect() };
-        for (limit, want) in [(Some(5.0), 0.5), (None, 0.0)] {
+        // The synthetic lanes' limit is 13.89 m/s: a target on a lane the agent cannot
+        // reach has no time, one straight ahead on its own lane (x ahead, y ≈ 0, before
+        // the junction) the distance ÷ the limit.
+        let scale = config.coordinate_scale;
+        let mut ahead = 0;
+        for (k, f) in rows(&a).iter().enumerate() {
+            let (x, y) = (a.targets[2 * k] * scale, a.targets[2 * k + 1] * scale);
+            if f[LANE_REACHABLE] == 0.0 {
+                assert_eq!(f[w - 1], 0.0, "{f:?}");
+            } else if f[END_FEATURES] > 0.999 && y.abs() < 0.5 && x > 0.0 && x < 20.0 {
+                let want = f64::from(x) / 13.89 / ROUTE_TIME_UNIT_S;
+                assert!((f64::from(f[w - 1]) - want).abs() < 0.02, "{x} m: {} vs {want}", f[w - 1]);
+                ahead += 1;
+            }
+        }
+        assert!(ahead > 0, "no target straight ahead on the own lane");
+        // Half the limits, twice the times; no limits, no times; the rest stays.
+        for (limit, factor) in [(Some(13.89 / 2.0), 2.0), (None, 0.0)] {
             let mut slowed = s.clone();
             slowed.map.lanes.iter_mut().for_each(|l| l.speed_limit_mps = limit);
-            assert_eq!(last(&slowed), vec![want; t]);
-            let b = limited(&slowed);
+            let b = timed(&slowed);
             assert_eq!(b.targets, a.targets);
-            let head = |x: &AgentInput| -> Vec<f32> { x.target_features.chunks_exact(w).flat_map(|f| f[..w - 1].to_vec()).collect() };
-            assert_eq!(head(&b), head(&a));
+            for (x, y) in rows(&b).iter().zip(rows(&a)) {
+                assert_eq!(&x[..w - 1], &y[..w - 1]);
+                let want = (y[w - 1] * factor).clamp(-ROUTE_TIME_MAX as f32, ROUTE_TIME_MAX as f32);
+                assert!((x[w - 1] - want).abs() < 1e-4, "{} vs {want}", x[w - 1]);
+            }
         }
     }
 

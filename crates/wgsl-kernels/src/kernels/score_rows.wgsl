@@ -2,8 +2,8 @@
 // point ; its target's log-probability]. The end features are the target features
 // (core's `point_features`): position, offset from the constant-velocity end ÷ 10 m,
 // and the lengths of both with their squares. With `score_lanes` the row goes on with
-// its target's `lanes` lane features (direction x, y; reachable; with `lane_speed` the
-// lane's speed limit). One invocation per trajectory.
+// its target's `lanes` lane features (direction x, y; reachable; with `route_time` the
+// time of the way there). One invocation per trajectory.
 
 struct Info {
     rows: u32,  // B · M

@@ -1,0 +1,72 @@
+#!/bin/bash
+# The route time among the targets' lane features, arm against arm (docs/training.md,
+# "The route time"): each target's lane features end with the time the way to it
+# takes at the speed limits of the lanes it drives (`--route-time`, docs/model.md).
+# Two fine-tunes of the shipped marginal stage (weights/marginal-stage1.safetensors)
+# as the recipe's `marginal` stage continues it, STEPS steps on the shipped recipe's
+# data (datasets/sumo, places and signals, each batch's features computed from its
+# scenarios), seed 0, both with the lane features at the score head (`--score-lanes`,
+# which paid in tools/score-lanes-arms.sh), alike but for the time:
+# - `lanes`: `--score-lanes`, the score head's first layer widened by three zero input
+#   rows (tools/widen.py);
+# - `route`: `--score-lanes --route-time`, the score head's widened by four and the
+#   target head's by one, all zero,
+# so both arms start from the shipped function. Side by side, a process each; then
+# held-out Cologne (`--plan heldout-cities`) and the validation split score them
+# (`eval` with the interval of route − lanes, `diagnose`, and `targets` for the turns'
+# candidates by branch and by who goes first). The test split is not used.
+#
+# The rule, set before either arm trained: the route time pays if, on held-out
+# Cologne, (a) the minFDE interval (marginal mode, mean over 3/5/8 s, route − lanes)
+# lies below zero and (b) the mAP interval does not lie below zero; and (c) on the
+# validation split the minFDE interval does not lie above zero. Then the full run with
+# it (the shipped recipe with `--score-lanes --route-time`) is worth its hours; an arm
+# this short is not shipped. `targets`' turn tables are reported beside it and decide
+# nothing.
+#
+#   tools/route-time-arms.sh train [STEPS]   (default 1500) into runs/route-time-arms/<arm>
+#   tools/route-time-arms.sh eval heldout-cities|val
+set -e
+cd "$(dirname "$0")/.."
+OUT=runs/route-time-arms
+ARMS="lanes route"
+source tools/scored-sets.sh
+cargo build --release --package prospect-cli
+P=${CARGO_TARGET_DIR:-target}/release/prospect
+
+case "$1" in
+train)
+  steps=${2:-1500}
+  dataset full sumo
+  dataset places places
+  dataset signals signals
+  pids=()
+  for arm in $ARMS; do
+    mkdir -p $OUT/$arm
+    test -e $OUT/$arm/marginal.safetensors && continue
+    flags=(--score-lanes)
+    test $arm = route && flags+=(--route-time)
+    test -e $OUT/$arm/marginal-stage1.safetensors ||
+      tools/widen.py weights/marginal-stage1.safetensors $OUT/$arm/marginal-stage1.safetensors "${flags[@]}"
+    $P train --data datasets/sumo --data datasets/places --data datasets/signals \
+      --train-features per-batch --out $OUT/$arm --stage marginal --joint-steps "$steps" \
+      --eval-every 500 --val-limit 400 --seed 0 "${flags[@]}" > $OUT/$arm/train.log 2>&1 &
+    pids+=($!)
+  done
+  for pid in "${pids[@]}"; do wait $pid; done
+  ;;
+eval)
+  data=$(scored_set "$2" heldout-cities val)
+  models=()
+  for arm in $ARMS; do
+    models+=(--model $arm=$OUT/$arm/marginal.safetensors)
+  done
+  $P eval $data "${models[@]}" --ci route-lanes
+  $P diagnose $data "${models[@]}"
+  $P targets $data --model $OUT/lanes/marginal.safetensors --model $OUT/route/marginal.safetensors
+  ;;
+*)
+  sed -n '2,28p' "$0" >&2
+  exit 2
+  ;;
+esac

@@ -1,0 +1,63 @@
+#!/usr/bin/env python3
+"""Widens a weights file to a config that reads more inputs, as the same function.
+
+    tools/widen.py FROM TO [--score-lanes] [--route-time]
+
+FROM's config gets `score_lanes` and/or `route_time` set (docs/model.md), and each
+first layer that reads the new inputs gets zero input rows appended where they enter
+(`*.input.weight` is [in, out]; the new features are the last of each row):
+- `--score-lanes`: the score head reads each trajectory's target's lane features, three
+  rows (direction x, y; reachable), four with `route_time`;
+- `--route-time`: the target head reads the time of the way to each target, one row, and a
+  score head that reads the lane features one more.
+A model from TO predicts what FROM's does until training moves the new rows.
+"""
+import argparse
+import json
+import struct
+
+LANE_FEATURES = 3  # prospect_core::model::input::LANE_FEATURES
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("source")
+    parser.add_argument("target")
+    parser.add_argument("--score-lanes", action="store_true")
+    parser.add_argument("--route-time", action="store_true")
+    args = parser.parse_args()
+
+    src = open(args.source, "rb").read()
+    n = struct.unpack("<Q", src[:8])[0]
+    header, data = json.loads(src[8 : 8 + n]), src[8 + n :]
+    meta = header.pop("__metadata__")
+    config = json.loads(meta["prospectnet_config"])
+    before = (config.get("score_lanes", False), config.get("route_time", False))
+    after = (before[0] or args.score_lanes, before[1] or args.route_time)
+    lanes = lambda score_lanes, route_time: (LANE_FEATURES + route_time) if score_lanes else 0
+    rows = {
+        "heads.target.input.weight": int(after[1]) - int(before[1]),
+        "heads.score.input.weight": lanes(*after) - lanes(*before),
+    }
+    config["score_lanes"], config["route_time"] = after
+    meta["prospectnet_config"] = json.dumps(config)
+
+    out, blobs, at = {"__metadata__": meta}, [], 0
+    for name, t in sorted(header.items(), key=lambda kv: kv[1]["data_offsets"][0]):
+        blob, shape = data[t["data_offsets"][0] : t["data_offsets"][1]], list(t["shape"])
+        extra = rows.get(name, 0)
+        if extra:
+            if t["dtype"] != "F32" or len(shape) != 2:
+                raise SystemExit(f"{name}: expected an F32 [in, out] matrix, got {t['dtype']} {shape}")
+            blob += bytes(extra * shape[1] * 4)
+            shape[0] += extra
+        out[name] = {"dtype": t["dtype"], "shape": shape, "data_offsets": [at, at + len(blob)]}
+        blobs.append(blob)
+        at += len(blob)
+    text = json.dumps(out).encode()
+    text += b" " * (-len(text) % 8)
+    open(args.target, "wb").write(struct.pack("<Q", len(text)) + text + b"".join(blobs))
+
+
+if __name__ == "__main__":
+    main()
