@@ -12,7 +12,9 @@ use prospect_core::scenario::Scenario;
 fn model() -> &'static Model {
     static MODEL: OnceLock<Model> = OnceLock::new();
     MODEL.get_or_init(|| {
-        let mut config = ModelConfig { hidden: 4, m: 6, n: 3, ..ModelConfig::default() };
+        // Every input the scene feeds: the lane features at both heads, the route time
+        // (speed limits of any value) among them.
+        let mut config = ModelConfig { hidden: 4, m: 6, n: 3, score_lanes: true, route_time: true, ..ModelConfig::default() };
         config.features.max_polylines = 6;
         config.features.max_vectors = 4;
         config.features.targets.count = 24;
