@@ -3,10 +3,12 @@
 # "The route time"): each target's lane features end with the time the way to it
 # takes at the speed limits of the lanes it drives (`--route-time`, docs/model.md).
 # Two fine-tunes of the shipped marginal stage (weights/marginal-stage1.safetensors)
-# as the recipe's `marginal` stage continues it, STEPS steps on the shipped recipe's
-# data (datasets/sumo, places and signals, each batch's features computed from its
-# scenarios), seed 0, both with the lane features at the score head (`--score-lanes`,
-# which paid in tools/score-lanes-arms.sh), alike but for the time:
+# as the recipe's `marginal` stage continues it, STEPS steps on two of the shipped
+# recipe's three datasets (datasets/sumo and places, each batch's features computed
+# from its scenarios: the signalised places take another hour to build on 2 cores, and
+# an arm only decides whether the full run is worth its hours), seed 0, both with the
+# lane features at the score head (`--score-lanes`, which paid in
+# tools/score-lanes-arms.sh), alike but for the time:
 # - `lanes`: `--score-lanes`, the score head's first layer widened by three zero input
 #   rows (tools/widen.py);
 # - `route`: `--score-lanes --route-time`, the score head's widened by four and the
@@ -39,7 +41,6 @@ train)
   steps=${2:-1500}
   dataset full sumo
   dataset places places
-  dataset signals signals
   pids=()
   for arm in $ARMS; do
     mkdir -p $OUT/$arm
@@ -48,7 +49,7 @@ train)
     test $arm = route && flags+=(--route-time)
     test -e $OUT/$arm/marginal-stage1.safetensors ||
       tools/widen.py weights/marginal-stage1.safetensors $OUT/$arm/marginal-stage1.safetensors "${flags[@]}"
-    $P train --data datasets/sumo --data datasets/places --data datasets/signals \
+    $P train --data datasets/sumo --data datasets/places \
       --train-features per-batch --out $OUT/$arm --stage marginal --joint-steps "$steps" \
       --eval-every 500 --val-limit 400 --seed 0 "${flags[@]}" > $OUT/$arm/train.log 2>&1 &
     pids+=($!)
@@ -66,7 +67,7 @@ eval)
   $P targets $data --model $OUT/lanes/marginal.safetensors --model $OUT/route/marginal.safetensors
   ;;
 *)
-  sed -n '2,28p' "$0" >&2
+  sed -n '2,30p' "$0" >&2
   exit 2
   ;;
 esac

@@ -68,7 +68,7 @@ eval)
   $P diagnose $data "${models[@]}"
   ;;
 *)
-  sed -n '2,27p' "$0" >&2
+  sed -n '2,28p' "$0" >&2
   exit 2
   ;;
 esac

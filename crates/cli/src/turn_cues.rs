@@ -19,7 +19,7 @@ use prospect_core::geometry::wrap_angle;
 use prospect_core::lanes::{LaneChanges, horizon_reach_m, matching_lane, reachable_with};
 use prospect_core::metrics::eval::PredictionRecord;
 use prospect_core::model::config::ModelConfig;
-use prospect_core::model::input::{AgentInput, Motion, STOPPED_SPEED, TURN_RAD, state_speed};
+use prospect_core::model::input::{AgentInput, LANE_REACHABLE, Motion, ROUTE_TIME_UNIT_S, STOPPED_SPEED, TURN_RAD, state_speed};
 use prospect_core::scenario::{CURRENT_STEP, HISTORY_STEPS, Lane, STEP_HZ};
 use std::collections::HashMap;
 
@@ -64,6 +64,10 @@ pub struct TurnSample {
     /// lane leads to, the one lying nearest its path: within [`ON_PATH_M`] on average),
     /// m/s; NaN where none lies on its path or the map gives no limit.
     pub junction_limit: f64,
+    /// The route time of the target nearest its endpoint (`model::input::route_time`):
+    /// seconds the way there takes at the lanes' speed limits; NaN where that target's
+    /// lane is not reachable or has no time.
+    pub endpoint_route_time_s: f64,
     /// [`CUES`]; NaN where the map does not tell (a lane without a speed limit).
     pub cues: [f64; CUES.len()],
 }
@@ -75,7 +79,9 @@ pub const ON_PATH_M: f64 = 1.5;
 /// The agents of `scenarios` that turn or go straight on (`Motion`) and whose own lane
 /// leads to a junction within the reach of their 8 s.
 pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
-    let config = ModelConfig::default();
+    // The default config's inputs, the route time appended to the targets' features.
+    let config = ModelConfig { route_time: true, ..ModelConfig::default() };
+    let width = config.target_features();
     let mut out = Vec::new();
     for (index, s) in scenarios.iter().enumerate() {
         let index_of: HashMap<i64, usize> = s.map.lanes.iter().enumerate().map(|(i, l)| (l.id, i)).collect();
@@ -126,6 +132,12 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
                 .and_then(|(_, l)| lanes[l].speed_limit_mps)
                 .filter(|&v| v > 0.0)
                 .map_or(f64::NAN, f64::from);
+            let label = &input.target_features[truth.label * width..(truth.label + 1) * width];
+            let endpoint_route_time_s = if label[LANE_REACHABLE] > 0.5 && label[width - 1] != 0.0 {
+                f64::from(label[width - 1]) * ROUTE_TIME_UNIT_S
+            } else {
+                f64::NAN
+            };
             let valid_steps = truth.valid.iter().rposition(|&v| v).map_or(0, |k| k + 1);
             // Driven from where it is now (its frame's origin).
             let (length, _) = path.iter().fold((0.0, [0.0, 0.0]), |(sum, at): (f64, [f64; 2]), &p| {
@@ -157,6 +169,7 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
                 speed_now: speed,
                 future_speed,
                 junction_limit,
+                endpoint_route_time_s,
                 path,
                 cues: [
                     speed,
@@ -606,7 +619,10 @@ pub fn order_table(samples: &[TurnSample], models: &[(String, Vec<CandidateBranc
 /// speed with the speed now and with that limit; and per model the correlation of the
 /// most probable candidate's place along the truth's path (negative: short of it) with
 /// the limit, where its candidate is on the truth's branch. A model that reads the
-/// limit falls short no more on a fast junction lane than on a slow one.
+/// limit falls short no more on a fast junction lane than on a slow one. Beside them,
+/// the median route time of the truth's endpoint (seconds at the lanes' limits): where
+/// it is alike on two sets, the time tells how far agents get where the distance does
+/// not.
 pub fn speed_table(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)]) -> Table {
     let mut headings = vec![
         "the truth".to_string(),
@@ -617,6 +633,7 @@ pub fn speed_table(samples: &[TurnSample], models: &[(String, Vec<CandidateBranc
         "junction lane's limit".to_string(),
         "future ~ now (r)".to_string(),
         "future ~ limit (r)".to_string(),
+        "endpoint at the limits (s)".to_string(),
     ];
     headings.extend(models.iter().map(|(name, _)| format!("{name}: shortfall ~ limit (r)")));
     let mut table = Table::new(headings);
@@ -637,6 +654,7 @@ pub fn speed_table(samples: &[TurnSample], models: &[(String, Vec<CandidateBranc
             median_cell(limit.clone()),
             correlation_cell(&future, &now),
             correlation_cell(&future, &limit),
+            median_cell(column(&|i| samples[i].endpoint_route_time_s)),
         ];
         for (_, read) in models {
             cells.push(correlation_cell(&column(&|i| read[i].first_along_m), &limit));
@@ -741,7 +759,7 @@ mod tests {
     fn sample(scenario: usize, network: &str, turns: bool, cue: f64) -> TurnSample {
         let mut cues = [0.0; CUES.len()];
         cues[0] = cue;
-        TurnSample { scenario, slot: 0, network: network.into(), turns, left: false, endpoint: [0.0; 2], path: vec![], order: Order::PathsApart, speed_now: 0.0, future_speed: 0.0, junction_limit: f64::NAN, cues }
+        TurnSample { scenario, slot: 0, network: network.into(), turns, left: false, endpoint: [0.0; 2], path: vec![], order: Order::PathsApart, speed_now: 0.0, future_speed: 0.0, junction_limit: f64::NAN, endpoint_route_time_s: f64::NAN, cues }
     }
 
     #[test]

@@ -553,6 +553,9 @@ fn targets_prints_the_bmd_table() {
         assert!(on_path <= row[1].parse().unwrap(), "{row:?}");
         let speed_now: f64 = row[3].parse().expect(row[3]);
         assert!(speed_now > 0.5, "{row:?}");
+        // The endpoint's route time: within the horizon's reach at the lanes' limits.
+        let route_time: f64 = row[8].parse().expect(row[8]);
+        assert!(route_time > 1.0 && route_time < 16.0, "{row:?}");
     }
     let refused = prospect(&[&"targets", &"--data", &test_shard(), &"--max-polylines", &"0"]);
     assert!(!refused.status.success());
