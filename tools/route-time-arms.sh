@@ -26,6 +26,10 @@
 # this short is not shipped. `targets`' turn tables are reported beside it and decide
 # nothing.
 #
+# By that rule it did not pay: (b) and (c) held (val minFDE [−0.135, −0.046] m, mAP
+# [+0.001, +0.015]), but on Cologne the minFDE interval was [−0.122, +0.041] m
+# (docs/training.md).
+#
 #   tools/route-time-arms.sh train [STEPS]   (default 1500) into runs/route-time-arms/<arm>
 #   tools/route-time-arms.sh eval heldout-cities|val
 set -e
@@ -67,7 +71,7 @@ eval)
   $P targets $data --model $OUT/lanes/marginal.safetensors --model $OUT/route/marginal.safetensors
   ;;
 *)
-  sed -n '2,30p' "$0" >&2
+  sed -n '2,34p' "$0" >&2
   exit 2
   ;;
 esac
