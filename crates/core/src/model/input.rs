@@ -29,6 +29,7 @@ pub const END_FEATURES: usize = 8;
 pub const LANE_FEATURES: usize = 3;
 /// Index of the reachability flag in a target's features.
 pub const LANE_REACHABLE: usize = END_FEATURES + 2;
+pub const TARGET_RELATIVE_UNIT_M: f32 = 10.0;
 /// The unit of a target's route time: the horizon, seconds.
 pub const ROUTE_TIME_UNIT_S: f64 = FUTURE_STEPS as f64 / STEP_HZ;
 /// The route time is clamped to this many horizons either way: a target far behind on
@@ -45,7 +46,6 @@ pub fn route_time(scenario: &Scenario, ahead: &features::LanesAhead, target: &fe
     let time = ahead.time_s.get(&target.lane).zip(crate::lanes::time_at_limit(lane, target.along_m));
     time.map_or(0.0, |(to_lane, on_lane)| ((to_lane + on_lane) / ROUTE_TIME_UNIT_S).clamp(-ROUTE_TIME_MAX, ROUTE_TIME_MAX) as f32)
 }
-pub const TARGET_RELATIVE_UNIT_M: f32 = 10.0;
 
 /// The agent's own state now (see [`agent_state`]).
 pub const STATE_FEATURES: usize = 6;
