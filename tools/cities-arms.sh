@@ -37,29 +37,22 @@ train)
   steps=${2:-1500}
   dataset signals signals
   dataset cities cities
-  pids=()
-  for arm in $ARMS; do
-    data=(--data datasets/signals)
-    [ $arm = city ] && data+=(--data datasets/cities)
-    mkdir -p $OUT/$arm
-    test -e $OUT/$arm/joint.safetensors && continue
-    cp -n experiments/signals-long/marginal-stage1.safetensors $OUT/$arm/
+  train_arm() {
+    local data=(--data datasets/signals)
+    [ $1 = city ] && data+=(--data datasets/cities)
+    cp -n experiments/signals-long/marginal-stage1.safetensors $OUT/$1/
     # One core each: the two arms share the machine's two.
-    RAYON_NUM_THREADS=1 $P train "${data[@]}" --out $OUT/$arm --stage joint \
+    RAYON_NUM_THREADS=1 $P train "${data[@]}" --out $OUT/$1 --stage joint \
       --joint-steps "$steps" --eval-every 500 --seed 0 --max-polylines 128 \
-      --train-features per-batch > $OUT/$arm/train.log 2>&1 &
-    pids+=($!)
-  done
-  for pid in "${pids[@]}"; do wait $pid; done
+      --train-features per-batch
+  }
+  train_arms $OUT joint.safetensors $ARMS
   ;;
 eval)
   data=$(scored_set "$2" heldout-cities heldout-signals heldout)
-  models=(--model shipped=weights/joint.safetensors)
-  for arm in $ARMS; do
-    models+=(--model $arm=$OUT/$arm/joint.safetensors)
-  done
-  $P eval $data "${models[@]}" --ci city-control --ci city-shipped --by-network
-  $P diagnose $data "${models[@]}" --by-network
+  models="--model shipped=weights/joint.safetensors $(arm_models $OUT joint.safetensors $ARMS)"
+  $P eval $data $models --ci city-control --ci city-shipped --by-network
+  $P diagnose $data $models --by-network
   ;;
 *)
   sed -n '2,27p' "$0" >&2

@@ -45,29 +45,22 @@ train)
   steps=${2:-1500}
   dataset full sumo
   dataset places places
-  pids=()
-  for arm in $ARMS; do
-    mkdir -p $OUT/$arm
-    test -e $OUT/$arm/marginal.safetensors && continue
-    flags=(--score-lanes)
-    test $arm = route && flags+=(--route-time)
-    test -e $OUT/$arm/marginal-stage1.safetensors ||
-      tools/widen.py weights/marginal-stage1.safetensors $OUT/$arm/marginal-stage1.safetensors "${flags[@]}"
+  train_arm() {
+    local flags=(--score-lanes)
+    test $1 = route && flags+=(--route-time)
+    test -e $OUT/$1/marginal-stage1.safetensors ||
+      tools/widen.py weights/marginal-stage1.safetensors $OUT/$1/marginal-stage1.safetensors "${flags[@]}"
     $P train --data datasets/sumo --data datasets/places \
-      --train-features per-batch --out $OUT/$arm --stage marginal --joint-steps "$steps" \
-      --eval-every 500 --val-limit 400 --seed 0 "${flags[@]}" > $OUT/$arm/train.log 2>&1 &
-    pids+=($!)
-  done
-  for pid in "${pids[@]}"; do wait $pid; done
+      --train-features per-batch --out $OUT/$1 --stage marginal --joint-steps "$steps" \
+      --eval-every 500 --val-limit 400 --seed 0 "${flags[@]}"
+  }
+  train_arms $OUT marginal.safetensors $ARMS
   ;;
 eval)
   data=$(scored_set "$2" heldout-cities val)
-  models=()
-  for arm in $ARMS; do
-    models+=(--model $arm=$OUT/$arm/marginal.safetensors)
-  done
-  $P eval $data "${models[@]}" --ci route-lanes
-  $P diagnose $data "${models[@]}"
+  models=$(arm_models $OUT marginal.safetensors $ARMS)
+  $P eval $data $models --ci route-lanes
+  $P diagnose $data $models
   $P targets $data --model $OUT/lanes/marginal.safetensors --model $OUT/route/marginal.safetensors
   ;;
 *)

@@ -40,32 +40,25 @@ train)
   dataset full sumo
   dataset places places
   dataset signals signals
-  pids=()
-  for arm in $ARMS; do
-    mkdir -p $OUT/$arm
-    test -e $OUT/$arm/marginal.safetensors && continue
-    flags=()
-    if [ $arm = lanes ]; then
-      test -e $OUT/$arm/marginal-stage1.safetensors || tools/widen.py weights/marginal-stage1.safetensors $OUT/$arm/marginal-stage1.safetensors --score-lanes
+  train_arm() {
+    local flags=()
+    if [ $1 = lanes ]; then
+      test -e $OUT/$1/marginal-stage1.safetensors || tools/widen.py weights/marginal-stage1.safetensors $OUT/$1/marginal-stage1.safetensors --score-lanes
       flags=(--score-lanes)
     else
-      cp -n weights/marginal-stage1.safetensors $OUT/$arm/
+      cp -n weights/marginal-stage1.safetensors $OUT/$1/
     fi
     $P train --data datasets/sumo --data datasets/places --data datasets/signals \
-      --train-features per-batch --out $OUT/$arm --stage marginal --joint-steps "$steps" \
-      --eval-every 500 --val-limit 400 --seed 0 "${flags[@]}" > $OUT/$arm/train.log 2>&1 &
-    pids+=($!)
-  done
-  for pid in "${pids[@]}"; do wait $pid; done
+      --train-features per-batch --out $OUT/$1 --stage marginal --joint-steps "$steps" \
+      --eval-every 500 --val-limit 400 --seed 0 "${flags[@]}"
+  }
+  train_arms $OUT marginal.safetensors $ARMS
   ;;
 eval)
   data=$(scored_set "$2" heldout-cities val)
-  models=()
-  for arm in $ARMS; do
-    models+=(--model $arm=$OUT/$arm/marginal.safetensors)
-  done
-  $P eval $data "${models[@]}" --ci lanes-none
-  $P diagnose $data "${models[@]}"
+  models=$(arm_models $OUT marginal.safetensors $ARMS)
+  $P eval $data $models --ci lanes-none
+  $P diagnose $data $models
   ;;
 *)
   sed -n '2,28p' "$0" >&2
