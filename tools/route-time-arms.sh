@@ -27,14 +27,17 @@
 # nothing.
 #
 # By that rule it did not pay: (b) and (c) held (val minFDE [−0.135, −0.046] m, mAP
-# [+0.001, +0.015]), but on Cologne the minFDE interval was [−0.122, +0.041] m
-# (docs/training.md).
+# [+0.001, +0.015]), but on Cologne the minFDE interval was [−0.122, +0.041] m. With
+# SEED=1 the val gain did not repeat (minFDE [−0.026, +0.092] m; docs/training.md).
 #
 #   tools/route-time-arms.sh train [STEPS]   (default 1500) into runs/route-time-arms/<arm>
 #   tools/route-time-arms.sh eval heldout-cities|val
 set -e
 cd "$(dirname "$0")/.."
+# SEED=S (default 0) trains and scores the arms of another seed, in runs/route-time-arms-seedS.
+SEED=${SEED:-0}
 OUT=runs/route-time-arms
+[ "$SEED" = 0 ] || OUT=$OUT-seed$SEED
 ARMS="lanes route"
 source tools/scored-sets.sh
 cargo build --release --package prospect-cli
@@ -52,7 +55,7 @@ train)
       tools/widen.py weights/marginal-stage1.safetensors $OUT/$1/marginal-stage1.safetensors "${flags[@]}"
     $P train --data datasets/sumo --data datasets/places \
       --train-features per-batch --out $OUT/$1 --stage marginal --joint-steps "$steps" \
-      --eval-every 500 --val-limit 400 --seed 0 "${flags[@]}"
+      --eval-every 500 --val-limit 400 --seed "$SEED" "${flags[@]}"
   }
   train_arms $OUT marginal.safetensors $ARMS
   ;;
