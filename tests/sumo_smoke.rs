@@ -33,6 +33,21 @@ fn grid_simulation_mines_clean_interactive_pairs() {
         done.record.teleport_splits
     );
 
+    // The right of way: the grid's junction lanes carry it, and the minor roads' yield;
+    // a shard cut before the format held it gets the same back from the build's files.
+    let junction_lanes: Vec<_> = done.scenarios.iter().flat_map(|s| &s.map.lanes).filter(|l| l.is_junction).collect();
+    assert!(junction_lanes.iter().all(|l| l.yields_to.is_some()), "every junction lane of the grid has its rule");
+    assert!(junction_lanes.iter().any(|l| l.yields_to.as_ref().is_some_and(|y| !y.is_empty())), "some yield");
+    assert!(done.scenarios.iter().flat_map(|s| &s.map.lanes).filter(|l| !l.is_junction).all(|l| l.yields_to.is_none()));
+    let shard = work.path().join("before.shard");
+    let mut before = done.scenarios.clone();
+    for lane in before.iter_mut().flat_map(|s| &mut s.map.lanes) {
+        lane.yields_to = None;
+    }
+    prospect_data::write_shard(&shard, &before).unwrap();
+    prospect_data::sumo::right_of_way::add_to_shard(&shard, work.path()).expect("the build's network is found");
+    assert_eq!(prospect_data::read_shard(&shard).unwrap(), done.scenarios);
+
     for s in &done.scenarios {
         s.validate().unwrap();
         for t in &s.tracks {

@@ -286,10 +286,15 @@ def measure(dataset, split, prospect, scratch, models):
                         disagree += (signals_now.get(lane) == "go") != (way is not None)
                     first = (i <= j) == (slot == 0)
                     direction = DIRECTIONS.get(link["dir"])
-                    seen.append((way, first, direction, link))
+                    seen.append((way, first, direction, link, lane))
                     if way is not None and direction is not None:
                         agents[(way[0], direction, way[1], first)] += 1
-                (way_a, first_a, dir_a, link_a), (way_b, _, dir_b, link_b) = seen
+                (way_a, first_a, dir_a, link_a, lane_a), (way_b, _, dir_b, link_b, lane_b) = seen
+                # A scenario of format version 2 carries the rule itself: it must agree.
+                yields_to = {l["id"]: l.get("yields_to") for l in s["map"]["lanes"]}
+                for lane, other, link, foe in ((lane_a, lane_b, link_a, link_b), (lane_b, lane_a, link_b, link_a)):
+                    if yields_to.get(lane) is not None:
+                        disagree += (other in yields_to[lane]) != network.yields(link, foe)
                 if way_a is None or way_b is None:
                     continue
                 kind = way_a[0]
@@ -326,7 +331,7 @@ def measure(dataset, split, prospect, scratch, models):
                             entry[3] += fde
                             entry[4] += 1
     if disagree:
-        sys.exit(f"{dataset}: {disagree} agents' links disagree with their scenario's signal state now")
+        sys.exit(f"{dataset}: {disagree} agents' links disagree with their scenario's signal state now or right of way")
     return agents, pairs, straight_first, counts, model_order
 
 

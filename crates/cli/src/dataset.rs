@@ -38,6 +38,18 @@ pub enum DatasetCommand {
         #[arg(long)]
         balanced: bool,
     },
+    /// Give the scenarios of a SUMO dataset, or of one shard, the junctions' right of
+    /// way (`Lane::yields_to`, scenario format version 2) from the networks they were
+    /// cut from, in place: for shards built before the format carried it. Each lane is
+    /// checked to lie on its network lane first.
+    RightOfWay {
+        /// A dataset directory or a `.shard` file.
+        input: PathBuf,
+        /// The build's SUMO files, one directory per simulation (`NETWORK-sSEED`;
+        /// default: INPUT/.work for a dataset).
+        #[arg(long)]
+        work: Option<PathBuf>,
+    },
     /// Simulate traffic on a road network with SUMO and mine interactive pairs.
     ///
     /// NET is a `.net.xml[.gz]` file, `shipped:NAME` (a network inside the SUMO package:
@@ -102,6 +114,33 @@ pub fn run_command(command: DatasetCommand) -> Result<(), CliError> {
                 "merged {} datasets ({total} scenarios) into {}",
                 parts.len(),
                 out.display()
+            );
+            Ok(())
+        }
+        DatasetCommand::RightOfWay { input, work } => {
+            use prospect_data::sumo::right_of_way::{add_to_dataset, add_to_shard};
+            let is_dataset = input.join(prospect_data::dataset::MANIFEST_FILE).is_file();
+            let added = match (is_dataset, work) {
+                (true, work) => {
+                    let work = work.unwrap_or_else(|| input.join(".work"));
+                    add_to_dataset(&input, &work)
+                }
+                (false, Some(work)) => add_to_shard(&input, &work),
+                (false, None) => {
+                    return Err(CliError::Usage(format!(
+                        "{} is no dataset directory: a shard needs --work, the directory of its build's SUMO files",
+                        input.display()
+                    )));
+                }
+            }?;
+            println!(
+                "{}: {} scenarios in {} shard(s): {} of {} junction lanes carry the right of way, {} of them yield to a lane of their scenario",
+                input.display(),
+                added.scenarios,
+                added.shards,
+                added.lanes,
+                added.junction_lanes,
+                added.yielding
             );
             Ok(())
         }

@@ -142,6 +142,8 @@ pub enum CliError {
     #[error(transparent)]
     Shard(#[from] prospect_data::ShardError),
     #[error(transparent)]
+    RightOfWay(#[from] prospect_data::sumo::right_of_way::RightOfWayError),
+    #[error(transparent)]
     Eval(#[from] prospect_core::metrics::eval::EvalError),
     #[error(transparent)]
     Womd(#[from] prospect_data::womd::WomdError),

@@ -161,6 +161,7 @@ mod tests {
             right_neighbors: vec![],
             is_junction: false,
             speed_limit_mps: None,
+            yields_to: None,
         }
     }
 

@@ -19,8 +19,12 @@
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 
-/// The version of this format written by this build (and the only one it reads).
-pub const FORMAT_VERSION: u32 = 1;
+/// The version of this format written by this build. It also reads the one before
+/// ([`OLDEST_FORMAT_VERSION`]), whose scenarios read as ones whose map does not give the
+/// right of way ([`Lane::yields_to`] `None`).
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest version this build reads: 1, before [`Lane::yields_to`].
+pub const OLDEST_FORMAT_VERSION: u32 = 1;
 /// Steps in a scenario with a future: 1.1 s of history + 8 s of future at 10 Hz.
 pub const NUM_STEPS: usize = 91;
 /// Index of the current step ("now").
@@ -265,6 +269,12 @@ pub struct Lane {
     pub is_junction: bool,
     #[serde(default)]
     pub speed_limit_mps: Option<f32>,
+    /// The junction's right of way, for a lane inside one: the lanes it must give way
+    /// to where both are driven (at a light, while both are green). `None` where the
+    /// map does not say (WOMD's maps, lanes outside junctions, scenarios of format
+    /// version 1); `Some(vec![])` for a junction lane that gives way to none.
+    #[serde(default)]
+    pub yields_to: Option<Vec<i64>>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -388,8 +398,10 @@ pub enum ScenarioError {
         column: usize,
         message: String,
     },
-    #[error("format_version {found} is not supported (this build reads version {supported})")]
+    #[error("format_version {found} is not supported (this build reads versions 1 to {supported})")]
     UnsupportedVersion { found: u32, supported: u32 },
+    #[error("format_version 1 has no `{field}`: a scenario that holds it is version {version}")]
+    NewerField { field: &'static str, version: u32 },
     #[error("scenario_id is empty")]
     EmptyScenarioId,
     #[error("source.{field} is not a finite number")]
@@ -467,13 +479,30 @@ impl Scenario {
         if text.len() > limits::MAX_JSON_BYTES {
             return Err(limit("scenario JSON", format!("{} bytes", text.len()), format!("{} bytes", limits::MAX_JSON_BYTES)));
         }
-        let scenario: Scenario = serde_json::from_str(text).map_err(|e| ScenarioError::Json {
+        let mut scenario: Scenario = serde_json::from_str(text).map_err(|e| ScenarioError::Json {
             line: e.line(),
             column: e.column(),
             message: e.to_string(),
         })?;
+        scenario.upgrade()?;
         scenario.validate()?;
         Ok(scenario)
+    }
+
+    /// Brings a scenario of an older format version this build reads to
+    /// [`FORMAT_VERSION`]: version 1 has no right of way, which reads as `None`.
+    pub fn upgrade(&mut self) -> Result<(), ScenarioError> {
+        if !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&self.format_version) {
+            return Err(ScenarioError::UnsupportedVersion {
+                found: self.format_version,
+                supported: FORMAT_VERSION,
+            });
+        }
+        if self.format_version == 1 && self.map.lanes.iter().any(|l| l.yields_to.is_some()) {
+            return Err(ScenarioError::NewerField { field: "yields_to", version: 2 });
+        }
+        self.format_version = FORMAT_VERSION;
+        Ok(())
     }
 
     /// Compact JSON (shortest round-trip floats).
@@ -694,6 +723,9 @@ impl Scenario {
             known("lane", lane.id, "successors", &lane.successors)?;
             known("lane", lane.id, "left_neighbors", &lane.left_neighbors)?;
             known("lane", lane.id, "right_neighbors", &lane.right_neighbors)?;
+            if let Some(yields_to) = &lane.yields_to {
+                known("lane", lane.id, "yields_to", yields_to)?;
+            }
         }
         unique_ids("road_edge", map.road_edges.iter().map(|e| e.id))?;
         for edge in &map.road_edges {
@@ -876,6 +908,90 @@ mod nullable {
             Ok(raw.into_iter().map(|v| v.unwrap_or(F::NAN)).collect())
         } else {
             Vec::<F>::deserialize(d)
+        }
+    }
+}
+
+/// Format version 1, for decoders that are not self-describing (the binary shards'
+/// postcard): a version-1 record lacks [`Lane::yields_to`], so it decodes into these,
+/// field for field in the order version 1 wrote them, and becomes a [`Scenario`] with
+/// the right of way unknown. JSON needs none of this: a missing field reads `None`.
+pub mod version1 {
+    use super::{InteractionKind, LaneSignal, LaneType, Point, RoadEdge, RoadLine, Source, StopLine, Track};
+    use serde::Deserialize;
+
+    #[derive(Deserialize)]
+    pub struct Scenario {
+        format_version: u32,
+        scenario_id: String,
+        source: Source,
+        has_future: bool,
+        tracks: Vec<Track>,
+        map: Map,
+        interactive_pair: [i64; 2],
+        tracks_to_predict: Vec<i64>,
+        interaction: Option<InteractionKind>,
+    }
+
+    #[derive(Deserialize)]
+    struct Map {
+        lanes: Vec<Lane>,
+        road_edges: Vec<RoadEdge>,
+        road_lines: Vec<RoadLine>,
+        stop_lines: Vec<StopLine>,
+        traffic_lights: Vec<Vec<LaneSignal>>,
+    }
+
+    #[derive(Deserialize)]
+    struct Lane {
+        id: i64,
+        lane_type: LaneType,
+        #[serde(with = "super::nullable_points")]
+        points: Vec<Point>,
+        predecessors: Vec<i64>,
+        successors: Vec<i64>,
+        left_neighbors: Vec<i64>,
+        right_neighbors: Vec<i64>,
+        is_junction: bool,
+        speed_limit_mps: Option<f32>,
+    }
+
+    impl From<Scenario> for super::Scenario {
+        fn from(v: Scenario) -> super::Scenario {
+            let lanes = v
+                .map
+                .lanes
+                .into_iter()
+                .map(|l| super::Lane {
+                    id: l.id,
+                    lane_type: l.lane_type,
+                    points: l.points,
+                    predecessors: l.predecessors,
+                    successors: l.successors,
+                    left_neighbors: l.left_neighbors,
+                    right_neighbors: l.right_neighbors,
+                    is_junction: l.is_junction,
+                    speed_limit_mps: l.speed_limit_mps,
+                    yields_to: None,
+                })
+                .collect();
+            super::Scenario {
+                format_version: v.format_version,
+                scenario_id: v.scenario_id,
+                source: v.source,
+                has_future: v.has_future,
+                tracks: v.tracks,
+                map: super::Map {
+                    lanes,
+                    road_edges: v.map.road_edges,
+                    road_lines: v.map.road_lines,
+                    stop_lines: v.map.stop_lines,
+                    traffic_lights: v.map.traffic_lights,
+                },
+                interactive_pair: v.interactive_pair,
+                tracks_to_predict: v.tracks_to_predict,
+                interaction: v.interaction,
+            }
         }
     }
 }

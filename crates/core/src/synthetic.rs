@@ -185,6 +185,7 @@ impl Junction {
             right_neighbors: vec![],
             is_junction,
             speed_limit_mps: Some(13.89),
+            yields_to: None,
         };
         let mut lanes = Vec::new();
         let mut road_edges = Vec::new();

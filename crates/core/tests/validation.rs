@@ -1,7 +1,7 @@
 //! One test per validation rule: each broken rule gives its own typed error, naming the
 //! field and the track or lane id.
 
-use prospect_core::scenario::{HISTORY_STEPS, LaneSignal, Scenario, ScenarioError, SignalState};
+use prospect_core::scenario::{FORMAT_VERSION, HISTORY_STEPS, LaneSignal, Scenario, ScenarioError, SignalState};
 use prospect_core::synthetic::{SyntheticConfig, junction_scenario};
 
 fn scene() -> Scenario {
@@ -266,7 +266,7 @@ fn unsupported_version_and_empty_id() {
         rejected(&s),
         ScenarioError::UnsupportedVersion {
             found: 9,
-            supported: 1
+            supported: FORMAT_VERSION
         }
     );
     let mut s = scene();
@@ -367,3 +367,39 @@ fn absurd_sizes_and_magnitudes_are_refused_naming_the_limit() {
     // The scene itself passes, with its coordinates near UTM's.
     good.validate().unwrap();
 }
+
+#[test]
+fn right_of_way_names_lanes_of_the_map() {
+    let mut s = scene();
+    let junction: Vec<i64> = s.map.lanes.iter().filter(|l| l.is_junction).map(|l| l.id).collect();
+    s.map.lanes.iter_mut().find(|l| l.id == junction[0]).unwrap().yields_to = Some(vec![junction[1], junction[2]]);
+    s.map.lanes.iter_mut().find(|l| l.id == junction[1]).unwrap().yields_to = Some(vec![]);
+    s.validate().unwrap();
+    assert_eq!(Scenario::from_json_str(&s.to_json_string()).unwrap(), s, "JSON keeps it");
+    s.map.lanes.iter_mut().find(|l| l.id == junction[1]).unwrap().yields_to = Some(vec![77_777]);
+    assert_eq!(
+        rejected(&s),
+        ScenarioError::UnknownLane { feature: "lane", id: junction[1], field: "yields_to", target: 77_777 }
+    );
+}
+
+#[test]
+fn version_1_reads_as_the_current_version_without_the_right_of_way() {
+    let s = scene();
+    let mut v1: serde_json::Value = serde_json::from_str(&s.to_json_string()).unwrap();
+    v1["format_version"] = 1.into();
+    for lane in v1["map"]["lanes"].as_array_mut().unwrap() {
+        lane.as_object_mut().unwrap().remove("yields_to");
+    }
+    let read = Scenario::from_json_str(&v1.to_string()).unwrap();
+    assert_eq!(read.format_version, FORMAT_VERSION);
+    assert!(read.map.lanes.iter().all(|l| l.yields_to.is_none()));
+    assert_eq!(read, s, "the synthetic scene gives no right of way either");
+    // A version-1 file holding the newer field is refused, not half read.
+    v1["map"]["lanes"][0]["yields_to"] = serde_json::json!([]);
+    assert_eq!(
+        Scenario::from_json_str(&v1.to_string()).unwrap_err(),
+        ScenarioError::NewerField { field: "yields_to", version: 2 }
+    );
+}
+

@@ -5,7 +5,9 @@
 //! ```text
 //! magic            8 bytes  "PNSHARD\0"
 //! container        u32      SHARD_VERSION
-//! scenario format  u32      prospect_core::scenario::FORMAT_VERSION
+//! scenario format  u32      prospect_core::scenario::FORMAT_VERSION (reads from
+//!                           OLDEST_FORMAT_VERSION on: a version-1 record decodes as
+//!                           `scenario::version1` and is upgraded)
 //! count            u64      number of records
 //! count × record:  u32 byte length, then a zstd frame (with content checksum) whose
 //!                  content is one `Scenario` in postcard encoding
@@ -16,7 +18,7 @@
 //! time ([`ShardReader`]) or decodes in parallel when loaded whole ([`read_shard`]).
 //! Every scenario is validated on write and on read.
 
-use prospect_core::scenario::{FORMAT_VERSION, Scenario, ScenarioError};
+use prospect_core::scenario::{FORMAT_VERSION, OLDEST_FORMAT_VERSION, Scenario, ScenarioError, version1};
 use rayon::prelude::*;
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Write};
@@ -46,7 +48,7 @@ pub enum ShardError {
         supported: u32,
     },
     #[error(
-        "{path}: scenario format version {found} is not supported (this build reads {supported})"
+        "{path}: scenario format version {found} is not supported (this build reads versions 1 to {supported})"
     )]
     UnsupportedFormat {
         path: PathBuf,
@@ -100,7 +102,7 @@ fn encode_record(scenario: &Scenario) -> Vec<u8> {
 /// The largest decompressed record a shard may hold (a scenario is ~30 kB).
 pub const MAX_RECORD_BYTES: u64 = 256 << 20;
 
-fn decode_record(path: &Path, record: u64, body: &[u8]) -> Result<Scenario, ShardError> {
+fn decode_record(path: &Path, format: u32, record: u64, body: &[u8]) -> Result<Scenario, ShardError> {
     let corrupt = |message: String| ShardError::Corrupt {
         path: path.to_path_buf(),
         record,
@@ -116,14 +118,20 @@ fn decode_record(path: &Path, record: u64, body: &[u8]) -> Result<Scenario, Shar
     if raw.len() as u64 > MAX_RECORD_BYTES {
         return Err(corrupt(format!("a record decompresses to more than {MAX_RECORD_BYTES} bytes")));
     }
-    let scenario: Scenario =
-        postcard::from_bytes(&raw).map_err(|e| corrupt(format!("decoding failed: {e}")))?;
-    scenario.validate().map_err(|source| ShardError::Invalid {
+    let decoding = |e: postcard::Error| corrupt(format!("decoding failed: {e}"));
+    let mut scenario: Scenario = if format == 1 {
+        postcard::from_bytes::<version1::Scenario>(&raw).map_err(decoding)?.into()
+    } else {
+        postcard::from_bytes(&raw).map_err(decoding)?
+    };
+    let invalid = |scenario: &Scenario, source| ShardError::Invalid {
         path: path.to_path_buf(),
         record,
         scenario_id: scenario.scenario_id.clone(),
         source,
-    })?;
+    };
+    scenario.upgrade().map_err(|e| invalid(&scenario, e))?;
+    scenario.validate().map_err(|e| invalid(&scenario, e))?;
     Ok(scenario)
 }
 
@@ -136,7 +144,8 @@ fn header(count: u64) -> [u8; HEADER_LEN] {
     h
 }
 
-fn parse_header(path: &Path, h: &[u8]) -> Result<u64, ShardError> {
+/// The record count and the scenario format version of a shard's header.
+fn parse_header(path: &Path, h: &[u8]) -> Result<(u64, u32), ShardError> {
     if h.len() < HEADER_LEN || &h[..8] != SHARD_MAGIC {
         return Err(ShardError::BadMagic {
             path: path.to_path_buf(),
@@ -150,14 +159,14 @@ fn parse_header(path: &Path, h: &[u8]) -> Result<u64, ShardError> {
             supported: SHARD_VERSION,
         });
     }
-    if word(12) != FORMAT_VERSION {
+    if !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&word(12)) {
         return Err(ShardError::UnsupportedFormat {
             path: path.to_path_buf(),
             found: word(12),
             supported: FORMAT_VERSION,
         });
     }
-    Ok(u64::from_le_bytes(h[16..24].try_into().unwrap()))
+    Ok((u64::from_le_bytes(h[16..24].try_into().unwrap()), word(12)))
 }
 
 /// Writes `scenarios` to a new shard at `path`; returns the file size in bytes.
@@ -195,7 +204,7 @@ pub fn read_shard(path: &Path) -> Result<Vec<Scenario>, ShardError> {
 
 /// A whole shard's bytes decoded (`path` names it in errors).
 pub fn decode_shard(bytes: &[u8], path: &Path) -> Result<Vec<Scenario>, ShardError> {
-    let count = parse_header(path, bytes)?;
+    let (count, format) = parse_header(path, bytes)?;
     let mut bodies = Vec::with_capacity(count.min(1 << 20) as usize);
     let mut at = HEADER_LEN;
     for record in 0..count {
@@ -220,7 +229,7 @@ pub fn decode_shard(bytes: &[u8], path: &Path) -> Result<Vec<Scenario>, ShardErr
     bodies
         .par_iter()
         .enumerate()
-        .map(|(record, body)| decode_record(path, record as u64, body))
+        .map(|(record, body)| decode_record(path, format, record as u64, body))
         .collect()
 }
 
@@ -228,6 +237,7 @@ pub fn decode_shard(bytes: &[u8], path: &Path) -> Result<Vec<Scenario>, ShardErr
 pub struct ShardReader {
     path: PathBuf,
     input: BufReader<File>,
+    format: u32,
     count: u64,
     next: u64,
 }
@@ -239,10 +249,11 @@ impl ShardReader {
         input.read_exact(&mut h).map_err(|_| ShardError::BadMagic {
             path: path.to_path_buf(),
         })?;
-        let count = parse_header(path, &h)?;
+        let (count, format) = parse_header(path, &h)?;
         Ok(ShardReader {
             path: path.to_path_buf(),
             input,
+            format,
             count,
             next: 0,
         })
@@ -285,7 +296,7 @@ impl Iterator for ShardReader {
             self.next = self.count;
             return Some(Err(truncated()));
         }
-        Some(decode_record(&self.path, record, &body))
+        Some(decode_record(&self.path, self.format, record, &body))
     }
 }
 

@@ -439,6 +439,7 @@ mod tests {
             right_neighbors: vec![],
             is_junction,
             speed_limit_mps: None,
+            yields_to: None,
         };
         s.map.lanes = vec![
             lane_of(approach_id, lane(-20.0, 30.0), vec![via_id], false),

@@ -178,6 +178,7 @@ impl<'a> CropMap<'a> {
                     right_neighbors: keep(l.right.as_slice()),
                     is_junction: l.internal,
                     speed_limit_mps: Some(l.speed),
+                    yields_to: l.yields_to.as_deref().map(keep),
                 }
             })
             .collect();

@@ -8,6 +8,7 @@ pub mod assemble;
 pub mod install;
 pub mod mining;
 pub mod net;
+pub mod right_of_way;
 pub mod signals;
 pub mod simulate;
 pub mod tracks;

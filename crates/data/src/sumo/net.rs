@@ -53,6 +53,10 @@ pub struct NetLane {
     pub predecessors: Vec<usize>,
     pub left: Option<usize>,
     pub right: Option<usize>,
+    /// For an internal lane of a junction that gives its right of way (a `<request>`
+    /// per link): the internal lanes of the links this lane's link must yield to,
+    /// SUMO's `response`. `None` for normal lanes and where the junction does not say.
+    pub yields_to: Option<Vec<usize>>,
 }
 
 /// One link of a junction: a connection from an incoming lane through its
@@ -207,6 +211,9 @@ fn parse(reader: Box<dyn BufRead>, path: &Path, name: String) -> Result<Net, Net
     let mut offset = [0.0, 0.0];
     let mut lanes: Vec<NetLane> = Vec::new();
     let mut connections: Vec<Connection> = Vec::new();
+    let mut junctions: Vec<Junction> = Vec::new();
+    // Whether the `<junction>` being read is one whose requests are kept.
+    let mut in_junction = false;
     // The edge being read: (id, internal, highway).
     let mut edge: Option<(String, bool, bool)> = None;
     let xml_error =
@@ -276,9 +283,26 @@ fn parse(reader: Box<dyn BufRead>, path: &Path, name: String) -> Result<Net, Net
                                     predecessors: vec![],
                                     left: None,
                                     right: None,
+                                    yields_to: None,
                                 });
                             }
                         }
+                    }
+                }
+                b"junction" => {
+                    // An internal junction (where a turn waits) lists the lanes it waits
+                    // for, not its links; its requests belong to the junction around it.
+                    in_junction = matches!(event, Event::Start(_)) && attr(e, b"type").as_deref() != Some("internal");
+                    if in_junction {
+                        junctions.push(Junction {
+                            internal_lanes: attr(e, b"intLanes").unwrap_or_default().split_whitespace().map(str::to_string).collect(),
+                            responses: Vec::new(),
+                        });
+                    }
+                }
+                b"request" if in_junction => {
+                    if let (Some(index), Some(response)) = (attr(e, b"index").and_then(|v| v.parse().ok()), attr(e, b"response")) {
+                        junctions.last_mut().expect("inside a junction").responses.push((index, response));
                     }
                 }
                 b"connection" => {
@@ -299,6 +323,7 @@ fn parse(reader: Box<dyn BufRead>, path: &Path, name: String) -> Result<Net, Net
                 _ => {}
             },
             Event::End(e) if e.name().as_ref() == b"edge" => edge = None,
+            Event::End(e) if e.name().as_ref() == b"junction" => in_junction = false,
             Event::Eof => break,
             _ => {}
         }
@@ -357,6 +382,7 @@ fn parse(reader: Box<dyn BufRead>, path: &Path, name: String) -> Result<Net, Net
             .checked_sub(1)
             .and_then(|j| by_edge.get(&(edge, j)).copied());
     }
+    right_of_way(&mut lanes, &by_id, &links, &junctions);
     Ok(Net {
         name,
         offset,
@@ -365,6 +391,94 @@ fn parse(reader: Box<dyn BufRead>, path: &Path, name: String) -> Result<Net, Net
         links,
     })
 }
+
+/// A junction's internal lanes in the order of its links, and each link's `response`:
+/// a bit per link, link 0 rightmost, set where this link must yield to that one.
+struct Junction {
+    internal_lanes: Vec<String>,
+    responses: Vec<(usize, String)>,
+}
+
+/// Sets [`NetLane::yields_to`] of every internal lane of the links of `junctions`.
+fn right_of_way(lanes: &mut [NetLane], by_id: &HashMap<String, usize>, links: &[NetLink], junctions: &[Junction]) {
+    // A link drives its via lane and, where it waits inside the junction, the internal
+    // lane after it; the junction lists one of them in its link's place.
+    let link_lanes: Vec<Vec<usize>> = links
+        .iter()
+        .map(|link| {
+            let mut driven = vec![link.via];
+            while let Some(&next) = lanes[*driven.last().expect("one at least")].successors.iter().find(|&&n| lanes[n].internal) {
+                if driven.contains(&next) || driven.len() > 4 {
+                    break;
+                }
+                driven.push(next);
+            }
+            driven
+        })
+        .collect();
+    let mut link_of_lane: HashMap<usize, usize> = HashMap::new();
+    for (k, driven) in link_lanes.iter().enumerate() {
+        for &lane in driven {
+            link_of_lane.insert(lane, k);
+        }
+    }
+    for junction in junctions {
+        // The junction's link positions → our links (a pedestrian crossing has none).
+        let at: Vec<Option<usize>> = junction
+            .internal_lanes
+            .iter()
+            .map(|id| by_id.get(id).and_then(|lane| link_of_lane.get(lane)).copied())
+            .collect();
+        for (index, response) in &junction.responses {
+            let Some(Some(link)) = at.get(*index) else { continue };
+            let mut yields: Vec<usize> = response
+                .bytes()
+                .rev()
+                .enumerate()
+                .filter(|&(_, bit)| bit == b'1')
+                .filter_map(|(foe, _)| at.get(foe).copied().flatten())
+                .flat_map(|foe| link_lanes[foe].iter().copied())
+                .collect();
+            yields.sort_unstable();
+            yields.dedup();
+            for &lane in &link_lanes[*link] {
+                lanes[lane].yields_to = Some(yields.clone());
+            }
+        }
+    }
+}
+
+/// A network from its XML text (tests).
+#[cfg(test)]
+pub(crate) fn parse_str(xml: &str) -> Net {
+    parse(Box::new(std::io::Cursor::new(xml.as_bytes().to_vec())), Path::new("test.net.xml"), "test".into()).unwrap()
+}
+
+#[cfg(test)]
+/// A straight road a → b with way, a minor road c → d crossing it whose link waits
+/// inside the junction (via `:J_1_0`, then `:J_3_0`), and a crossing (position 2)
+/// that is no lane of ours.
+pub(crate) const CROSSING: &str = r#"<net version="1.20">
+<location netOffset="0.00,0.00" convBoundary="0,0,100,100" origBoundary="0,0,1,1" projParameter="!"/>
+<edge id=":J_0" function="internal"><lane id=":J_0_0" index="0" speed="13.89" length="10" shape="45,0 55,0"/></edge>
+<edge id=":J_1" function="internal"><lane id=":J_1_0" index="0" speed="8" length="5" shape="50,-5 50,0"/></edge>
+<edge id=":J_3" function="internal"><lane id=":J_3_0" index="0" speed="8" length="5" shape="50,0 50,5"/></edge>
+<edge id="a" from="X" to="J"><lane id="a_0" index="0" speed="13.89" length="45" shape="0,0 45,0"/></edge>
+<edge id="b" from="J" to="Y"><lane id="b_0" index="0" speed="13.89" length="45" shape="55,0 100,0"/></edge>
+<edge id="c" from="Z" to="J"><lane id="c_0" index="0" speed="13.89" length="45" shape="50,-50 50,-5"/></edge>
+<edge id="d" from="J" to="W"><lane id="d_0" index="0" speed="13.89" length="45" shape="50,5 50,50"/></edge>
+<junction id="J" type="priority" x="50" y="0" incLanes="a_0 c_0" intLanes=":J_0_0 :J_3_0 :J_c0_0">
+    <request index="0" response="000" foes="010" cont="0"/>
+    <request index="1" response="001" foes="001" cont="1"/>
+    <request index="2" response="011" foes="011" cont="0"/>
+</junction>
+<junction id=":J_3_0" type="internal" x="50" y="0" incLanes=":J_1_0 a_0" intLanes=":J_0_0"/>
+<connection from="a" to="b" fromLane="0" toLane="0" via=":J_0_0" dir="s" state="M"/>
+<connection from="c" to="d" fromLane="0" toLane="0" via=":J_1_0" dir="s" state="m"/>
+<connection from=":J_0" to="b" fromLane="0" toLane="0" dir="s" state="M"/>
+<connection from=":J_1" to="d" fromLane="0" toLane="0" via=":J_3_0" dir="s" state="m"/>
+<connection from=":J_3" to="d" fromLane="0" toLane="0" dir="s" state="M"/>
+</net>"#;
 
 #[cfg(test)]
 mod tests {
@@ -466,5 +580,20 @@ mod tests {
             [200.0, 198.4],
             "z is dropped"
         );
+    }
+
+
+    #[test]
+    fn right_of_way_follows_the_junction_s_responses() {
+        let n = parse_str(CROSSING);
+        let yields = |id: &str| {
+            n.lane(id).unwrap().yields_to.as_ref().map(|y| y.iter().map(|&l| n.lanes[l].sumo_id.as_str()).collect::<Vec<_>>())
+        };
+        assert_eq!(yields(":J_0_0"), Some(vec![]), "the major road's link yields to none");
+        assert_eq!(yields(":J_1_0"), Some(vec![":J_0_0"]), "the minor link yields to the major one");
+        assert_eq!(yields(":J_3_0"), Some(vec![":J_0_0"]), "and so does the lane it waits on");
+        assert_eq!(yields("a_0"), None, "a normal lane has no right of way of its own");
+        // The plain net has no requests: its internal lane does not say.
+        assert_eq!(net().lane(":J_0_0").unwrap().yields_to, None);
     }
 }

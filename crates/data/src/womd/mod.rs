@@ -242,6 +242,7 @@ pub fn from_proto(
                         .collect(),
                     is_junction: l.interpolating.unwrap_or(false),
                     speed_limit_mps: l.speed_limit_mph.map(|mph| (mph * MPH_TO_MPS) as f32),
+                    yields_to: None,
                 });
             }
             Some(proto::FeatureData::RoadLine(l)) => {
