@@ -240,6 +240,15 @@ fn damaged_shards_and_tfrecords_are_refused() {
     for file in [&cut, &crc] {
         refused(&["info", file], "");
     }
+    // A dataset's split directory holds shards and no manifest: refused, not read as nothing.
+    let split = dir.path().join("val");
+    std::fs::create_dir(&split).unwrap();
+    std::fs::write(split.join("a-00000.shard"), &shard).unwrap();
+    let split = split.display().to_string();
+    refused(&["predict", &split, "--model", "weights/joint.safetensors", "--out", &dir.path().join("o.jsonl").display().to_string()], "but 1 shard(s)");
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    refused(&["info", &empty.display().to_string()], "no scenario JSON files");
 }
 
 #[test]

@@ -29,6 +29,11 @@ pub enum InputError {
     )]
     Unrecognised { path: PathBuf },
     #[error(
+        "{path}: no scenario JSON files in this directory{}",
+        if *shards > 0 { format!(", but {shards} shard(s): give one shard, or the dataset directory (with manifest.json) above them") } else { String::new() }
+    )]
+    NoScenarios { path: PathBuf, shards: usize },
+    #[error(
         "{path}: two scenarios share the file name of id {scenario_id}; a JSON directory needs unique ids"
     )]
     DuplicateId { path: PathBuf, scenario_id: String },
@@ -138,10 +143,20 @@ pub fn read_scenarios(path: &Path) -> Result<Vec<Scenario>, InputError> {
             }
             all
         }
-        InputKind::JsonDir => json_files(path)?
-            .iter()
-            .map(|f| read_json(f))
-            .collect::<Result<_, _>>()?,
+        InputKind::JsonDir => {
+            let files = json_files(path)?;
+            if files.is_empty() {
+                // Shards in a directory without a manifest are a dataset's split, not
+                // a dataset: say so rather than read nothing.
+                let shards = std::fs::read_dir(path)
+                    .map_err(|source| InputError::Io { path: path.to_path_buf(), source })?
+                    .filter_map(|e| e.ok())
+                    .filter(|e| e.path().extension().is_some_and(|x| x == SHARD_EXTENSION))
+                    .count();
+                return Err(InputError::NoScenarios { path: path.to_path_buf(), shards });
+            }
+            files.iter().map(|f| read_json(f)).collect::<Result<_, _>>()?
+        }
         InputKind::TfRecord => crate::womd::read_tfrecord(path)?,
     })
 }
