@@ -12,6 +12,7 @@
 use super::net::{Net, NetError};
 use crate::dataset::{Dataset, DatasetError};
 use crate::shard::{ShardError, read_shard, write_shard};
+use prospect_core::geometry::point_segment;
 use prospect_core::scenario::{Point, Scenario, SourceKind};
 use std::collections::{HashMap, HashSet};
 use std::io::Read;
@@ -224,15 +225,7 @@ pub fn add_right_of_way(scenario: &mut Scenario, net: &Net) -> Result<usize, Rig
 }
 
 fn distance_to_polyline(p: Point, line: &[Point]) -> f64 {
-    line.windows(2)
-        .map(|w| {
-            let (a, b) = (w[0], w[1]);
-            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-            let length2 = dx * dx + dy * dy;
-            let t = if length2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / length2).clamp(0.0, 1.0) } else { 0.0 };
-            (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
-        })
-        .fold(f64::INFINITY, f64::min)
+    line.windows(2).map(|w| point_segment(p, w[0], w[1])).fold(f64::INFINITY, f64::min)
 }
 
 #[cfg(test)]
