@@ -51,6 +51,7 @@ CURRENT_STEP = 10
 LAST_STEP = 90
 STEP_S = 0.1
 ON_PATH_M = 1.5
+ALONG_PATH_M = 2.5
 MEET_M = 2.0
 DIRECTIONS = {"s": "straight", "l": "left", "r": "right"}
 
@@ -167,8 +168,10 @@ def distance_to_path(p, path):
 
 
 def driven_links(scenario, network, path):
-    """Every internal lane the path drives through (points within `ON_PATH_M` of it on
-    average) that is a connection's first: `(lane id, link, points)`."""
+    """Every internal lane that is a connection's first and that the path drives along
+    (its points within `ON_PATH_M` of the path on average and `ALONG_PATH_M` each, so
+    a short turnaround beside a straight path is not taken for it): `(lane id, link,
+    points, mean distance)`."""
     if len(path) < 2:
         return []
     xs, ys = [p[0] for p in path], [p[1] for p in path]
@@ -183,8 +186,9 @@ def driven_links(scenario, network, path):
         points = lane["points"]
         if not any(low[0] <= x <= high[0] and low[1] <= y <= high[1] for x, y in points):
             continue
-        if sum(distance_to_path(p, path) for p in points) / len(points) <= ON_PATH_M:
-            driven.append((lane["id"], link, points))
+        off = [distance_to_path(p, path) for p in points]
+        if sum(off) / len(off) <= ON_PATH_M and max(off) <= ALONG_PATH_M:
+            driven.append((lane["id"], link, points, sum(off) / len(off)))
     return driven
 
 
@@ -266,7 +270,7 @@ def measure(dataset, split, prospect, scratch, models):
                 driven = [driven_links(s, network, [p for _, p in f]) for f in futures]
                 # The junction both drive through nearest where they meet: where their
                 # order is decided.
-                shared = {l["junction"] for _, l, _ in driven[0]} & {l["junction"] for _, l, _ in driven[1]} - {None}
+                shared = {e[1]["junction"] for e in driven[0]} & {e[1]["junction"] for e in driven[1]} - {None}
                 if not shared:
                     counts["elsewhere"] += 1
                     continue
@@ -279,7 +283,8 @@ def measure(dataset, split, prospect, scratch, models):
                 lights_now = s["map"]["traffic_lights"][CURRENT_STEP : CURRENT_STEP + 1]
                 signals_now = {e["lane_id"]: e["state"] for step in lights_now for e in step}
                 for slot in (0, 1):
-                    lane, link, _ = min((e for e in driven[slot] if e[1]["junction"] == junction), key=near)
+                    # Of the junction's lanes along the path, the one it follows best.
+                    lane, link, _, _ = min((e for e in driven[slot] if e[1]["junction"] == junction), key=lambda e: e[3])
                     way = priority(link, lights, time)
                     # The scenario's own state of the lane now must be the link's.
                     if link["tl"] is not None:
