@@ -10,9 +10,10 @@ each junction a `response` matrix: which of its links each link must yield to. F
 each mined pair this finds where the two futures meet (their nearest approach, within
 2 m, as `turn_cues::Order`: the one there at the earlier step goes first), the
 junction both drive through nearest that place (of the internal lanes whose points
-lie within 1.5 m of a path on average), each agent's link there, the links' states at
-the current step (step 10; the scenario's own signal state of the lane is checked
-against it) and whether one link yields to the other.
+lie within 1.5 m of a path on average and 2.5 m each), each agent's link there (the
+junction's lane its path follows best), the links' states at the current step (step
+10; the scenario's own signal state of the lane is checked against it, and so is its
+`yields_to` where it has one) and whether one link yields to the other.
 
 It prints, per set:
 - per movement (left, straight, right) and the link's state, the agents and the share
