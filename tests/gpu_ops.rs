@@ -193,9 +193,10 @@ fn every_op_agrees_at_odd_widths_and_counts() {
     // The score head reading its targets' lane features.
     ops_agree("h7-lanes", &ModelConfig { score_lanes: true, ..small(7, 11, 5, 41, 17, 5) }, &scenes[2..4]);
     // The route time among the lane features: the target head's alone, then the score
-    // head's as well.
+    // head's as well; then the right of way's two after it.
     ops_agree("h3-route", &ModelConfig { route_time: true, ..small(3, 5, 2, 29, 7, 2) }, &scenes[0..2]);
     ops_agree("h7-lanes-route", &ModelConfig { score_lanes: true, route_time: true, ..small(7, 11, 5, 41, 17, 5) }, &scenes[4..6]);
+    ops_agree("h5-lanes-route-right-of-way", &ModelConfig { score_lanes: true, route_time: true, right_of_way: true, ..small(5, 7, 3, 23, 13, 3) }, &scenes[2..4]);
     // Width 67 (past one lane per channel), one polyline of one vector, M = T = 61,
     // 13 relative sines (prime).
     ops_agree("h67", &ModelConfig { subgraph_layers: 2, motion_basis: 13, motion_relative: true, ..small(67, 1, 1, 61, 61, 7) }, &scenes[5..6]);

@@ -1,15 +1,18 @@
 #!/usr/bin/env python3
 """Widens a weights file to a config that reads more inputs, as the same function.
 
-    tools/widen.py FROM TO [--score-lanes] [--route-time]
+    tools/widen.py FROM TO [--score-lanes] [--route-time] [--right-of-way]
 
-FROM's config gets `score_lanes` and/or `route_time` set (docs/model.md), and each
+FROM's config gets `score_lanes`, `route_time` and/or `right_of_way` set (docs/model.md), and each
 first layer that reads the new inputs gets zero input rows appended where they enter
 (`*.input.weight` is [in, out]; the new features are the last of each row):
 - `--score-lanes`: the score head reads each trajectory's target's lane features, three
   rows (direction x, y; reachable), four with `route_time`;
 - `--route-time`: the target head reads the time of the way to each target, one row, and a
-  score head that reads the lane features one more.
+  score head that reads the lane features one more;
+- `--right-of-way`: the target head reads the junction's rule between each target's way and
+  the other agent, two rows after the time, and a score head that reads the lane features
+  two more.
 A model from TO predicts what FROM's does until training moves the new rows.
 """
 import argparse
@@ -17,6 +20,8 @@ import json
 import struct
 
 LANE_FEATURES = 3  # prospect_core::model::input::LANE_FEATURES
+RIGHT_OF_WAY_FEATURES = 2  # prospect_core::model::input::RIGHT_OF_WAY_FEATURES
+FLAGS = ("score_lanes", "route_time", "right_of_way")
 
 
 def main():
@@ -25,6 +30,7 @@ def main():
     parser.add_argument("target")
     parser.add_argument("--score-lanes", action="store_true")
     parser.add_argument("--route-time", action="store_true")
+    parser.add_argument("--right-of-way", action="store_true")
     args = parser.parse_args()
 
     src = open(args.source, "rb").read()
@@ -32,14 +38,19 @@ def main():
     header, data = json.loads(src[8 : 8 + n]), src[8 + n :]
     meta = header.pop("__metadata__")
     config = json.loads(meta["prospectnet_config"])
-    before = (config.get("score_lanes", False), config.get("route_time", False))
-    after = (before[0] or args.score_lanes, before[1] or args.route_time)
-    lanes = lambda score_lanes, route_time: (LANE_FEATURES + route_time) if score_lanes else 0
+    before = {f: config.get(f, False) for f in FLAGS}
+    after = {f: before[f] or getattr(args, f) for f in FLAGS}
+    # prospect_core::model::config::ModelConfig::lane_features
+    lane = lambda c: LANE_FEATURES + c["route_time"] + RIGHT_OF_WAY_FEATURES * c["right_of_way"]
+    # Zero rows are appended at the end of each row: right for every widening but
+    # the time added below a rule already there (a row holds the time, then the rule).
+    if before["right_of_way"] and not before["route_time"] and after["route_time"]:
+        raise SystemExit("the route time goes before the right of way in a row: widen with --route-time before --right-of-way")
     rows = {
-        "heads.target.input.weight": int(after[1]) - int(before[1]),
-        "heads.score.input.weight": lanes(*after) - lanes(*before),
+        "heads.target.input.weight": lane(after) - lane(before),
+        "heads.score.input.weight": (lane(after) if after["score_lanes"] else 0) - (lane(before) if before["score_lanes"] else 0),
     }
-    config["score_lanes"], config["route_time"] = after
+    config.update(after)
     meta["prospectnet_config"] = json.dumps(config)
 
     out, blobs, at = {"__metadata__": meta}, [], 0

@@ -14,7 +14,7 @@ fn model() -> &'static Model {
     MODEL.get_or_init(|| {
         // Every input the scene feeds: the lane features at both heads, the route time
         // (speed limits of any value) among them.
-        let mut config = ModelConfig { hidden: 4, m: 6, n: 3, score_lanes: true, route_time: true, ..ModelConfig::default() };
+        let mut config = ModelConfig { hidden: 4, m: 6, n: 3, score_lanes: true, route_time: true, right_of_way: true, ..ModelConfig::default() };
         config.features.max_polylines = 6;
         config.features.max_vectors = 4;
         config.features.targets.count = 24;

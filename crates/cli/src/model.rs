@@ -109,6 +109,12 @@ pub struct TrainArgs {
     /// head (`ModelConfig::route_time`; the shipped weights' do not).
     #[arg(long)]
     route_time: bool,
+    /// A target's lane features end with the junction's rule between the way to it and
+    /// the other agent (whether its link gives way to a lane the other can reach, and
+    /// the other way round), which the target head reads, and with `--score-lanes` the
+    /// score head (`ModelConfig::right_of_way`; the shipped weights' do not).
+    #[arg(long)]
+    right_of_way: bool,
     /// Polylines each agent's encoder sees (`FeatureConfig::max_polylines`; the shipped
     /// weights' default: 128). More keep more of the road ahead and cost encoder time.
     #[arg(long)]
@@ -208,6 +214,7 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
         motion_relative: args.motion_relative,
         score_lanes: args.score_lanes,
         route_time: args.route_time,
+        right_of_way: args.right_of_way,
         pair_alpha: args.pair_alpha.unwrap_or(defaults.pair_alpha),
         pair_overlap_penalty: args.pair_overlap_penalty.unwrap_or(defaults.pair_overlap_penalty),
         ..defaults

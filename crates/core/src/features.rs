@@ -230,6 +230,9 @@ pub struct LanesAhead {
     /// Lane index → seconds the same way takes at its lanes' speed limits
     /// (`lanes::routes`), for the lanes whose way has a limit throughout.
     pub time_s: HashMap<usize, f64>,
+    /// Lane index → the first junction lane its way drives through, itself included
+    /// (`lanes::Route::junction`), for the lanes whose way reaches a junction.
+    pub junction: HashMap<usize, usize>,
     /// How far ahead the lanes matter (`lanes::horizon_reach_m` of the current speed).
     pub reach_m: f64,
 }
@@ -245,6 +248,7 @@ pub fn lanes_ahead(scenario: &Scenario, agent: i64) -> Result<LanesAhead, Scenar
     Ok(LanesAhead {
         driven: routes.iter().map(|(&lane, r)| (lane, r.driven_m)).collect(),
         time_s: routes.iter().filter_map(|(&lane, r)| Some((lane, r.time_s?))).collect(),
+        junction: routes.iter().filter_map(|(&lane, r)| Some((lane, r.junction?))).collect(),
         reach_m,
     })
 }

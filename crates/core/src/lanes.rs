@@ -72,6 +72,10 @@ pub struct Route {
     /// Seconds the same way takes at its lanes' speed limits (a lane change takes none);
     /// None when a lane on it has no limit.
     pub time_s: Option<f64>,
+    /// The first junction lane the way drives through, the lane itself included (the
+    /// link the agent takes at its next junction: where it meets the right of way);
+    /// None before a junction.
+    pub junction: Option<usize>,
 }
 
 /// [`reachable`] with the time of each way at the lanes' speed limits.
@@ -103,7 +107,7 @@ pub fn routes_with(lanes: &[Lane], p: Point, heading: f64, reach_m: f64, changes
     // each lane's start.
     let may_change = changes == LaneChanges::Anywhere;
     let mut settled: HashMap<(usize, bool), f64> = HashMap::new();
-    let start_route = Route { driven_m: -behind, time_s: time_at_limit(&lanes[start], -behind) };
+    let start_route = Route { driven_m: -behind, time_s: time_at_limit(&lanes[start], -behind), junction: None };
     let mut frontier = vec![(start, may_change, start_route)];
     while let Some(at) = frontier
         .iter()
@@ -117,12 +121,15 @@ pub fn routes_with(lanes: &[Lane], p: Point, heading: f64, reach_m: f64, changes
             continue;
         }
         settled.insert((lane, change), driven);
-        found.entry(lane).and_modify(|r| if driven < r.driven_m { *r = route }).or_insert(route);
         let here = &lanes[lane];
+        // A lane change lands beside this lane, not after it: `route`, not `through`.
+        let through = Route { junction: route.junction.or(here.is_junction.then_some(lane)), ..route };
+        found.entry(lane).and_modify(|r| if driven < r.driven_m { *r = through }).or_insert(through);
         let lane_length = length(&here.points);
         let end = Route {
             driven_m: driven + lane_length,
             time_s: route.time_s.zip(time_at_limit(here, lane_length)).map(|(t, dt)| t + dt),
+            junction: through.junction,
         };
         if end.driven_m > reach_m {
             continue;
@@ -248,5 +255,15 @@ mod tests {
         // Short of the junction's end, the exit lanes are not reached.
         let short: Vec<usize> = reachable_with(&lanes, [5.0, 0.2], 0.0, 40.0, LaneChanges::Anywhere).into_keys().collect();
         assert!(!short.contains(&4) && short.contains(&2), "{short:?}");
+        // Each way's link: the junction lane it drives through first, kept across the
+        // lane change after the junction; none before it.
+        let junctions: Vec<(usize, Option<usize>)> = {
+            let mut r: Vec<_> = routes(&lanes, [5.0, 0.2], 0.0, 200.0).into_iter().map(|(l, r)| (l, r.junction)).collect();
+            r.sort_by_key(|x| x.0);
+            r
+        };
+        assert_eq!(junctions, [(0, None), (1, None), (2, Some(2)), (3, Some(3)), (4, Some(2)), (5, Some(2))]);
+        // Inside the junction, the agent's own lane is its link.
+        assert_eq!(routes(&lanes, [50.0, 3.0], 0.0, 200.0)[&3].junction, Some(3));
     }
 }

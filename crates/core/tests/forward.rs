@@ -199,7 +199,7 @@ fn heads_equal_their_mlps_over_the_concatenated_rows() {
     // score head reading the lane features, the route time among them.
     let plain = ModelConfig { motion_relative: true, ..small(Stage::Marginal) };
     heads_equal_their_mlps(&plain);
-    heads_equal_their_mlps(&ModelConfig { score_lanes: true, route_time: true, ..plain });
+    heads_equal_their_mlps(&ModelConfig { score_lanes: true, route_time: true, right_of_way: true, ..plain });
 }
 
 fn heads_equal_their_mlps(config: &ModelConfig) {
@@ -504,6 +504,7 @@ fn odd_configs_and_scenes_predict() {
         ModelConfig { subgraph_layers: 1, ..small(Stage::Joint) },
         ModelConfig { attend_other_candidates: false, ..small(Stage::Joint) },
         ModelConfig { score_lanes: true, route_time: true, ..small(Stage::Joint) },
+        ModelConfig { score_lanes: true, right_of_way: true, ..small(Stage::Joint) },
     ] {
         let records = predict_all(&config, &scenarios, Mode::Joint);
         for r in &records {

@@ -2,7 +2,7 @@
 //! safetensors metadata), so a weights file carries the shapes it was trained with.
 
 use crate::features::{FeatureConfig, VECTOR_FEATURES};
-use crate::model::input::{END_FEATURES, LANE_FEATURES};
+use crate::model::input::{END_FEATURES, LANE_FEATURES, RIGHT_OF_WAY_FEATURES};
 use crate::model::selection::{Confidence, SelectionConfig};
 use crate::scenario::FUTURE_STEPS;
 
@@ -66,6 +66,15 @@ pub struct ModelConfig {
     /// field): direction and reachability alone.
     #[serde(default)]
     pub route_time: bool,
+    /// true: a target's lane features end with the junction's rule between the way to
+    /// it and the other agent of the pair (`model::input::right_of_way`: whether its
+    /// link gives way to a lane the other can reach, and whether one of those gives way
+    /// to it), which the target head reads, and with `score_lanes` the score head: who
+    /// of a pair goes first is the junction's pairwise rule (docs/training.md, "Who goes
+    /// first through a turn"). false (the shipped weights; files without the field):
+    /// not read.
+    #[serde(default)]
+    pub right_of_way: bool,
     /// Duplicate rejection of the M trajectories down to N.
     pub duplicate: DuplicateConfig,
     /// Temperature of the trajectory-scoring target softmax(−D/α), metres.
@@ -108,6 +117,7 @@ impl Default for ModelConfig {
             motion_relative: false,
             score_lanes: false,
             route_time: false,
+            right_of_way: false,
             duplicate: DuplicateConfig {
                 threshold_m: 2.0,
                 decay: 0.5,
@@ -294,9 +304,10 @@ impl ModelConfig {
     }
 
     /// Features of a target's lane: its direction and reachability ([`LANE_FEATURES`]),
-    /// then with `route_time` the time of the way to it.
+    /// then with `route_time` the time of the way to it, with `right_of_way` the
+    /// junction's rule ([`RIGHT_OF_WAY_FEATURES`]).
     pub fn lane_features(&self) -> usize {
-        LANE_FEATURES + usize::from(self.route_time)
+        LANE_FEATURES + usize::from(self.route_time) + if self.right_of_way { RIGHT_OF_WAY_FEATURES } else { 0 }
     }
 
     /// Features of a target at the target head: its [`END_FEATURES`], then its lane's

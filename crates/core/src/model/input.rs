@@ -17,9 +17,10 @@ pub const END_FEATURES: usize = 8;
 
 /// Features of a target at the target head: its [`END_FEATURES`], then its lane's: the
 /// direction (unit x, y in the agent frame), 1 when the agent can reach that lane
-/// within the horizon (`lanes::reachable`), and with `ModelConfig::route_time` the
-/// time of the way there at the lanes' speed limits ([`route_time`];
-/// `ModelConfig::target_features` counts them). Which way a target's lane runs and
+/// within the horizon (`lanes::reachable`), with `ModelConfig::route_time` the time of
+/// the way there at the lanes' speed limits ([`route_time`]), and with
+/// `ModelConfig::right_of_way` the junction's rule between that way and the other agent
+/// ([`right_of_way`]; `ModelConfig::target_features` counts them). Which way a target's lane runs and
 /// whether it leads away from the agent tell a target ahead from one on the opposite
 /// carriageway; the time, how far along the way an agent gets.
 ///
@@ -45,6 +46,35 @@ pub fn route_time(scenario: &Scenario, ahead: &features::LanesAhead, target: &fe
     let lane = &scenario.map.lanes[target.lane];
     let time = ahead.time_s.get(&target.lane).zip(crate::lanes::time_at_limit(lane, target.along_m));
     time.map_or(0.0, |(to_lane, on_lane)| ((to_lane + on_lane) / ROUTE_TIME_UNIT_S).clamp(-ROUTE_TIME_MAX, ROUTE_TIME_MAX) as f32)
+}
+
+/// With `ModelConfig::right_of_way`, a target's lane features end with two flags of
+/// the rule at the junction its way drives through first ([`right_of_way`]).
+pub const RIGHT_OF_WAY_FEATURES: usize = 2;
+
+/// The junction's rule between the way to a target and the other agent of the pair
+/// (`Lane::yields_to`): `[1 when the target's link gives way to a lane the other agent
+/// can reach, 1 when a lane the other agent can reach gives way to the target's link]`.
+/// The link is the first junction lane of the target's way (`lanes::Route::junction`);
+/// the rule names only lanes of the same junction, so the other agent's lanes at other
+/// junctions never count. Who of a pair goes first follows this pairwise rule, not a
+/// link's own state (docs/training.md, "Who goes first through a turn"). Both 0 before
+/// a junction, where the map does not say (WOMD, scenario format 1) and when the
+/// agent's link gives way to none of the other's lanes and none to it.
+pub fn right_of_way(
+    scenario: &Scenario,
+    ahead: &features::LanesAhead,
+    other: &features::LanesAhead,
+    target: &features::Target,
+) -> [f32; RIGHT_OF_WAY_FEATURES] {
+    let lanes = &scenario.map.lanes;
+    let Some(link) = ahead.junction.get(&target.lane).map(|&i| &lanes[i]) else {
+        return [0.0; RIGHT_OF_WAY_FEATURES];
+    };
+    let theirs = || other.driven.keys().map(|&i| &lanes[i]).filter(|l| l.is_junction);
+    let gives_way = link.yields_to.as_ref().is_some_and(|ids| theirs().any(|l| ids.contains(&l.id)));
+    let has_way = theirs().any(|l| l.yields_to.as_ref().is_some_and(|ids| ids.contains(&link.id)));
+    [f32::from(u8::from(gives_way)), f32::from(u8::from(has_way))]
 }
 
 /// The agent's own state now (see [`agent_state`]).
@@ -169,21 +199,39 @@ impl AgentInput {
 
         let count = config.features.targets.count;
         let lane_targets = features::targets(scenario, agent, &config.features.targets)?;
-        // [direction x, direction y, reachable, route time] per target; the fallback
-        // targets run along the agent's heading, on no lane.
+        // The other agent's lanes ahead, which the right of way is between.
+        let other = match config.right_of_way {
+            true => {
+                let partner = scenario.interactive_pair.iter().copied().find(|&id| id != agent).unwrap_or(agent);
+                Some(features::lanes_ahead(scenario, partner)?)
+            }
+            false => None,
+        };
+        // [direction x, direction y, reachable] per target, then the time of the way
+        // and the right of way where the config has them; the fallback targets run
+        // along the agent's heading, on no lane, all else 0.
         let lane_width = config.lane_features();
-        let mut lane_features: Vec<[f32; 4]> = lane_targets
+        let mut lane_features: Vec<Vec<f32>> = lane_targets
             .iter()
             .map(|t| {
                 let reachable = f32::from(u8::from(ahead.driven.contains_key(&t.lane)));
-                [t.direction[0], t.direction[1], reachable, route_time(scenario, &ahead, t)]
+                let mut lane = vec![t.direction[0], t.direction[1], reachable];
+                if config.route_time {
+                    lane.push(route_time(scenario, &ahead, t));
+                }
+                if let Some(other) = &other {
+                    lane.extend(right_of_way(scenario, &ahead, other, t));
+                }
+                lane
             })
             .collect();
         let mut points: Vec<[f32; 2]> = lane_targets.iter().map(|t| t.point).collect();
         let mut k = 0;
         while points.len() < config.m.min(count) {
             points.push([k as f32 * FALLBACK_TARGET_SPACING_M, 0.0]);
-            lane_features.push([1.0, 0.0, 0.0, 0.0]);
+            let mut lane = vec![0.0; lane_width];
+            lane[0] = 1.0;
+            lane_features.push(lane);
             k += 1;
         }
         let mut targets = vec![0.0; count * 2];
@@ -207,7 +255,7 @@ impl AgentInput {
         for (i, lane) in lane_features.iter().enumerate() {
             let f = &mut target_features[i * width..(i + 1) * width];
             f[..END_FEATURES].copy_from_slice(&ends[i * END_FEATURES..(i + 1) * END_FEATURES]);
-            f[END_FEATURES..].copy_from_slice(&lane[..lane_width]);
+            f[END_FEATURES..].copy_from_slice(lane);
         }
         let truth = if scenario.has_future { truth(track, &frame, &points) } else { None };
         Ok(AgentInput {
@@ -527,6 +575,67 @@ mod tests {
                 assert!((x[w - 1] - want).abs() < 1e-4, "{} vs {want}", x[w - 1]);
             }
         }
+    }
+
+    #[test]
+    fn with_the_right_of_way_targets_end_with_the_rule_between_their_link_and_the_other_agent() {
+        // Agent A (track 1) turns left from arm 0 (link 1003); B comes from arm 2 or 3.
+        // A's left turn gives way to B's straight on (1020) and to B's crossing (1031);
+        // every other link gives way to none.
+        let plain = ModelConfig { route_time: true, ..ModelConfig::default() };
+        let config = ModelConfig { right_of_way: true, ..plain.clone() };
+        assert_eq!(config.target_features(), plain.target_features() + RIGHT_OF_WAY_FEATURES);
+        let (mut gave_way, mut had_way) = (0, 0);
+        for seed in 0..6 {
+            let mut s = junction_scenario(seed, &SyntheticConfig::default());
+            for lane in s.map.lanes.iter_mut().filter(|l| l.is_junction) {
+                lane.yields_to = Some(if lane.id == 1003 { vec![1020, 1031] } else { vec![] });
+            }
+            let b_from = s.track(2).map(|t| t.position(CURRENT_STEP)).map(|p| {
+                let lanes = &s.map.lanes;
+                let heading = f64::from(s.track(2).unwrap().heading[CURRENT_STEP]);
+                lanes[crate::lanes::matching_lane(lanes, p, heading).unwrap().0].id - 100
+            });
+            let b_from = b_from.unwrap();
+            // The link a lane's way drives through: itself at the junction; the
+            // connector from the agent's arm for an exit; none for an inbound lane.
+            let link = |from: i64, lane: i64| match lane {
+                1000.. => Some(lane),
+                200..=299 => Some(1000 + 10 * from + (lane - 200)),
+                _ => None,
+            };
+            let input = PairInput::new(&s, &config).unwrap();
+            let without = PairInput::new(&s, &plain).unwrap();
+            for (slot, (agent, from)) in [(1, 0), (2, b_from)].into_iter().enumerate() {
+                let (a, b) = (&input.agents[slot], &without.agents[slot]);
+                let (w, wp) = (config.target_features(), plain.target_features());
+                let targets = features::targets(&s, agent, &config.features.targets).unwrap();
+                for (k, t) in targets.iter().enumerate() {
+                    let f = &a.target_features[k * w..(k + 1) * w];
+                    assert_eq!(&f[..wp], &b.target_features[k * wp..(k + 1) * wp], "the rest stays");
+                    let lane = s.map.lanes[t.lane].id;
+                    // Only targets the agent reaches have a way; a link elsewhere is not its.
+                    let reached = f[LANE_REACHABLE] == 1.0;
+                    let mine = link(from, lane).filter(|_| reached);
+                    let want_gives_way = mine == Some(1003) && (b_from == 2 || b_from == 3);
+                    let want_has_way = slot == 1 && matches!(mine, Some(1020 | 1031));
+                    assert_eq!(&f[wp..], &[f32::from(u8::from(want_gives_way)), f32::from(u8::from(want_has_way))], "agent {agent}, target on lane {lane}");
+                    gave_way += usize::from(want_gives_way);
+                    had_way += usize::from(want_has_way);
+                }
+                // The fallback targets lie on no lane.
+                for f in a.target_features.chunks_exact(w).take(a.target_count()).skip(targets.len()) {
+                    assert_eq!(&f[wp..], &[0.0, 0.0]);
+                }
+            }
+            // Without the rule in the map (WOMD, format 1), the flags are 0.
+            s.map.lanes.iter_mut().for_each(|l| l.yields_to = None);
+            let unknown = PairInput::new(&s, &config).unwrap();
+            for a in &unknown.agents {
+                assert!(a.target_features.chunks_exact(config.target_features()).all(|f| f[plain.target_features()..] == [0.0, 0.0]));
+            }
+        }
+        assert!(gave_way > 0 && had_way > 0, "{gave_way} targets give way, {had_way} have it");
     }
 
     #[test]
