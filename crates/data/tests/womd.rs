@@ -233,7 +233,8 @@ fn our_writer_round_trips_exactly() {
         );
         assert_eq!(a.source.window_s, b.source.window_s);
     }
-    // Simulator scenes too (ids fit int32): tracks, map and pair come back bit for bit.
+    // Simulator scenes too (ids fit int32): tracks, map and pair come back bit for bit,
+    // but for the right of way, which WOMD has no field for: it comes back unknown.
     let demo =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/test/sumo-berlin-test-200.shard");
     let scenes: Vec<Scenario> = prospect_data::read_shard(&demo)
@@ -242,9 +243,12 @@ fn our_writer_round_trips_exactly() {
         .take(5)
         .collect();
     write_tfrecord(&path, &scenes).unwrap();
+    assert!(scenes.iter().any(|s| s.map.lanes.iter().any(|l| l.yields_to.is_some())));
     for (a, b) in scenes.iter().zip(read_tfrecord(&path).unwrap()) {
         assert_eq!(a.tracks, b.tracks);
-        assert_eq!(a.map.lanes, b.map.lanes);
+        let mut lanes = a.map.lanes.clone();
+        lanes.iter_mut().for_each(|l| l.yields_to = None);
+        assert_eq!(lanes, b.map.lanes);
         assert_eq!(a.interactive_pair, b.interactive_pair);
     }
 }

@@ -162,8 +162,8 @@ fn every_stage_agrees_with_lane_features_at_the_score_head() {
 }
 
 /// The same with the route time and the right of way among the targets' lane
-/// features, which the target head and the score head read (the demo scenes carry the
-/// rule; the test shard's, format 1, reads as unknown).
+/// features, which the target head and the score head read (the test shard and the
+/// demo scenes carry the rule).
 #[test]
 fn every_stage_agrees_with_the_route_time_and_the_right_of_way() {
     let config = ModelConfig { score_lanes: true, route_time: true, right_of_way: true, ..ModelConfig::default() };
