@@ -7,9 +7,9 @@
 # fine-tunes of the shipped marginal stage (weights/marginal-stage1.safetensors) as
 # the recipe's `marginal` stage continues it, STEPS steps on the shipped recipe's
 # three datasets (datasets/sumo, places and signals, all given the rule; each batch's
-# features computed from its scenarios), seed 0, both with the lane features at the
-# score head (`--score-lanes`, which paid in tools/score-lanes-arms.sh), alike but for
-# the rule:
+# features computed from its scenarios), seed 0 (SEED below), both with the lane
+# features at the score head (`--score-lanes`, which paid in
+# tools/score-lanes-arms.sh), alike but for the rule:
 # - `lanes`: `--score-lanes`, the score head's first layer widened by three zero input
 #   rows (tools/widen.py);
 # - `rule`: `--score-lanes --right-of-way`, the score head's widened by five and the
@@ -35,7 +35,10 @@
 #   tools/right-of-way-arms.sh order            tools/link-priority.py on Cologne and val
 set -e
 cd "$(dirname "$0")/.."
+# SEED=S (default 0) trains and scores the arms of another seed, in runs/right-of-way-arms-seedS.
+SEED=${SEED:-0}
 OUT=runs/right-of-way-arms
+[ "$SEED" = 0 ] || OUT=$OUT-seed$SEED
 ARMS="lanes rule"
 source tools/scored-sets.sh
 cargo build --release --package prospect-cli
@@ -54,7 +57,7 @@ train)
       tools/widen.py weights/marginal-stage1.safetensors $OUT/$1/marginal-stage1.safetensors "${flags[@]}"
     $P train --data datasets/sumo --data datasets/places --data datasets/signals \
       --train-features per-batch --out $OUT/$1 --stage marginal --joint-steps "$steps" \
-      --eval-every 500 --val-limit 400 --seed 0 "${flags[@]}"
+      --eval-every 500 --val-limit 400 --seed "$SEED" "${flags[@]}"
   }
   train_arms $OUT marginal.safetensors $ARMS
   ;;
