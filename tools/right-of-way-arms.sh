@@ -30,6 +30,11 @@
 # the minFDE interval does not lie above zero. Then the full run with it is worth its
 # hours; an arm this short is not shipped.
 #
+# By that rule it did not pay: (b) and (c) held (Cologne minFDE [−0.198, −0.010] m, mAP
+# [−0.001, +0.013]; val minFDE [−0.059, +0.048] m), but (a) rose by 2.7 points (64.9 →
+# 67.6 % of 222 pairs). With SEED=1 the order rose by 2.7 points again, and the minFDE
+# gain did not repeat (docs/training.md).
+#
 #   tools/right-of-way-arms.sh train [STEPS]   (default 1500) into runs/right-of-way-arms/<arm>
 #   tools/right-of-way-arms.sh eval heldout-cities|val
 #   tools/right-of-way-arms.sh order            tools/link-priority.py on Cologne and val
@@ -71,7 +76,7 @@ order)
   tools/link-priority.py datasets/heldout-cities datasets/sumo $models
   ;;
 *)
-  sed -n '2,35p' "$0" >&2
+  sed -n '2,40p' "$0" >&2
   exit 2
   ;;
 esac

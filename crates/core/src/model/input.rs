@@ -19,10 +19,11 @@ pub const END_FEATURES: usize = 8;
 /// direction (unit x, y in the agent frame), 1 when the agent can reach that lane
 /// within the horizon (`lanes::reachable`), with `ModelConfig::route_time` the time of
 /// the way there at the lanes' speed limits ([`route_time`]), and with
-/// `ModelConfig::right_of_way` the junction's rule between that way and the other agent
-/// ([`right_of_way`]; `ModelConfig::target_features` counts them). Which way a target's lane runs and
-/// whether it leads away from the agent tell a target ahead from one on the opposite
-/// carriageway; the time, how far along the way an agent gets.
+/// `ModelConfig::right_of_way` the junction's rule between that way and the other
+/// agent ([`right_of_way`]; `ModelConfig::target_features` counts them). Which way a
+/// target's lane runs and whether it leads away from the agent tell a target ahead
+/// from one on the opposite carriageway; the time, how far along the way an agent
+/// gets; the rule, which of the pair waits where their ways cross.
 ///
 /// The first lane features of a target, which every config has: its lane's direction
 /// (unit x, y) and reachability. With `ModelConfig::score_lanes` the score head reads
@@ -200,12 +201,11 @@ impl AgentInput {
         let count = config.features.targets.count;
         let lane_targets = features::targets(scenario, agent, &config.features.targets)?;
         // The other agent's lanes ahead, which the right of way is between.
-        let other = match config.right_of_way {
-            true => {
-                let partner = scenario.interactive_pair.iter().copied().find(|&id| id != agent).unwrap_or(agent);
-                Some(features::lanes_ahead(scenario, partner)?)
-            }
-            false => None,
+        let other = if config.right_of_way {
+            let partner = scenario.interactive_pair.iter().copied().find(|&id| id != agent).unwrap_or(agent);
+            Some(features::lanes_ahead(scenario, partner)?)
+        } else {
+            None
         };
         // [direction x, direction y, reachable] per target, then the time of the way
         // and the right of way where the config has them; the fallback targets run
@@ -591,12 +591,10 @@ mod tests {
             for lane in s.map.lanes.iter_mut().filter(|l| l.is_junction) {
                 lane.yields_to = Some(if lane.id == 1003 { vec![1020, 1031] } else { vec![] });
             }
-            let b_from = s.track(2).map(|t| t.position(CURRENT_STEP)).map(|p| {
-                let lanes = &s.map.lanes;
-                let heading = f64::from(s.track(2).unwrap().heading[CURRENT_STEP]);
-                lanes[crate::lanes::matching_lane(lanes, p, heading).unwrap().0].id - 100
-            });
-            let b_from = b_from.unwrap();
+            // B's arm: its inbound lane now (ids 100 + arm).
+            let b = s.track(2).unwrap();
+            let b_lane = crate::lanes::matching_lane(&s.map.lanes, b.position(CURRENT_STEP), f64::from(b.heading[CURRENT_STEP]));
+            let b_from = s.map.lanes[b_lane.unwrap().0].id - 100;
             // The link a lane's way drives through: itself at the junction; the
             // connector from the agent's arm for an exit; none for an inbound lane.
             let link = |from: i64, lane: i64| match lane {
