@@ -164,11 +164,14 @@ pub enum InputError {
 impl PairInput {
     pub fn new(scenario: &Scenario, config: &ModelConfig) -> Result<PairInput, InputError> {
         let [a, b] = scenario.interactive_pair;
+        // One search of each agent's lanes ahead serves both agents' inputs.
+        let (ahead_a, ahead_b) = (features::lanes_ahead(scenario, a)?, features::lanes_ahead(scenario, b)?);
+        let other = |ahead| config.right_of_way.then_some(ahead);
         Ok(PairInput {
             scenario_id: scenario.scenario_id.clone(),
             agents: [
-                AgentInput::new(scenario, a, config)?,
-                AgentInput::new(scenario, b, config)?,
+                AgentInput::given(scenario, a, config, &ahead_a, other(&ahead_b))?,
+                AgentInput::given(scenario, b, config, &ahead_b, other(&ahead_a))?,
             ],
         })
     }
@@ -180,15 +183,33 @@ impl PairInput {
 
 impl AgentInput {
     pub fn new(scenario: &Scenario, agent: i64, config: &ModelConfig) -> Result<AgentInput, InputError> {
+        // One search of the lanes ahead serves the route-first polylines and the
+        // targets' reachability; the other agent's, the right of way.
+        let ahead = features::lanes_ahead(scenario, agent)?;
+        let other = if config.right_of_way {
+            let partner = scenario.interactive_pair.iter().copied().find(|&id| id != agent).unwrap_or(agent);
+            Some(features::lanes_ahead(scenario, partner)?)
+        } else {
+            None
+        };
+        Self::given(scenario, agent, config, &ahead, other.as_ref())
+    }
+
+    /// [`AgentInput::new`] with the agent's lanes ahead already found, and the other
+    /// agent's where `config.right_of_way` reads them.
+    fn given(
+        scenario: &Scenario,
+        agent: i64,
+        config: &ModelConfig,
+        ahead: &features::LanesAhead,
+        other: Option<&features::LanesAhead>,
+    ) -> Result<AgentInput, InputError> {
         let frame = features::agent_frame(scenario, agent)?;
         let track = scenario
             .track(agent)
             .ok_or(ScenarioError::PairTrackMissing { track_id: agent })?;
         let scale = config.coordinate_scale;
-        // One search of the lanes ahead serves the route-first polylines and the
-        // targets' reachability.
-        let ahead = features::lanes_ahead(scenario, agent)?;
-        let polylines = features::polylines_given(scenario, agent, &config.features, &ahead)?;
+        let polylines = features::polylines_given(scenario, agent, &config.features, ahead)?;
         let mut vectors = polylines.features;
         for v in vectors.chunks_exact_mut(VECTOR_FEATURES) {
             let (dx, dy) = (v[vector::END_X] - v[vector::START_X], v[vector::END_Y] - v[vector::START_Y]);
@@ -200,13 +221,6 @@ impl AgentInput {
 
         let count = config.features.targets.count;
         let lane_targets = features::targets(scenario, agent, &config.features.targets)?;
-        // The other agent's lanes ahead, which the right of way is between.
-        let other = if config.right_of_way {
-            let partner = scenario.interactive_pair.iter().copied().find(|&id| id != agent).unwrap_or(agent);
-            Some(features::lanes_ahead(scenario, partner)?)
-        } else {
-            None
-        };
         // [direction x, direction y, reachable] per target, then the time of the way
         // and the right of way where the config has them; the fallback targets run
         // along the agent's heading, on no lane, all else 0.
@@ -217,10 +231,10 @@ impl AgentInput {
                 let reachable = f32::from(u8::from(ahead.driven.contains_key(&t.lane)));
                 let mut lane = vec![t.direction[0], t.direction[1], reachable];
                 if config.route_time {
-                    lane.push(route_time(scenario, &ahead, t));
+                    lane.push(route_time(scenario, ahead, t));
                 }
-                if let Some(other) = &other {
-                    lane.extend(right_of_way(scenario, &ahead, other, t));
+                if let Some(other) = other {
+                    lane.extend(right_of_way(scenario, ahead, other, t));
                 }
                 lane
             })
