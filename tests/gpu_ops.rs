@@ -12,10 +12,10 @@ mod common;
 use common::{assert_close, gpu_backend, random_vec, rng, worst};
 use prospect_core::cpu::ops::{Activation, linear};
 use prospect_core::cpu::{CpuBackend, CpuTensor};
-use prospect_core::model::backend::{Backend, CandidateSet, SubgraphInput, SubgraphOutput, TopM};
+use prospect_core::model::backend::{Backend, CandidateSet, PairRuleTensors, SubgraphInput, SubgraphOutput, TopM};
 use prospect_core::model::config::{ModelConfig, Stage};
 use prospect_core::model::forward::moves;
-use prospect_core::model::input::{AgentInput, PairInput};
+use prospect_core::model::input::{AgentInput, PAIR_RULE_FEATURES, PairInput, pair_rule_flags};
 use prospect_core::model::{Mode, Model, Weights, block_on};
 use prospect_core::scenario::Scenario;
 use prospect_wgsl_kernels::ops::{LinearOptions, SOURCES};
@@ -50,7 +50,16 @@ fn set_up(g: &GpuBackend, c: &CandidateSet<CpuTensor>) -> CandidateSet<GpuTensor
     CandidateSet {
         trajectories: up(g, &c.trajectories),
         probs: up(g, &c.probs),
+        targets: up(g, &c.targets),
         margins: up(g, &c.margins),
+    }
+}
+
+fn rule_up(g: &GpuBackend, r: &PairRuleTensors<CpuTensor>) -> PairRuleTensors<GpuTensor> {
+    PairRuleTensors {
+        target_links: [up(g, &r.target_links[0]), up(g, &r.target_links[1])],
+        flags: up(g, &r.flags),
+        links: r.links,
     }
 }
 
@@ -103,11 +112,11 @@ fn ops_agree(label: &str, config: &ModelConfig, scenes: &[Scenario]) {
     check(format!("{label}: top-M endpoints"), &rd(gb, &g_top.endpoints), &top.endpoints.data, SELECTION);
     check(format!("{label}: top-M log-probabilities"), &rd(gb, &g_top.log_probs), &top.log_probs.data, SELECTION);
     check(format!("{label}: top-M margins"), &rd(gb, &g_top.margins), &top.margins.data, SELECTION);
-    check(format!("{label}: top-M lane features"), &rd(gb, &g_top.lanes), &top.lanes.data, SELECTION);
+    check(format!("{label}: top-M targets"), &rd(gb, &g_top.targets), &top.targets.data, 0.0);
     let given_top = TopM {
         endpoints: up(gb, &top.endpoints),
         log_probs: up(gb, &top.log_probs),
-        lanes: up(gb, &top.lanes),
+        targets: up(gb, &top.targets),
         margins: up(gb, &top.margins),
     };
     let trajectories = cb.motion_head(cp, &agent, &top).unwrap();
@@ -118,15 +127,16 @@ fn ops_agree(label: &str, config: &ModelConfig, scenes: &[Scenario]) {
     let g = gb.score_head(gp, &g_agent, &g_traj, &given_top, &gi).unwrap();
     check(format!("{label}: score head"), &rd(gb, &g), &scores.data, DENSE);
 
-    let set = block_on(cb.select_candidates(&trajectories, &scores, config)).unwrap();
-    let g_set = block_on(gb.select_candidates(&g_traj, &up(gb, &scores), config)).unwrap();
+    let set = block_on(cb.select_candidates(&trajectories, &scores, &top.targets, config)).unwrap();
+    let g_set = block_on(gb.select_candidates(&g_traj, &up(gb, &scores), &given_top.targets, config)).unwrap();
     // Distances may round differently (fused multiply-adds): only a near-tie may differ.
     let decided = set.margins.data.chunks(2).all(|m| m[0] > 1e-4 && m[1] > 1e-3);
-    let got = block_on(gb.read(&[&g_set.trajectories, &g_set.probs, &g_set.margins])).unwrap();
+    let got = block_on(gb.read(&[&g_set.trajectories, &g_set.probs, &g_set.margins, &g_set.targets])).unwrap();
     let same = worst(&got[0], &set.trajectories.data) <= SELECTION && worst(&got[1], &set.probs.data) <= SELECTION;
     if decided || same {
         check(format!("{label}: duplicate rejection"), &got[0], &set.trajectories.data, SELECTION);
         check(format!("{label}: candidate probabilities"), &got[1], &set.probs.data, SELECTION);
+        check(format!("{label}: candidate targets"), &got[3], &set.targets.data, 0.0);
     } else {
         eprintln!("{label}: duplicate rejection differs at a near-tie (margins {:?})", set.margins.data);
     }
@@ -155,13 +165,66 @@ fn ops_agree(label: &str, config: &ModelConfig, scenes: &[Scenario]) {
             }
         }
         // ĥ_A: this agent's embedding; ĥ_B: another one (its joint-layer output).
+        // With `pair_rule` the pairs' rule between the links of both candidates' targets.
         let other = cb.weighted_attention(cp, 0, &agent, None, &context, &ci.polyline_mask).unwrap();
-        let logits = cb.pair_scorer(cp, &set, &moved, [&agent, &other]).unwrap();
+        let rule = cpu_model.forward().upload_rule(&pair_refs).unwrap();
+        assert_eq!(rule.is_some(), config.pair_rule, "{label}: the rule is uploaded where ψ reads it");
+        let g_rule = rule.as_ref().map(|r| rule_up(gb, r));
+        let logits = cb.pair_scorer(cp, &set, &moved, [&agent, &other], rule.as_ref()).unwrap();
+        let naive_cpu = cb.pair_scorer_naive(cp, &set, &moved, [&agent, &other], rule.as_ref()).unwrap();
+        check(format!("{label}: pair scorer, CPU naive"), &naive_cpu.data, &logits.data, DENSE);
         let (ga, gm, g_other) = (set_up(gb, &set), set_up(gb, &moved), up(gb, &other));
-        let split = gb.pair_scorer(gp, &ga, &gm, [&g_agent, &g_other]).unwrap();
-        let naive = gb.pair_scorer_naive(gp, &ga, &gm, [&g_agent, &g_other]).unwrap();
+        let split = gb.pair_scorer(gp, &ga, &gm, [&g_agent, &g_other], g_rule.as_ref()).unwrap();
+        let naive = gb.pair_scorer_naive(gp, &ga, &gm, [&g_agent, &g_other], g_rule.as_ref()).unwrap();
         check(format!("{label}: pair scorer, split"), &rd(gb, &split), &logits.data, DENSE);
         check(format!("{label}: pair scorer, naive"), &rd(gb, &naive), &logits.data, DENSE);
+        if let (Some(r), Some(g)) = (&rule, &g_rule) {
+            let (b, n) = (set.probs.batch(), config.n);
+            let want: Vec<f32> = (0..b)
+                .flat_map(|row| {
+                    let links = [r.target_links[0].row(row), r.target_links[1].row(row)];
+                    pair_rule_flags([set.targets.row(row), moved.targets.row(row)], links, r.flags.row(row), r.links)
+                })
+                .collect();
+            check(format!("{label}: pair rule"), &rd(gb, &gb.pair_rule(&ga, &gm, g).unwrap()), &want, 0.0);
+            assert_eq!(want.len(), b * n * n * PAIR_RULE_FEATURES);
+            // Random weights seldom draw candidates to targets past a junction: the same
+            // again with every candidate drawn to a target with a link, spread over them.
+            let linked = |x: usize, set: &CandidateSet<CpuTensor>| -> CandidateSet<CpuTensor> {
+                let mut targets = set.targets.clone();
+                for row in 0..b {
+                    let with: Vec<usize> = r.target_links[x].row(row).iter().enumerate().filter(|(_, l)| **l >= 0.0).map(|(t, _)| t).collect();
+                    for (k, t) in targets.data[row * n..(row + 1) * n].iter_mut().enumerate() {
+                        if !with.is_empty() {
+                            *t = with[(k * 7 + row) % with.len()] as f32;
+                        }
+                    }
+                }
+                CandidateSet {
+                    trajectories: set.trajectories.clone(),
+                    probs: set.probs.clone(),
+                    targets,
+                    margins: set.margins.clone(),
+                }
+            };
+            let (la, lb) = (linked(0, &set), linked(1, &moved));
+            let want: Vec<f32> = (0..b)
+                .flat_map(|row| {
+                    let links = [r.target_links[0].row(row), r.target_links[1].row(row)];
+                    pair_rule_flags([la.targets.row(row), lb.targets.row(row)], links, r.flags.row(row), r.links)
+                })
+                .collect();
+            let (gla, glb) = (set_up(gb, &la), set_up(gb, &lb));
+            check(format!("{label}: pair rule, linked"), &rd(gb, &gb.pair_rule(&gla, &glb, g).unwrap()), &want, 0.0);
+            let set_flags = want.iter().filter(|&&f| f == 1.0).count();
+            eprintln!("{label}: {set_flags} of {} rule flags set", want.len());
+            assert!(set_flags > 0, "{label}: some linked pair reads a rule");
+            let logits = cb.pair_scorer(cp, &la, &lb, [&agent, &other], rule.as_ref()).unwrap();
+            let split = gb.pair_scorer(gp, &gla, &glb, [&g_agent, &g_other], Some(g)).unwrap();
+            let naive = gb.pair_scorer_naive(gp, &gla, &glb, [&g_agent, &g_other], Some(g)).unwrap();
+            check(format!("{label}: pair scorer with the rule, split"), &rd(gb, &split), &logits.data, DENSE);
+            check(format!("{label}: pair scorer with the rule, naive"), &rd(gb, &naive), &logits.data, DENSE);
+        }
     }
     assert_eq!(gb.context().check(), Ok(()), "{label}: the device reported no error");
 }
@@ -197,6 +260,9 @@ fn every_op_agrees_at_odd_widths_and_counts() {
     ops_agree("h3-route", &ModelConfig { route_time: true, ..small(3, 5, 2, 29, 7, 2) }, &scenes[0..2]);
     ops_agree("h7-lanes-route", &ModelConfig { score_lanes: true, route_time: true, ..small(7, 11, 5, 41, 17, 5) }, &scenes[4..6]);
     ops_agree("h5-lanes-route-right-of-way", &ModelConfig { score_lanes: true, route_time: true, right_of_way: true, ..small(5, 7, 3, 23, 13, 3) }, &scenes[2..4]);
+    // ψ reading the junction's rule between the pairs' links; N = 7 (49 pairs), three
+    // pairs.
+    ops_agree("h6-pair-rule", &ModelConfig { pair_rule: true, right_of_way: true, ..small(6, 9, 4, 59, 19, 7) }, &scenes[0..3]);
     // Width 67 (past one lane per channel), one polyline of one vector, M = T = 61,
     // 13 relative sines (prime).
     ops_agree("h67", &ModelConfig { subgraph_layers: 2, motion_basis: 13, motion_relative: true, ..small(67, 1, 1, 61, 61, 7) }, &scenes[5..6]);
@@ -226,6 +292,65 @@ fn every_op_agrees_at_the_largest_sizes() {
     let used = agent.vector_mask.chunks(config.features.max_vectors).filter(|vectors| vectors.contains(&true)).count();
     assert!(used > 128, "the scene fills {used} of the 131 polylines");
     ops_agree("P131", &config, scene);
+}
+
+/// The pair rule's gather against core's `pair_rule_flags` on random tables: N = 1 and
+/// primes, one link and many, candidates without a target (−1) or past the targets,
+/// targets without a link (−1) or with a slot past the table.
+#[test]
+fn pair_rule_matches_cpu_reference() {
+    let Some(gpu) = gpu_backend() else { return };
+    let mut r = rng(11);
+    let mut read = 0;
+    for (b, n, t, la, lb) in [(1, 1, 1, 1, 1), (2, 3, 7, 1, 5), (3, 13, 31, 4, 3), (1, 67, 101, 9, 11)] {
+        let pick = |r: &mut _, count: usize, below: usize| -> Vec<f32> {
+            random_vec(r, count).iter().map(|x| ((x.abs() * 997.0) as usize % (below + 3)) as f32 - 1.0).collect()
+        };
+        let targets = [pick(&mut r, b * n, t), pick(&mut r, b * n, t)];
+        let links = [pick(&mut r, b * t, la), pick(&mut r, b * t, lb)];
+        let flags: Vec<f32> = random_vec(&mut r, b * la * lb * PAIR_RULE_FEATURES).iter().map(|x| f32::from(u8::from(*x > 0.0))).collect();
+        let want: Vec<f32> = (0..b)
+            .flat_map(|row| {
+                let per = la * lb * PAIR_RULE_FEATURES;
+                pair_rule_flags(
+                    [&targets[0][row * n..(row + 1) * n], &targets[1][row * n..(row + 1) * n]],
+                    [&links[0][row * t..(row + 1) * t], &links[1][row * t..(row + 1) * t]],
+                    &flags[row * per..(row + 1) * per],
+                    [la, lb],
+                )
+            })
+            .collect();
+        read += want.iter().filter(|&&f| f == 1.0).count();
+        let set = |targets: &[f32]| CandidateSet {
+            trajectories: gpu.upload_tensor(&vec![0.0; b * n * 160], &[b, n, 80, 2]).unwrap(),
+            probs: gpu.upload_tensor(&vec![0.0; b * n], &[b, n]).unwrap(),
+            targets: gpu.upload_tensor(targets, &[b, n]).unwrap(),
+            margins: gpu.upload_tensor(&vec![0.0; 2 * b], &[b, 2]).unwrap(),
+        };
+        let rule = PairRuleTensors {
+            target_links: [gpu.upload_tensor(&links[0], &[b, t]).unwrap(), gpu.upload_tensor(&links[1], &[b, t]).unwrap()],
+            flags: gpu.upload_tensor(&flags, &[b, la, lb, PAIR_RULE_FEATURES]).unwrap(),
+            links: [la, lb],
+        };
+        let got = rd(&gpu, &gpu.pair_rule(&set(&targets[0]), &set(&targets[1]), &rule).unwrap());
+        assert_eq!(got, want, "pair rule {b} × {n}², {t} targets, {la} × {lb} links");
+    }
+    assert!(read > 0, "some pair reads a rule");
+    // No pairs: nothing to do, no error; a table of the wrong size is a typed error.
+    let empty = CandidateSet {
+        trajectories: gpu.upload_tensor(&[], &[0, 3, 80, 2]).unwrap(),
+        probs: gpu.upload_tensor(&[], &[0, 3]).unwrap(),
+        targets: gpu.upload_tensor(&[], &[0, 3]).unwrap(),
+        margins: gpu.upload_tensor(&[], &[0, 2]).unwrap(),
+    };
+    let rule = |flags: usize| PairRuleTensors {
+        target_links: [gpu.upload_tensor(&[], &[0, 5]).unwrap(), gpu.upload_tensor(&[], &[0, 5]).unwrap()],
+        flags: gpu.upload_tensor(&vec![0.0; flags], &[flags]).unwrap(),
+        links: [1, 1],
+    };
+    assert!(rd(&gpu, &gpu.pair_rule(&empty, &empty, &rule(0)).unwrap()).is_empty());
+    let e = gpu.pair_rule(&empty, &empty, &rule(4)).unwrap_err();
+    assert!(e.to_string().contains("pair_rule"), "{e}");
 }
 
 #[test]

@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """Widens a weights file to a config that reads more inputs, as the same function.
 
-    tools/widen.py FROM TO [--score-lanes] [--route-time] [--right-of-way]
+    tools/widen.py FROM TO [--score-lanes] [--route-time] [--right-of-way] [--pair-rule]
 
-FROM's config gets `score_lanes`, `route_time` and/or `right_of_way` set (docs/model.md), and each
+FROM's config gets `score_lanes`, `route_time`, `right_of_way` and/or `pair_rule` set (docs/model.md), and each
 first layer that reads the new inputs gets zero input rows appended where they enter
 (`*.input.weight` is [in, out]; the new features are the last of each row):
 - `--score-lanes`: the score head reads each trajectory's target's lane features, three
@@ -12,7 +12,9 @@ first layer that reads the new inputs gets zero input rows appended where they e
   score head that reads the lane features one more;
 - `--right-of-way`: the target head reads the junction's rule between each target's way and
   the other agent, two rows after the time, and a score head that reads the lane features
-  two more.
+  two more;
+- `--pair-rule` (a joint file): ψ reads the junction's rule between the links of each
+  candidate pair's targets, two rows after both sides' rows.
 A model from TO predicts what FROM's does until training moves the new rows.
 """
 import argparse
@@ -21,7 +23,8 @@ import struct
 
 LANE_FEATURES = 3  # prospect_core::model::input::LANE_FEATURES
 RIGHT_OF_WAY_FEATURES = 2  # prospect_core::model::input::RIGHT_OF_WAY_FEATURES
-FLAGS = ("score_lanes", "route_time", "right_of_way")
+PAIR_RULE_FEATURES = 2  # prospect_core::model::input::PAIR_RULE_FEATURES
+FLAGS = ("score_lanes", "route_time", "right_of_way", "pair_rule")
 
 
 def main():
@@ -31,6 +34,7 @@ def main():
     parser.add_argument("--score-lanes", action="store_true")
     parser.add_argument("--route-time", action="store_true")
     parser.add_argument("--right-of-way", action="store_true")
+    parser.add_argument("--pair-rule", action="store_true")
     args = parser.parse_args()
 
     src = open(args.source, "rb").read()
@@ -46,9 +50,12 @@ def main():
     # the time added below a rule already there (a row holds the time, then the rule).
     if before["right_of_way"] and not before["route_time"] and after["route_time"]:
         raise SystemExit("the route time goes before the right of way in a row: widen with --route-time before --right-of-way")
+    if after["pair_rule"] and "pair.mlp.input.weight" not in header:
+        raise SystemExit("--pair-rule: a marginal-stage file has no pair scorer")
     rows = {
         "heads.target.input.weight": lane(after) - lane(before),
         "heads.score.input.weight": (lane(after) if after["score_lanes"] else 0) - (lane(before) if before["score_lanes"] else 0),
+        "pair.mlp.input.weight": PAIR_RULE_FEATURES * (after["pair_rule"] - before["pair_rule"]),
     }
     config.update(after)
     meta["prospectnet_config"] = json.dumps(config)

@@ -13,8 +13,18 @@ fn model() -> &'static Model {
     static MODEL: OnceLock<Model> = OnceLock::new();
     MODEL.get_or_init(|| {
         // Every input the scene feeds: the lane features at both heads, the route time
-        // (speed limits of any value) among them.
-        let mut config = ModelConfig { hidden: 4, m: 6, n: 3, score_lanes: true, route_time: true, right_of_way: true, ..ModelConfig::default() };
+        // (speed limits of any value) and the right of way among them, and the rule
+        // between the pair's links at ψ.
+        let mut config = ModelConfig {
+            hidden: 4,
+            m: 6,
+            n: 3,
+            score_lanes: true,
+            route_time: true,
+            right_of_way: true,
+            pair_rule: true,
+            ..ModelConfig::default()
+        };
         config.features.max_polylines = 6;
         config.features.max_vectors = 4;
         config.features.targets.count = 24;

@@ -115,6 +115,11 @@ pub struct TrainArgs {
     /// score head (`ModelConfig::right_of_way`; the shipped weights' do not).
     #[arg(long)]
     right_of_way: bool,
+    /// ψ also reads, per candidate pair, the junction's rule between the links of the
+    /// ways to their two targets (`ModelConfig::pair_rule`; the shipped weights' does
+    /// not). The joint stages only: a marginal model has no ψ.
+    #[arg(long)]
+    pair_rule: bool,
     /// Polylines each agent's encoder sees (`FeatureConfig::max_polylines`; the shipped
     /// weights' default: 128). More keep more of the road ahead and cost encoder time.
     #[arg(long)]
@@ -157,7 +162,7 @@ struct StagePlan {
 /// The config fields in which two marginal stages differ, leaving out those only the
 /// joint stages read (a marginal stage written before one of them was added is as good).
 fn marginal_differences(a: &ModelConfig, b: &ModelConfig) -> Vec<String> {
-    const JOINT_ONLY: [&str; 8] = [
+    const JOINT_ONLY: [&str; 9] = [
         "stage",
         "joint_layers",
         "gru_stride",
@@ -165,6 +170,7 @@ fn marginal_differences(a: &ModelConfig, b: &ModelConfig) -> Vec<String> {
         "pair_alpha",
         "pair_overlap_penalty",
         "pair_prior",
+        "pair_rule",
         "selection",
     ];
     let fields = |c: &ModelConfig| match serde_json::to_value(c) {
@@ -215,6 +221,7 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
         score_lanes: args.score_lanes,
         route_time: args.route_time,
         right_of_way: args.right_of_way,
+        pair_rule: args.pair_rule,
         pair_alpha: args.pair_alpha.unwrap_or(defaults.pair_alpha),
         pair_overlap_penalty: args.pair_overlap_penalty.unwrap_or(defaults.pair_overlap_penalty),
         ..defaults
@@ -346,6 +353,24 @@ pub fn train(args: TrainArgs) -> Result<(), CliError> {
                 let start = burn::module::Module::train(start);
                 match stage.config.stage {
                     Stage::Marginal => start,
+                    // A joint file where the marginal stage would be continues as it is,
+                    // joint block and ψ included (a fine-tune), where their shapes are
+                    // the stage's.
+                    Stage::Joint if start.joint.is_some() => {
+                        let c = &stage.config;
+                        if (trained.joint_layers, trained.pair_rule) != (c.joint_layers, c.pair_rule) {
+                            return Err(CliError::Usage(format!(
+                                "{} is a joint model with {} joint layers and pair_rule {}, the {} stage has {} and {}: widen it first (tools/widen.py)",
+                                path.display(),
+                                trained.joint_layers,
+                                trained.pair_rule,
+                                stage.name,
+                                c.joint_layers,
+                                c.pair_rule
+                            )));
+                        }
+                        start
+                    }
                     Stage::Joint => ProspectNet::joint_from_marginal(start, &stage.config, &device),
                 }
             }

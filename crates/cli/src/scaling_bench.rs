@@ -104,6 +104,7 @@ fn candidates(n: usize, batch: usize, seed: u32) -> CandidateSet<CpuTensor> {
     CandidateSet {
         trajectories: CpuTensor::new((0..batch * n * FUTURE_STEPS * 2).map(|_| next() * 80.0).collect(), &[batch, n, FUTURE_STEPS, 2]),
         probs: CpuTensor::new(vec![1.0 / n as f32; batch * n], &[batch, n]),
+        targets: CpuTensor::new((0..batch * n).map(|i| (i % n) as f32).collect(), &[batch, n]),
         margins: CpuTensor::new(vec![1.0; batch * 2], &[batch, 2]),
     }
 }
@@ -128,17 +129,18 @@ fn pair_rows(backend: BackendArg, calls: usize, gpu: Option<&GpuBackend>) -> Res
                     Ok(CandidateSet {
                         trajectories: gpu.upload(&c.trajectories.data, &c.trajectories.shape).map_err(err)?,
                         probs: gpu.upload(&c.probs.data, &c.probs.shape).map_err(err)?,
+                        targets: gpu.upload(&c.targets.data, &c.targets.shape).map_err(err)?,
                         margins: gpu.upload(&c.margins.data, &c.margins.shape).map_err(err)?,
                     })
                 };
                 let (ga, gb) = (up(&a)?, up(&b)?);
                 let g_agent = gpu.upload(&agent.data, &agent.shape).map_err(err)?;
                 let split = median_ms(calls, || {
-                    let l = gpu.pair_scorer(&params, &ga, &gb, [&g_agent, &g_agent]).map_err(err)?;
+                    let l = gpu.pair_scorer(&params, &ga, &gb, [&g_agent, &g_agent], None).map_err(err)?;
                     block_on(gpu.read(&[&l])).map(|_| ()).map_err(err)
                 })?;
                 let naive = median_ms(calls, || {
-                    let l = gpu.pair_scorer_naive(&params, &ga, &gb, [&g_agent, &g_agent]).map_err(err)?;
+                    let l = gpu.pair_scorer_naive(&params, &ga, &gb, [&g_agent, &g_agent], None).map_err(err)?;
                     block_on(gpu.read(&[&l])).map(|_| ()).map_err(err)
                 })?;
                 (split, naive)
@@ -147,8 +149,8 @@ fn pair_rows(backend: BackendArg, calls: usize, gpu: Option<&GpuBackend>) -> Res
                 let cpu = CpuBackend::new();
                 let params = cpu.prepare(&weights.params(), &config).map_err(err)?;
                 let agents = [&agent, &agent];
-                let split = median_ms(calls, || cpu.pair_scorer(&params, &a, &b, agents).map(|_| ()).map_err(err))?;
-                let naive = median_ms(calls, || cpu.pair_scorer_naive(&params, &a, &b, agents).map(|_| ()).map_err(err))?;
+                let split = median_ms(calls, || cpu.pair_scorer(&params, &a, &b, agents, None).map(|_| ()).map_err(err))?;
+                let naive = median_ms(calls, || cpu.pair_scorer_naive(&params, &a, &b, agents, None).map(|_| ()).map_err(err))?;
                 (split, naive)
             }
         };

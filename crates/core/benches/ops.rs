@@ -64,6 +64,7 @@ fn ops(c: &mut Criterion) {
     let set = |seed| CandidateSet {
         trajectories: CpuTensor::new(values(n * FUTURE_STEPS * 2, seed).iter().map(|v| v * 80.0).collect(), &[1, n, FUTURE_STEPS, 2]),
         probs: CpuTensor::new(vec![1.0 / n as f32; n], &[1, n]),
+        targets: CpuTensor::new((0..n).map(|i| i as f32).collect(), &[1, n]),
         margins: CpuTensor::new(vec![1.0; 2], &[1, 2]),
     };
     let (a, bset) = (set(5), set(6));
@@ -74,8 +75,8 @@ fn ops(c: &mut Criterion) {
         b.iter(|| backend.weighted_attention(&params, 0, &agent, Some((&embedded, &a.probs)), &first.pool, &pmask).unwrap())
     });
     let agents = [&agent, &agent];
-    c.bench_function("pair scorer, split (256 pairs)", |b| b.iter(|| backend.pair_scorer(&params, &a, &bset, agents).unwrap()));
-    c.bench_function("pair scorer, naive (256 pairs)", |b| b.iter(|| backend.pair_scorer_naive(&params, &a, &bset, agents).unwrap()));
+    c.bench_function("pair scorer, split (256 pairs)", |b| b.iter(|| backend.pair_scorer(&params, &a, &bset, agents, None).unwrap()));
+    c.bench_function("pair scorer, naive (256 pairs)", |b| b.iter(|| backend.pair_scorer_naive(&params, &a, &bset, agents, None).unwrap()));
 
     let scenario = prospect_core::synthetic::junction_scenario(1, &Default::default());
     let model = Model::on_cpu(&weights);

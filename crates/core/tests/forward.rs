@@ -8,9 +8,11 @@ use std::path::PathBuf;
 use prospect_core::cpu::ops::{self, Activation, linear};
 use prospect_core::cpu::{CpuBackend, CpuParams, CpuTensor};
 use prospect_core::features::VECTOR_FEATURES;
-use prospect_core::model::backend::{Backend, CandidateSet, SubgraphInput, SubgraphOutput};
+use prospect_core::model::backend::{Backend, CandidateSet, PairRuleTensors, SubgraphInput, SubgraphOutput};
 use prospect_core::model::config::{ModelConfig, Stage};
-use prospect_core::model::input::{END_FEATURES, LANE_REACHABLE, PairInput, ROUTE_TIME_MAX, ROUTE_TIME_UNIT_S, STATE_FEATURES};
+use prospect_core::model::input::{
+    END_FEATURES, LANE_REACHABLE, PAIR_RULE_FEATURES, PairInput, ROUTE_TIME_MAX, ROUTE_TIME_UNIT_S, STATE_FEATURES, pair_rule_flags,
+};
 use prospect_core::model::params::{MlpParams, PAIR_SIDE};
 use prospect_core::model::{Mode, Model, Weights, block_on};
 use prospect_core::scenario::{CURRENT_STEP, FUTURE_STEPS, Scenario};
@@ -258,7 +260,7 @@ fn heads_equal_their_mlps(config: &ModelConfig) {
         let features = prospect_core::model::input::point_features(&last, a.constant_velocity_end, config.coordinate_scale);
         // With `score_lanes` the target's lane features, all after its END_FEATURES.
         let lanes = if config.score_lanes { &a.target_features[i * width + END_FEATURES..(i + 1) * width] } else { &[] };
-        assert_eq!(&top.lanes.data[k * (width - END_FEATURES)..(k + 1) * (width - END_FEATURES)], &a.target_features[i * width + END_FEATURES..(i + 1) * width]);
+        assert_eq!(top.targets.data[k], i as f32, "the top M name their targets");
         let row: Vec<f32> = agent
             .iter()
             .chain(got)
@@ -282,6 +284,7 @@ fn gru_and_weighted_attention_equal_their_definitions() {
     let candidates = CandidateSet {
         trajectories: CpuTensor::new(r.vec(2 * n * FUTURE_STEPS * 2).iter().map(|v| v * 40.0).collect(), &[2, n, FUTURE_STEPS, 2]),
         probs: CpuTensor::new(vec![0.5, 0.3, 0.2, 0.9, 0.05, 0.05], &[2, n]),
+        targets: CpuTensor::new(vec![0.0; 2 * n], &[2, n]),
         margins: CpuTensor::new(vec![1.0; 4], &[2, 2]),
     };
     let embedded = backend.candidate_gru(&p, &candidates).unwrap();
@@ -347,33 +350,76 @@ fn gru_and_weighted_attention_equal_their_definitions() {
 
 #[test]
 fn split_pair_scorer_equals_the_naive_one() {
-    for n in [1usize, 2, 3, 7] {
+    for (n, pair_rule) in [(1usize, false), (2, false), (3, false), (7, false), (1, true), (3, true), (7, true)] {
         let config = ModelConfig {
             n,
             m: n.max(7),
+            pair_rule,
             ..small(Stage::Joint)
         };
         let p = params(&config, 10 + n as u64);
         let backend = CpuBackend::new();
         let mut r = Lcg(n as u64);
+        let t = config.features.targets.count;
+        // Candidates' targets: some without one (−1), the rest anywhere among the T.
+        let index = |r: &mut Lcg, count: usize, below: usize| -> Vec<f32> {
+            r.vec(count).iter().map(|v| ((v.abs() * 1000.0) as usize % (below + 1)) as f32 - 1.0).collect()
+        };
         let set = |r: &mut Lcg| CandidateSet {
             trajectories: CpuTensor::new(r.vec(2 * n * FUTURE_STEPS * 2).iter().map(|v| v * 60.0).collect(), &[2, n, FUTURE_STEPS, 2]),
             probs: CpuTensor::new(r.vec(2 * n).iter().map(|v| v.abs()).collect(), &[2, n]),
+            targets: CpuTensor::new(index(r, 2 * n, t), &[2, n]),
             margins: CpuTensor::new(vec![1.0; 4], &[2, 2]),
         };
         let (a, b) = (set(&mut r), set(&mut r));
         let h = config.hidden;
         let agents = [CpuTensor::new(r.vec(2 * h), &[2, h]), CpuTensor::new(r.vec(2 * h), &[2, h])];
-        let split = backend.pair_scorer(&p, &a, &b, [&agents[0], &agents[1]]).unwrap();
-        let naive = backend.pair_scorer_naive(&p, &a, &b, [&agents[0], &agents[1]]).unwrap();
+        // Three links of A's, two of B's; every target on one (none on −1).
+        let rule_with = |flags: Vec<f32>, r: &mut Lcg| PairRuleTensors {
+            target_links: [CpuTensor::new(index(r, 2 * t, 3), &[2, t]), CpuTensor::new(index(r, 2 * t, 2), &[2, t])],
+            flags: CpuTensor::new(flags, &[2, 3, 2, PAIR_RULE_FEATURES]),
+            links: [3, 2],
+        };
+        let rule = pair_rule.then(|| rule_with(r.vec(24).iter().map(|v| f32::from(u8::from(*v > 0.0))).collect(), &mut r));
+        let split = backend.pair_scorer(&p, &a, &b, [&agents[0], &agents[1]], rule.as_ref()).unwrap();
+        let naive = backend.pair_scorer_naive(&p, &a, &b, [&agents[0], &agents[1]], rule.as_ref()).unwrap();
         assert_eq!(split.shape, vec![2, n * n]);
-        assert_close(&format!("pair logits, N = {n}"), &split.data, &naive.data, 1e-5);
-        // The naive form's input is the one documented: [p_A ; s_A ; ĥ_A ; p_B ; s_B ; ĥ_B].
-        assert_eq!(p.params.pair.as_ref().unwrap().input.in_dim, 2 * (PAIR_SIDE + h));
+        assert_close(&format!("pair logits, N = {n}, rule {pair_rule}"), &split.data, &naive.data, 1e-5);
+        // The naive form's input is the one documented: [p_A ; s_A ; ĥ_A ; p_B ; s_B ; ĥ_B]
+        // (; the pair's two flags of the rule).
+        let rule_width = if pair_rule { PAIR_RULE_FEATURES } else { 0 };
+        assert_eq!(p.params.pair.as_ref().unwrap().input.in_dim, 2 * (PAIR_SIDE + h) + rule_width);
         // The embeddings reach the scores: another ĥ_B, other logits.
         let other = CpuTensor::new(r.vec(2 * h), &[2, h]);
-        let moved = backend.pair_scorer(&p, &a, &b, [&agents[0], &other]).unwrap();
+        let moved = backend.pair_scorer(&p, &a, &b, [&agents[0], &other], rule.as_ref()).unwrap();
         assert!(moved.data.iter().zip(&split.data).any(|(x, y)| (x - y).abs() > 1e-4), "ĥ_B changes ψ");
+        if let Some(rule) = &rule {
+            // The rule reaches the scores: every flag set, other logits where a pair has
+            // two linked targets, and the same logits where it has not.
+            let all = PairRuleTensors { flags: CpuTensor::new(vec![1.0; 24], &[2, 3, 2, PAIR_RULE_FEATURES]), ..rule_with(vec![], &mut Lcg(0)) };
+            let all = PairRuleTensors { target_links: rule.target_links.clone(), ..all };
+            let flipped = backend.pair_scorer(&p, &a, &b, [&agents[0], &agents[1]], Some(&all)).unwrap();
+            for row in 0..2 {
+                let old = pair_rule_flags(
+                    [a.targets.row(row), b.targets.row(row)],
+                    [rule.target_links[0].row(row), rule.target_links[1].row(row)],
+                    rule.flags.row(row),
+                    rule.links,
+                );
+                for ij in 0..n * n {
+                    let (i, j) = (ij / n, ij % n);
+                    let linked = |set: &CandidateSet<CpuTensor>, x: usize, k: usize| {
+                        let t = set.targets.row(row)[k];
+                        t >= 0.0 && rule.target_links[x].row(row)[t as usize] >= 0.0
+                    };
+                    let changed = old[2 * ij..2 * ij + 2] != [1.0, 1.0];
+                    let moves = (flipped.data[row * n * n + ij] - split.data[row * n * n + ij]).abs() > 1e-6;
+                    assert_eq!(moves, linked(&a, 0, i) && linked(&b, 1, j) && changed, "pair ({i}, {j}) of row {row}");
+                }
+            }
+            // Without its rule a pair_rule model is a typed error.
+            assert!(backend.pair_scorer(&p, &a, &b, [&agents[0], &agents[1]], None).is_err());
+        }
     }
 }
 

@@ -534,7 +534,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
             } else {
                 trajectory.add_trajectories(&heads, chunk, x, config);
                 let reach = reach_of(&heads, chunk, x, config);
-                for ((sample, c), reach) in chunk.iter().zip(forward::candidates(&heads, config).0).zip(reach) {
+                for ((sample, c), reach) in chunk.iter().zip(forward::candidates(&heads, config).candidates).zip(reach) {
                     candidates.add(&c, &sample.agents[x], reach);
                 }
             }

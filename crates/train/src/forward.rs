@@ -9,9 +9,9 @@
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 pub use prospect_core::model::candidates::Candidates;
-use prospect_core::model::candidates::{PairCandidates, colliding_pairs, select_candidates};
+use prospect_core::model::candidates::{PairCandidates, colliding_pairs, select_candidates_kept};
 use prospect_core::model::config::ModelConfig;
-use prospect_core::model::input::{END_FEATURES, PairInput, point_features};
+use prospect_core::model::input::{END_FEATURES, PAIR_RULE_FEATURES, PairInput, pair_rule_flags, point_features};
 use prospect_core::model::pairs::{l_inf, pair_target, product_prior};
 use prospect_core::model::selection::{Margins, top_k};
 use prospect_core::scenario::FUTURE_STEPS;
@@ -32,6 +32,8 @@ pub struct HeadsOutput {
     pub score_logits: Tensor<2>,
     /// Per agent: the margins of the top-M selection.
     pub top_margins: Vec<Margins>,
+    /// Per agent: the index of each trajectory's target among the agent's targets.
+    pub top_targets: Vec<Vec<usize>>,
 }
 
 /// The marginal-stage loss terms (means over the batch).
@@ -142,21 +144,38 @@ pub fn heads_with(
         trajectories,
         score_logits,
         top_margins,
+        top_targets: chosen,
     }
 }
 
+/// Each agent's N candidates of a batch, the target each one was drawn to, and the
+/// margins of each agent's decisions.
+pub struct Drawn {
+    pub candidates: Vec<Candidates>,
+    /// Per agent, N indices among the agent's targets.
+    pub targets: Vec<Vec<usize>>,
+    pub margins: Vec<Margins>,
+}
+
 /// Duplicate rejection of the M trajectories to N, per agent of the batch (core's
-/// `select_candidates`), with the margins of each agent's decisions.
-pub fn candidates(output: &HeadsOutput, config: &ModelConfig) -> (Vec<Candidates>, Vec<Margins>) {
+/// `select_candidates`).
+pub fn candidates(output: &HeadsOutput, config: &ModelConfig) -> Drawn {
     let [b, m, t, _] = output.trajectories.dims();
     let points: Vec<f32> = to_vec(output.trajectories.clone());
     let logits: Vec<f32> = to_vec(output.score_logits.clone());
-    (0..b)
-        .map(|i| {
-            let (c, margins) = select_candidates(&points[i * m * t * 2..(i + 1) * m * t * 2], &logits[i * m..(i + 1) * m], config);
-            (c, margins.min(output.top_margins[i]))
-        })
-        .unzip()
+    let mut drawn = Drawn {
+        candidates: Vec::with_capacity(b),
+        targets: Vec::with_capacity(b),
+        margins: Vec::with_capacity(b),
+    };
+    for i in 0..b {
+        let (c, kept, margins) =
+            select_candidates_kept(&points[i * m * t * 2..(i + 1) * m * t * 2], &logits[i * m..(i + 1) * m], config);
+        drawn.candidates.push(c);
+        drawn.targets.push(kept.iter().map(|&k| output.top_targets[i][k]).collect());
+        drawn.margins.push(margins.min(output.top_margins[i]));
+    }
+    drawn
 }
 
 /// TNT's losses: target classification (the target nearest the ground-truth endpoint),
@@ -234,6 +253,8 @@ fn smooth_l1<const D: usize>(x: Tensor<D>) -> Tensor<D> {
 pub struct JointOutput {
     /// Each agent's candidates after the last joint layer.
     pub candidates: [Vec<Candidates>; 2],
+    /// The target each of them was drawn to.
+    pub targets: [Vec<Vec<usize>>; 2],
     /// `[B, N²]` pair logits, pair (i, j) at i·N + j.
     pub pair_logits: Tensor<2>,
     /// Per pair: the margins of every greedy decision so far.
@@ -256,9 +277,8 @@ pub fn joint(
     device: &Device,
 ) -> JointOutput {
     let encoded: [Encoded; 2] = [model.encoder.forward(&batches[0]), model.encoder.forward(&batches[1])];
-    let first = [0, 1].map(|x| candidates(&heads(model, encoded[x].agent.clone(), &batches[x], config), config));
-    let margins: Vec<Margins> = first[0].1.iter().zip(&first[1].1).map(|(a, b)| a.min(*b)).collect();
-    let [(a, _), (b, _)] = first;
+    let [a, b] = [0, 1].map(|x| candidates(&heads(model, encoded[x].agent.clone(), &batches[x], config), config));
+    let margins: Vec<Margins> = a.margins.iter().zip(&b.margins).map(|(a, b)| a.min(*b)).collect();
     let mut out = joint_from(model, pairs, batches, &encoded, [a, b], config, with_loss, device);
     for (m, earlier) in out.margins.iter_mut().zip(margins) {
         *m = m.min(earlier);
@@ -273,11 +293,13 @@ pub fn joint_from(
     pairs: &[&PairInput],
     batches: &[AgentBatch; 2],
     encoded: &[Encoded; 2],
-    mut candidates: [Vec<Candidates>; 2],
+    [first_a, first_b]: [Drawn; 2],
     config: &ModelConfig,
     with_loss: bool,
     device: &Device,
 ) -> JointOutput {
+    let mut candidates = [first_a.candidates, first_b.candidates];
+    let mut targets = [first_a.targets, first_b.targets];
     let block = model.joint.as_ref().expect("a joint model");
     let mut agent = [encoded[0].agent.clone(), encoded[1].agent.clone()];
     let mut margins = vec![Margins::NONE; pairs.len()];
@@ -301,17 +323,19 @@ pub fn joint_from(
                     None => l,
                 });
             }
-            let (next, m) = self::candidates(&output, config);
-            for (acc, m) in margins.iter_mut().zip(m) {
+            let next = self::candidates(&output, config);
+            for (acc, m) in margins.iter_mut().zip(next.margins) {
                 *acc = acc.min(m);
             }
-            candidates[x] = next;
+            candidates[x] = next.candidates;
+            targets[x] = next.targets;
             last_heads.push(output);
         }
     }
-    let pair_logits = pair_logits(model, pairs, &candidates, agent, config, device);
+    let pair_logits = pair_logits(model, pairs, &candidates, &targets, agent, config, device);
     JointOutput {
         candidates,
+        targets,
         pair_logits,
         margins,
         loss,
@@ -320,12 +344,14 @@ pub fn joint_from(
 }
 
 /// ψ over both agents' candidates (B's moved into A's frame) and their embeddings
-/// after the joint layers, plus the product prior when the config sets it → `[B, N²]`
-/// logits.
+/// after the joint layers, with `pair_rule` the junction's rule between the links of
+/// each pair's two targets (`targets`: the target each candidate was drawn to), plus
+/// the product prior when the config sets it → `[B, N²]` logits.
 pub fn pair_logits(
     model: &ProspectNet,
     pairs: &[&PairInput],
     candidates: &[Vec<Candidates>; 2],
+    targets: &[Vec<Vec<usize>>; 2],
     [agent_a, agent_b]: [Tensor<2>; 2],
     config: &ModelConfig,
     device: &Device,
@@ -338,7 +364,24 @@ pub fn pair_logits(
         .collect();
     let (probs_a, trajectories_a) = candidate_tensors(&candidates[0], 1, config, device);
     let (probs_b, trajectories_b) = candidate_tensors(&in_a, 1, config, device);
-    let psi = scorer.forward((probs_a, trajectories_a, agent_a), (probs_b, trajectories_b, agent_b));
+    let n = config.n;
+    let rule = config.pair_rule.then(|| {
+        // The rule's flags are data, like the candidates: core's `pair_rule_flags`.
+        let flags: Vec<f32> = pairs
+            .iter()
+            .enumerate()
+            .flat_map(|(i, pair)| {
+                let [ta, tb] = [0, 1].map(|x| targets[x][i].iter().map(|&t| t as f32).collect::<Vec<f32>>());
+                match &pair.rule {
+                    Some(r) => pair_rule_flags([&ta, &tb], [&r.target_links[0], &r.target_links[1]], &r.flags, r.links),
+                    // A pair made without the rule reads none (as core's forward).
+                    None => vec![0.0; n * n * PAIR_RULE_FEATURES],
+                }
+            })
+            .collect();
+        Tensor::from_data(TensorData::new(flags, vec![pairs.len(), n, n, PAIR_RULE_FEATURES]), device)
+    });
+    let psi = scorer.forward((probs_a, trajectories_a, agent_a), (probs_b, trajectories_b, agent_b), rule);
     if !config.pair_prior {
         return psi;
     }

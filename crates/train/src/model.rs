@@ -326,18 +326,20 @@ pub struct PairScorer {
 impl PairScorer {
     pub fn new(config: &ModelConfig, device: &Device) -> PairScorer {
         PairScorer {
-            mlp: Mlp::new(2 * (1 + 2 * FUTURE_STEPS + config.hidden), config.hidden, 1, device),
+            mlp: Mlp::new(config.pair_input_width(), config.hidden, 1, device),
         }
     }
 
     /// `probs_a/b [B, N]`, `trajectories_a/b [B, N, FUTURE_STEPS, 2]` (scaled, A's
     /// frame), `agent_a/b [B, h]` (the embeddings after the joint layers: the pair
-    /// loss trains the joint block through them) → logits `[B, N·N]`, pair (i, j) at
-    /// `i·N + j`.
+    /// loss trains the joint block through them), with `pair_rule` the pairs' flags of
+    /// the junction's rule `[B, N, N, PAIR_RULE_FEATURES]` (the last rows of the first
+    /// layer) → logits `[B, N·N]`, pair (i, j) at `i·N + j`.
     pub fn forward(
         &self,
         (probs_a, trajectories_a, agent_a): (Tensor<2>, Tensor<4>, Tensor<2>),
         (probs_b, trajectories_b, agent_b): (Tensor<2>, Tensor<4>, Tensor<2>),
+        rule: Option<Tensor<4>>,
     ) -> Tensor<2> {
         let [b, n, _, _] = trajectories_a.dims();
         let side = |probs: Tensor<2>, trajectories: Tensor<4>, agent: Tensor<2>| {
@@ -355,9 +357,9 @@ impl PairScorer {
         let d = a.dims()[2];
         let a = a.unsqueeze_dim::<4>(2).expand([b, n, n, d]);
         let bb = bb.unsqueeze_dim::<4>(1).expand([b, n, n, d]);
-        self.mlp
-            .forward(Tensor::cat(vec![a, bb], 3))
-            .reshape([b, n * n])
+        let mut rows = vec![a, bb];
+        rows.extend(rule);
+        self.mlp.forward(Tensor::cat(rows, 3)).reshape([b, n * n])
     }
 }
 

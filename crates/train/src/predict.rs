@@ -82,12 +82,12 @@ impl Predictor {
         });
         let (candidates, margins, logits) = match mode {
             Mode::Marginal | Mode::MarginalPool => {
-                let [(a, ma), (b, mb)] = [0, 1].map(|x| {
+                let [a, b] = [0, 1].map(|x| {
                     let encoded = self.model.encoder.forward(&batches[x]);
                     forward::candidates(&forward::heads(&self.model, encoded.agent, &batches[x], config), config)
                 });
-                let margins: Vec<Margins> = ma.iter().zip(&mb).map(|(x, y)| x.min(*y)).collect();
-                ([a, b], margins, None)
+                let margins: Vec<Margins> = a.margins.iter().zip(&b.margins).map(|(x, y)| x.min(*y)).collect();
+                ([a.candidates, b.candidates], margins, None)
             }
             Mode::Joint => {
                 let output = forward::joint(&self.model, pairs, &batches, config, false, device);

@@ -48,6 +48,7 @@ fn burn_exports_exactly_the_expected_tensors() {
         ModelConfig { subgraph_layers: 1, ..ModelConfig::default() },
         ModelConfig { subgraph_layers: 4, ..ModelConfig::default() },
         ModelConfig { attend_other_candidates: false, ..ModelConfig::default() },
+        ModelConfig { pair_rule: true, ..ModelConfig::default() },
     ];
     for (i, config) in configs.iter().enumerate() {
         let path = dir.path().join(format!("{i}.safetensors"));
@@ -173,6 +174,28 @@ fn every_stage_agrees_with_the_route_time_and_the_right_of_way() {
     stages_agree(&path);
 }
 
+/// The same with ψ reading the junction's rule between the links of each candidate
+/// pair's targets, stage by stage and as whole forwards: the rule follows each
+/// candidate's target through top-M and duplicate rejection on both sides.
+#[test]
+fn every_stage_agrees_with_the_rule_between_the_pairs_links() {
+    let config = ModelConfig { score_lanes: true, right_of_way: true, pair_rule: true, ..ModelConfig::default() };
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fresh.safetensors");
+    export::save(&ProspectNet::new(&config, &Device::flex()), &config, &path).unwrap();
+    stages_agree(&path);
+    let burn = Predictor::load(&path, &Device::flex()).unwrap();
+    let cpu = Model::from_safetensors(&std::fs::read(&path).unwrap()).unwrap();
+    let scenes: Vec<Scenario> = test_shard().into_iter().step_by(10).collect();
+    let result = compare(&burn.predict(&scenes, Mode::Joint).unwrap(), &cpu.predict_many(&scenes, Mode::Joint, 2).unwrap(), &Tolerances::default());
+    eprintln!("pair rule, joint on the test shard: {}", result.summary());
+    assert!(result.passed() && result.agreed > 0, "{}", result.summary());
+    // The shard's pairs do meet at junctions with a rule between their links.
+    let rules: Vec<PairInput> = scenes.iter().map(|s| PairInput::new(s, &config).unwrap()).collect();
+    let ruled = rules.iter().filter(|p| p.rule.as_ref().is_some_and(|r| r.flags.contains(&1.0))).count();
+    assert!(ruled > 0, "no pair of the shard has a rule between its links");
+}
+
 fn stages_agree(path: &std::path::Path) {
     let device = Device::flex();
     let burn = Predictor::load(path, &device).unwrap();
@@ -185,6 +208,7 @@ fn stages_agree(path: &std::path::Path) {
     let backend: &CpuBackend = cpu.backend();
     let (b, t, m, h) = (pairs.len(), config.features.targets.count, config.m, config.hidden);
     let mut candidates_of: Vec<Vec<Candidates>> = Vec::new();
+    let mut targets_of: Vec<Vec<Vec<usize>>> = Vec::new();
     let mut batches = Vec::new();
     let mut cpu_encoded = Vec::new();
     let mut burn_encoded = Vec::new();
@@ -218,9 +242,14 @@ fn stages_agree(path: &std::path::Path) {
         close("trajectories", &to_vec(given.trajectories.clone()), &traj.data, 2e-5);
         close("score logits", &to_vec(given.score_logits.clone()), &scores.data, 2e-5);
         // Core's candidates serve both from here on.
-        let set = block_on(backend.select_candidates(&traj, &scores, config)).unwrap();
-        let values = block_on(backend.read(&[&set.trajectories, &set.probs])).unwrap();
+        let set = block_on(backend.select_candidates(&traj, &scores, &top.targets, config)).unwrap();
+        let values = block_on(backend.read(&[&set.trajectories, &set.probs, &set.targets])).unwrap();
         let n = config.n;
+        // burn's candidates name the same targets.
+        let drawn = forward::candidates(&given, config);
+        let targets: Vec<Vec<usize>> = values[2].chunks(n).map(|t| t.iter().map(|&i| i as usize).collect()).collect();
+        assert_eq!(drawn.targets, targets, "the candidates' targets");
+        targets_of.push(targets);
         candidates_of.push(
             (0..b)
                 .map(|i| Candidates {
@@ -243,7 +272,8 @@ fn stages_agree(path: &std::path::Path) {
         let (keys, bias, mask) = forward::keys_of(block, &burn_encoded[x], &pairs, &candidates_of[y], x, config, &device);
         let burn_agent = to_vec(block.layers[0].forward(burn_encoded[x].agent.clone(), keys, bias, mask));
         let other: Vec<&Candidates> = candidates_of[y].iter().collect();
-        let set = forward.upload_candidates(&other).unwrap();
+        let other_targets: Vec<&[usize]> = targets_of[y].iter().map(|t| t.as_slice()).collect();
+        let set = forward.upload_candidates(&other, &other_targets).unwrap();
         let move_to_x: Vec<FrameMove> = moves(&pairs, y, x);
         let (ours, tensors) = &cpu_encoded[x];
         let cpu_agent = forward.joint_layer(0, &ours.agent, ours, tensors, &set, &move_to_x).unwrap();
@@ -256,18 +286,21 @@ fn stages_agree(path: &std::path::Path) {
         &burn.model,
         &pairs,
         &[candidates_of[0].clone(), candidates_of[1].clone()],
+        &[targets_of[0].clone(), targets_of[1].clone()],
         burn_agents,
         config,
         &device,
     ));
     let a: Vec<&Candidates> = candidates_of[0].iter().collect();
     let b_set: Vec<&Candidates> = candidates_of[1].iter().collect();
+    let [ta, tb] = [0, 1].map(|x| targets_of[x].iter().map(|t| t.as_slice()).collect::<Vec<&[usize]>>());
     let b_in_a = backend
-        .move_candidates(&forward.upload_candidates(&b_set).unwrap(), &moves(&pairs, 1, 0))
+        .move_candidates(&forward.upload_candidates(&b_set, &tb).unwrap(), &moves(&pairs, 1, 0))
         .unwrap();
     let cpu_agents = [&cpu_encoded[0].0.agent, &cpu_encoded[1].0.agent];
+    let rule = forward.upload_rule(&pairs).unwrap();
     let mut cpu_logits = backend
-        .pair_scorer(cpu.params(), &forward.upload_candidates(&a).unwrap(), &b_in_a, cpu_agents)
+        .pair_scorer(cpu.params(), &forward.upload_candidates(&a, &ta).unwrap(), &b_in_a, cpu_agents, rule.as_ref())
         .unwrap();
     if config.pair_prior {
         // The forward adds the product prior on the host, after ψ.

@@ -10,7 +10,7 @@ use std::future::{Future, ready};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use prospect_core::features::VECTOR_FEATURES;
-use prospect_core::model::backend::{AgentTensors, Backend, CandidateSet, SubgraphInput, SubgraphOutput, TopM};
+use prospect_core::model::backend::{AgentTensors, Backend, CandidateSet, PairRuleTensors, SubgraphInput, SubgraphOutput, TopM};
 use prospect_core::model::candidates::FrameMove;
 use prospect_core::model::config::ModelConfig;
 use prospect_core::model::input::STATE_FEATURES;
@@ -476,7 +476,7 @@ impl Backend for GpuBackend {
         let b = agent.batch();
         let m = top.log_probs.shape.get(1).copied().unwrap_or(0);
         expect("score_head", "trajectories", trajectories, &[b, m, FUTURE_STEPS, 2])?;
-        let rows = self.score_rows(params, trajectories, top, &inputs.constant_velocity_end, b, m)?;
+        let rows = self.score_rows(params, trajectories, top, inputs, b, m)?;
         let width = params.config.score_row_width();
         let logits = self.split_mlp(&params.buffer, &params.score, agent, &rows, m, width)?;
         Ok(GpuTensor {
@@ -489,9 +489,10 @@ impl Backend for GpuBackend {
         &self,
         trajectories: &GpuTensor,
         score_logits: &GpuTensor,
+        targets: &GpuTensor,
         config: &ModelConfig,
     ) -> impl Future<Output = Result<CandidateSet<GpuTensor>, GpuError>> {
-        ready(self.select_candidates_kernel(trajectories, score_logits, config))
+        ready(self.select_candidates_kernel(trajectories, score_logits, targets, config))
     }
 
     fn move_candidates(&self, candidates: &CandidateSet<GpuTensor>, moves: &[FrameMove]) -> Result<CandidateSet<GpuTensor>, GpuError> {
@@ -507,6 +508,7 @@ impl Backend for GpuBackend {
         Ok(CandidateSet {
             trajectories: self.move_points(&candidates.trajectories, &relative)?,
             probs: candidates.probs.clone(),
+            targets: candidates.targets.clone(),
             margins: candidates.margins.clone(),
         })
     }
@@ -569,7 +571,8 @@ impl Backend for GpuBackend {
         a: &CandidateSet<GpuTensor>,
         b_in_a: &CandidateSet<GpuTensor>,
         agents: [&GpuTensor; 2],
+        rule: Option<&PairRuleTensors<GpuTensor>>,
     ) -> Result<GpuTensor, GpuError> {
-        self.pair_scores(params, a, b_in_a, agents)
+        self.pair_scores(params, a, b_in_a, agents, rule)
     }
 }

@@ -12,10 +12,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::cpu::ops::{self, GruGate, ShapeError, check, layer_norm, matmul_acc};
 use crate::features::VECTOR_FEATURES;
-use crate::model::backend::{AgentTensors, Backend, CandidateSet, SubgraphInput, SubgraphOutput, TopM};
-use crate::model::candidates::{FrameMove, select_candidates};
+use crate::model::backend::{AgentTensors, Backend, CandidateSet, PairRuleTensors, SubgraphInput, SubgraphOutput, TopM};
+use crate::model::candidates::{FrameMove, select_candidates_kept};
 use crate::model::config::ModelConfig;
-use crate::model::input::{END_FEATURES, STATE_FEATURES, point_features};
+use crate::model::input::{END_FEATURES, PAIR_RULE_FEATURES, STATE_FEATURES, pair_rule_flags, point_features};
 use crate::model::motion;
 use crate::model::params::{AttentionParams, GateParams, LinearParams, MlpParams, ModelParams, PAIR_SIDE};
 use crate::model::selection::top_k;
@@ -157,17 +157,23 @@ impl CpuBackend {
         a: &CandidateSet<CpuTensor>,
         b_in_a: &CandidateSet<CpuTensor>,
         agents: [&CpuTensor; 2],
+        rule: Option<&PairRuleTensors<CpuTensor>>,
     ) -> Result<CpuTensor, CpuError> {
-        let setup = pair_setup(params, a, b_in_a, agents)?;
+        let setup = pair_setup(params, a, b_in_a, agents, rule)?;
         let PairSetup { mlp, n, batch, side, .. } = setup;
         let mut out = CpuTensor::zeros(&[batch, n * n]);
         for b in 0..batch {
             let (sa, sb) = setup.sides(b);
-            let mut x = Vec::with_capacity(n * n * 2 * side);
+            let flags = setup.rule_flags(b);
+            let mut x = Vec::with_capacity(n * n * params.config.pair_input_width());
             for i in 0..n {
                 for j in 0..n {
                     x.extend_from_slice(&sa[i * side..(i + 1) * side]);
                     x.extend_from_slice(&sb[j * side..(j + 1) * side]);
+                    if let Some(f) = &flags {
+                        let at = (i * n + j) * PAIR_RULE_FEATURES;
+                        x.extend_from_slice(&f[at..at + PAIR_RULE_FEATURES]);
+                    }
                 }
             }
             out.row_mut(b).copy_from_slice(&self.mlp(mlp, &x));
@@ -210,6 +216,8 @@ struct PairSetup<'a> {
     side: usize,
     sets: [&'a CandidateSet<CpuTensor>; 2],
     agents: [&'a CpuTensor; 2],
+    /// With `pair_rule`, the pairs' rule tables.
+    rule: Option<&'a PairRuleTensors<CpuTensor>>,
 }
 
 impl PairSetup<'_> {
@@ -220,6 +228,18 @@ impl PairSetup<'_> {
             pair_sides(self.params, self.sets[1], self.agents[1], b, self.n),
         )
     }
+
+    /// With `pair_rule`, the rule's flags `[N, N, PAIR_RULE_FEATURES]` of pair `b`.
+    fn rule_flags(&self, b: usize) -> Option<Vec<f32>> {
+        self.rule.map(|r| {
+            pair_rule_flags(
+                [self.sets[0].targets.row(b), self.sets[1].targets.row(b)],
+                [r.target_links[0].row(b), r.target_links[1].row(b)],
+                r.flags.row(b),
+                r.links,
+            )
+        })
+    }
 }
 
 fn pair_setup<'a>(
@@ -227,6 +247,7 @@ fn pair_setup<'a>(
     a: &'a CandidateSet<CpuTensor>,
     b_in_a: &'a CandidateSet<CpuTensor>,
     agents: [&'a CpuTensor; 2],
+    rule: Option<&'a PairRuleTensors<CpuTensor>>,
 ) -> Result<PairSetup<'a>, CpuError> {
     let mlp = params.params.pair.as_ref().ok_or(CpuError::Missing {
         op: "pair_scorer",
@@ -240,6 +261,23 @@ fn pair_setup<'a>(
     for (what, t) in [("A's embedding", agents[0]), ("B's embedding", agents[1])] {
         t.check_shape("pair_scorer", what, &[batch, params.config.hidden])?;
     }
+    let rule = if params.config.pair_rule {
+        let r = rule.ok_or(CpuError::Missing {
+            op: "pair_scorer",
+            what: "junction's rule between the pairs' ways (the config's pair_rule)".into(),
+        })?;
+        for (what, t) in [("A's candidate targets", &a.targets), ("B's candidate targets", &b_in_a.targets)] {
+            t.check_shape("pair_scorer", what, &[batch, n])?;
+        }
+        let count = params.config.features.targets.count;
+        for (what, t) in [("A's target links", &r.target_links[0]), ("B's target links", &r.target_links[1])] {
+            t.check_shape("pair_scorer", what, &[batch, count])?;
+        }
+        r.flags.check_shape("pair_scorer", "rule flags", &[batch, r.links[0], r.links[1], PAIR_RULE_FEATURES])?;
+        Some(r)
+    } else {
+        None
+    };
     Ok(PairSetup {
         params,
         mlp,
@@ -248,6 +286,7 @@ fn pair_setup<'a>(
         side: PAIR_SIDE + params.config.hidden,
         sets: [a, b_in_a],
         agents,
+        rule,
     })
 }
 
@@ -461,33 +500,28 @@ impl Backend for CpuBackend {
             let t = log_probs.stride();
             offsets.check_shape("top_m", "offsets", &[batch, t, 2])?;
             inputs.targets.check_shape("top_m", "targets", &[batch, t, 2])?;
-            // A target's lane features are all of its features after its END_FEATURES.
-            let width = inputs.target_features.shape.last().copied().unwrap_or(0);
-            let lane_width = width.saturating_sub(END_FEATURES);
-            inputs.target_features.check_shape("top_m", "target features", &[batch, t, END_FEATURES + lane_width])?;
             let mut endpoints = CpuTensor::zeros(&[batch, m, 2]);
             let mut top_log_probs = CpuTensor::zeros(&[batch, m]);
-            let mut lanes = CpuTensor::zeros(&[batch, m, lane_width]);
+            let mut top_targets = CpuTensor::zeros(&[batch, m]);
             let mut margins = CpuTensor::zeros(&[batch, 2]);
             for b in 0..batch {
                 let lp = log_probs.row(b);
                 let top = top_k(lp, m);
                 let (targets, offs) = (inputs.targets.row(b), offsets.row(b));
                 let (e, l) = (endpoints.row_mut(b), &mut top_log_probs.data[b * m..(b + 1) * m]);
-                let (features, lane) = (inputs.target_features.row(b), lanes.row_mut(b));
+                let chosen = &mut top_targets.data[b * m..(b + 1) * m];
                 for (k, &i) in top.kept.iter().enumerate() {
                     e[2 * k] = targets[2 * i] + offs[2 * i];
                     e[2 * k + 1] = targets[2 * i + 1] + offs[2 * i + 1];
                     l[k] = lp[i];
-                    lane[k * lane_width..(k + 1) * lane_width]
-                        .copy_from_slice(&features[(i + 1) * width - lane_width..(i + 1) * width]);
+                    chosen[k] = i as f32;
                 }
                 margins.row_mut(b).copy_from_slice(&[top.margins.score, top.margins.distance]);
             }
             Ok(TopM {
                 endpoints,
                 log_probs: top_log_probs,
-                lanes,
+                targets: top_targets,
                 margins,
             })
         })())
@@ -526,8 +560,11 @@ impl Backend for CpuBackend {
         let m = top.log_probs.stride();
         trajectories.check_shape("score_head", "trajectories", &[batch, m, FUTURE_STEPS, 2])?;
         let (width, lane_width) = (params.config.score_row_width(), params.config.lane_features());
+        let features_width = END_FEATURES + lane_width;
+        let t = inputs.target_mask.stride();
         if params.config.score_lanes {
-            top.lanes.check_shape("score_head", "lane features", &[batch, m, lane_width])?;
+            top.targets.check_shape("score_head", "targets", &[batch, m])?;
+            inputs.target_features.check_shape("score_head", "target features", &[batch, t, features_width])?;
         }
         let mut logits = CpuTensor::zeros(&[batch, m]);
         for b in 0..batch {
@@ -546,7 +583,16 @@ impl Backend for CpuBackend {
                 rows.extend_from_slice(&end_features[k * END_FEATURES..(k + 1) * END_FEATURES]);
                 rows.push(top.log_probs.row(b)[k]);
                 if params.config.score_lanes {
-                    rows.extend_from_slice(&top.lanes.row(b)[k * lane_width..(k + 1) * lane_width]);
+                    // A target's lane features are all of its features after its END_FEATURES.
+                    let i = top.targets.row(b)[k] as usize;
+                    let features = inputs.target_features.row(b);
+                    let lane = features.get(i * features_width + END_FEATURES..(i + 1) * features_width).ok_or(CpuError::Shape {
+                        op: "score_head",
+                        what: "a trajectory's target index",
+                        found: vec![i],
+                        expected: vec![t],
+                    })?;
+                    rows.extend_from_slice(lane);
                 }
             }
             let out = self.split_mlp(&params.params.heads.score, agent.row(b), &rows, width);
@@ -559,23 +605,30 @@ impl Backend for CpuBackend {
         &self,
         trajectories: &CpuTensor,
         score_logits: &CpuTensor,
+        targets: &CpuTensor,
         config: &ModelConfig,
     ) -> impl Future<Output = Result<CandidateSet<CpuTensor>, CpuError>> {
         ready((|| {
             let (batch, n) = (score_logits.batch(), config.n);
             let m = score_logits.stride();
             trajectories.check_shape("select_candidates", "trajectories", &[batch, m, FUTURE_STEPS, 2])?;
+            targets.check_shape("select_candidates", "targets", &[batch, m])?;
             let mut set = CandidateSet {
                 trajectories: CpuTensor::zeros(&[batch, n, FUTURE_STEPS, 2]),
                 probs: CpuTensor::zeros(&[batch, n]),
+                targets: CpuTensor::zeros(&[batch, n]),
                 margins: CpuTensor::zeros(&[batch, 2]),
             };
             for b in 0..batch {
-                let (candidates, margins) = select_candidates(trajectories.row(b), score_logits.row(b), config);
+                let (candidates, kept, margins) = select_candidates_kept(trajectories.row(b), score_logits.row(b), config);
                 let flat: Vec<f32> = candidates.trajectories.iter().flatten().flatten().copied().collect();
                 check("select_candidates", "candidates", flat.len(), n * FUTURE_STEPS * 2)?;
                 set.trajectories.row_mut(b).copy_from_slice(&flat);
                 set.probs.row_mut(b).copy_from_slice(&candidates.probs);
+                let top = targets.row(b);
+                for (out, &k) in set.targets.row_mut(b).iter_mut().zip(&kept) {
+                    *out = top[k];
+                }
                 set.margins.row_mut(b).copy_from_slice(&[margins.score, margins.distance]);
             }
             Ok(set)
@@ -595,6 +648,7 @@ impl Backend for CpuBackend {
         Ok(CandidateSet {
             trajectories,
             probs: candidates.probs.clone(),
+            targets: candidates.targets.clone(),
             margins: candidates.margins.clone(),
         })
     }
@@ -687,11 +741,14 @@ impl Backend for CpuBackend {
         a: &CandidateSet<CpuTensor>,
         b_in_a: &CandidateSet<CpuTensor>,
         agents: [&CpuTensor; 2],
+        rule: Option<&PairRuleTensors<CpuTensor>>,
     ) -> Result<CpuTensor, CpuError> {
-        let setup = pair_setup(params, a, b_in_a, agents)?;
+        let setup = pair_setup(params, a, b_in_a, agents, rule)?;
         let PairSetup { mlp, n, batch, side, .. } = setup;
         let h = mlp.input.out_dim;
         let w = &mlp.input.weight;
+        // With `pair_rule`, the rows of the rule's flags follow both sides' rows.
+        let rule_rows = &w[2 * side * h..];
         let mut out = CpuTensor::zeros(&[batch, n * n]);
         for b in 0..batch {
             // ψ's first layer split by rows: U_i for A's candidate i, V_j (+ bias) for B's j.
@@ -699,11 +756,17 @@ impl Backend for CpuBackend {
             let mut u = vec![0.0; n * h];
             self.matmul(&sa, side, &w[..side * h], h, &mut u);
             let mut v = repeat(&mlp.input.bias, n);
-            self.matmul(&sb, side, &w[side * h..], h, &mut v);
+            self.matmul(&sb, side, &w[side * h..2 * side * h], h, &mut v);
+            let flags = setup.rule_flags(b);
             let mut pre = Vec::with_capacity(n * n * h);
             for i in 0..n {
                 for j in 0..n {
+                    let at = pre.len();
                     pre.extend(u[i * h..(i + 1) * h].iter().zip(&v[j * h..(j + 1) * h]).map(|(x, y)| x + y));
+                    if let Some(f) = &flags {
+                        let f = &f[(i * n + j) * PAIR_RULE_FEATURES..(i * n + j + 1) * PAIR_RULE_FEATURES];
+                        matmul_acc(f, PAIR_RULE_FEATURES, rule_rows, h, &mut pre[at..at + h]);
+                    }
                 }
             }
             layer_norm(&mut pre, &mlp.norm.gamma, &mlp.norm.beta, true);

@@ -61,9 +61,9 @@ pub struct TopM<T> {
     pub endpoints: T,
     /// `[B, M]`: the log-probabilities of their targets.
     pub log_probs: T,
-    /// `[B, M, ModelConfig::lane_features]`: their targets' lane features (all of their
-    /// target features after the [`crate::model::input::END_FEATURES`]).
-    pub lanes: T,
+    /// `[B, M]`: the index of each one's target among the agent's targets (as f32), by
+    /// which the score head finds its lane features and a candidate its link.
+    pub targets: T,
     /// `[B, 2]`: the decision margins (score, distance) of the selection.
     pub margins: T,
 }
@@ -74,8 +74,24 @@ pub struct CandidateSet<T> {
     pub trajectories: T,
     /// `[B, N]`.
     pub probs: T,
+    /// `[B, N]`: the index of the target each one was drawn to, among the agent's
+    /// targets (as f32; −1 where it is not known).
+    pub targets: T,
     /// `[B, 2]`: the decision margins (score, distance) of the selection.
     pub margins: T,
+}
+
+/// The junction's rule between the two agents of each of B pairs
+/// ([`crate::model::input::PairRule`] stacked, its link tables padded to the batch's
+/// most links, at least one), which ψ reads with `ModelConfig::pair_rule`.
+pub struct PairRuleTensors<T> {
+    /// Per agent `[B, T]`: each target's link, an index into the pair's table; −1 for
+    /// none.
+    pub target_links: [T; 2],
+    /// `[B, L_A, L_B, PAIR_RULE_FEATURES]`.
+    pub flags: T,
+    /// `[L_A, L_B]`.
+    pub links: [usize; 2],
 }
 
 pub trait Backend {
@@ -171,11 +187,14 @@ pub trait Backend {
         inputs: &AgentTensors<Self::Tensor>,
     ) -> Result<Self::Tensor, Self::Error>;
 
-    /// Duplicate rejection M → N ([`crate::model::candidates::select_candidates`]).
+    /// Duplicate rejection M → N ([`crate::model::candidates::select_candidates`]);
+    /// `targets` `[B, M]` the target of each trajectory ([`TopM::targets`]), which the
+    /// kept ones carry on.
     fn select_candidates(
         &self,
         trajectories: &Self::Tensor,
         score_logits: &Self::Tensor,
+        targets: &Self::Tensor,
         config: &ModelConfig,
     ) -> impl Future<Output = Result<CandidateSet<Self::Tensor>, Self::Error>>;
 
@@ -211,12 +230,16 @@ pub trait Backend {
 
     /// ψ(s_A, ĥ_A, s_B, ĥ_B) over all N × N pairs of A's candidates and B's (both in
     /// A's frame), with both agents' embeddings after the joint layers (`agents`:
-    /// `[B, h]` each) → logits `[B, N·N]`, pair (i, j) at i·N + j.
+    /// `[B, h]` each) → logits `[B, N·N]`, pair (i, j) at i·N + j. With
+    /// `ModelConfig::pair_rule` ψ also reads each pair's flags of `rule` (required
+    /// then) at the links of its two candidates' targets
+    /// ([`crate::model::input::pair_rule_flags`]).
     fn pair_scorer(
         &self,
         params: &Self::Params,
         a: &CandidateSet<Self::Tensor>,
         b_in_a: &CandidateSet<Self::Tensor>,
         agents: [&Self::Tensor; 2],
+        rule: Option<&PairRuleTensors<Self::Tensor>>,
     ) -> Result<Self::Tensor, Self::Error>;
 }

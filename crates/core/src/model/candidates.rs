@@ -65,6 +65,12 @@ impl Candidates {
 /// `score_logits` `[M]` → the N best separated ones (`config.duplicate`), their
 /// probabilities renormalised over the N, and the margins of the decisions.
 pub fn select_candidates(trajectories: &[f32], score_logits: &[f32], config: &ModelConfig) -> (Candidates, Margins) {
+    let (candidates, _, margins) = select_candidates_kept(trajectories, score_logits, config);
+    (candidates, margins)
+}
+
+/// [`select_candidates`] with the index among the M of each kept trajectory.
+pub fn select_candidates_kept(trajectories: &[f32], score_logits: &[f32], config: &ModelConfig) -> (Candidates, Vec<usize>, Margins) {
     let m = score_logits.len();
     let steps = if m == 0 { 0 } else { trajectories.len() / (2 * m) };
     let scale = config.coordinate_scale;
@@ -82,7 +88,7 @@ pub fn select_candidates(trajectories: &[f32], score_logits: &[f32], config: &Mo
         probs: kept.iter().map(|&k| probs[k] / total).collect(),
         trajectories: kept.iter().map(|&k| all[k].clone()).collect(),
     };
-    (candidates, margins)
+    (candidates, kept, margins)
 }
 
 /// One scenario's pair as the selection sees it: both agents' frames, box sizes and

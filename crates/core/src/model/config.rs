@@ -2,7 +2,8 @@
 //! safetensors metadata), so a weights file carries the shapes it was trained with.
 
 use crate::features::{FeatureConfig, VECTOR_FEATURES};
-use crate::model::input::{END_FEATURES, LANE_FEATURES, RIGHT_OF_WAY_FEATURES};
+use crate::model::input::{END_FEATURES, LANE_FEATURES, PAIR_RULE_FEATURES, RIGHT_OF_WAY_FEATURES};
+use crate::model::params::PAIR_SIDE;
 use crate::model::selection::{Confidence, SelectionConfig};
 use crate::scenario::FUTURE_STEPS;
 
@@ -75,6 +76,15 @@ pub struct ModelConfig {
     /// not read.
     #[serde(default)]
     pub right_of_way: bool,
+    /// true: ψ also reads, per candidate pair (i, j), the junction's rule between the
+    /// links of the ways to their targets (`model::input::PairRule`: whether i's link
+    /// gives way to j's, and whether j's gives way to i's), in rows of its first layer
+    /// of their own: who of a pair goes first is a relation between the two ways, which
+    /// neither agent's features alone can carry (docs/training.md, "The right of way
+    /// between two candidates"). false (the shipped weights; files without the field):
+    /// not read.
+    #[serde(default)]
+    pub pair_rule: bool,
     /// Duplicate rejection of the M trajectories down to N.
     pub duplicate: DuplicateConfig,
     /// Temperature of the trajectory-scoring target softmax(−D/α), metres.
@@ -118,6 +128,7 @@ impl Default for ModelConfig {
             score_lanes: false,
             route_time: false,
             right_of_way: false,
+            pair_rule: false,
             duplicate: DuplicateConfig {
                 threshold_m: 2.0,
                 decay: 0.5,
@@ -323,6 +334,12 @@ impl ModelConfig {
         2 * FUTURE_STEPS + END_FEATURES + 1 + if self.score_lanes { self.lane_features() } else { 0 }
     }
 
+    /// Width of ψ's input: each agent's side (probability, trajectory, embedding), then
+    /// with `pair_rule` the pair's [`PAIR_RULE_FEATURES`].
+    pub fn pair_input_width(&self) -> usize {
+        2 * (PAIR_SIDE + self.hidden) + if self.pair_rule { PAIR_RULE_FEATURES } else { 0 }
+    }
+
     /// FLOPs of one forward of one pair, both agents included: the marginal stage on
     /// both agents, and for a joint config the Q joint layers (each re-predicting both
     /// agents' candidates) and the pair scoring of N² pairs.
@@ -362,7 +379,7 @@ impl ModelConfig {
             count.joint_block = q * 2 * (gru + attention);
             count.marginal_heads += q * 2 * heads_one;
             // ψ over [s ; ĥ] of both agents.
-            count.pair_scoring = mlp(n * n, 2 * (1 + out + h), 1);
+            count.pair_scoring = mlp(n * n, self.pair_input_width() as u64, 1);
         }
         count
     }

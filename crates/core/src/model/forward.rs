@@ -6,12 +6,12 @@
 
 use crate::features::VECTOR_FEATURES;
 use crate::metrics::eval::PredictionRecord;
-use crate::model::backend::{AgentTensors, Backend, CandidateSet, SubgraphInput};
+use crate::model::backend::{AgentTensors, Backend, CandidateSet, PairRuleTensors, SubgraphInput};
 use crate::model::candidates::{
     Candidates, FrameMove, PairCandidates, joint_selection, marginal_pool_selection, marginal_selection,
 };
 use crate::model::config::{ModelConfig, Stage};
-use crate::model::input::{AgentInput, PairInput, STATE_FEATURES};
+use crate::model::input::{AgentInput, PAIR_RULE_FEATURES, PairInput, PairRule, STATE_FEATURES};
 use crate::model::pairs::product_prior;
 use crate::model::selection::Margins;
 use crate::scenario::FUTURE_STEPS;
@@ -101,16 +101,52 @@ impl<B: Backend> Forward<'_, B> {
         })
     }
 
-    /// Host candidates (one per batch row) as a backend candidate set.
-    pub fn upload_candidates(&self, candidates: &[&Candidates]) -> Result<CandidateSet<B::Tensor>, B::Error> {
+    /// Host candidates (one per batch row) as a backend candidate set, with the index
+    /// of the target each one was drawn to (`targets[row]`, N each).
+    pub fn upload_candidates(&self, candidates: &[&Candidates], targets: &[&[usize]]) -> Result<CandidateSet<B::Tensor>, B::Error> {
         let (b, n) = (candidates.len(), self.config.n);
         let trajectories: Vec<f32> = candidates.iter().flat_map(|c| c.trajectories.iter().flatten().flatten().copied()).collect();
         let probs: Vec<f32> = candidates.iter().flat_map(|c| c.probs.iter().copied()).collect();
+        let targets: Vec<f32> = targets.iter().flat_map(|t| t.iter().map(|&i| i as f32)).collect();
         Ok(CandidateSet {
             trajectories: self.backend.upload(&trajectories, &[b, n, FUTURE_STEPS, 2])?,
             probs: self.backend.upload(&probs, &[b, n])?,
+            targets: self.backend.upload(&targets, &[b, n])?,
             margins: self.backend.upload(&vec![f32::INFINITY; 2 * b], &[b, 2])?,
         })
+    }
+
+    /// The junction's rule of each pair as backend tensors, where the config has ψ read
+    /// it (`ModelConfig::pair_rule`; None otherwise). The link tables are padded to
+    /// the batch's most links, and at least one, so that no buffer is empty.
+    pub fn upload_rule(&self, pairs: &[&PairInput]) -> Result<Option<PairRuleTensors<B::Tensor>>, B::Error> {
+        if !self.config.pair_rule {
+            return Ok(None);
+        }
+        let (b, count) = (pairs.len(), self.config.features.targets.count);
+        let rules: Vec<Option<&PairRule>> = pairs.iter().map(|p| p.rule.as_ref()).collect();
+        let links = [0, 1].map(|x| rules.iter().flatten().map(|r| r.links[x]).max().unwrap_or(0).max(1));
+        let mut flags = vec![0.0; b * links[0] * links[1] * PAIR_RULE_FEATURES];
+        let mut target_links = [vec![-1.0; b * count], vec![-1.0; b * count]];
+        for (row, rule) in rules.iter().enumerate() {
+            // A pair made without the rule reads none.
+            let Some(rule) = rule else { continue };
+            for x in 0..2 {
+                let n = rule.target_links[x].len().min(count);
+                target_links[x][row * count..row * count + n].copy_from_slice(&rule.target_links[x][..n]);
+            }
+            let table = &mut flags[row * links[0] * links[1] * PAIR_RULE_FEATURES..];
+            for k in 0..rule.links[0] {
+                let from = &rule.flags[k * rule.links[1] * PAIR_RULE_FEATURES..(k + 1) * rule.links[1] * PAIR_RULE_FEATURES];
+                table[k * links[1] * PAIR_RULE_FEATURES..][..from.len()].copy_from_slice(from);
+            }
+        }
+        let [a, bb] = target_links;
+        Ok(Some(PairRuleTensors {
+            target_links: [self.backend.upload(&a, &[b, count])?, self.backend.upload(&bb, &[b, count])?],
+            flags: self.backend.upload(&flags, &[b, links[0], links[1], PAIR_RULE_FEATURES])?,
+            links,
+        }))
     }
 
     /// The polyline subgraph, the global graph and the agent embedding.
@@ -132,7 +168,9 @@ impl<B: Backend> Forward<'_, B> {
         let top = backend.top_m(&log_probs, &offsets, inputs, self.config.m).await?;
         let trajectories = backend.motion_head(self.params, agent, &top)?;
         let score_logits = backend.score_head(self.params, agent, &trajectories, &top, inputs)?;
-        let candidates = backend.select_candidates(&trajectories, &score_logits, self.config).await?;
+        let candidates = backend
+            .select_candidates(&trajectories, &score_logits, &top.targets, self.config)
+            .await?;
         Ok(Predicted {
             candidates,
             top_margins: top.margins,
@@ -213,7 +251,8 @@ impl<B: Backend> Forward<'_, B> {
             }
             let b_in_a = backend.move_candidates(&predicted[1].candidates, &moves(pairs, 1, 0))?;
             let agents = [0, 1].map(|x| agent_now[x].as_ref().unwrap_or(&encoded[x].agent));
-            pair_logits = Some(backend.pair_scorer(self.params, &predicted[0].candidates, &b_in_a, agents)?);
+            let rule = self.upload_rule(pairs)?;
+            pair_logits = Some(backend.pair_scorer(self.params, &predicted[0].candidates, &b_in_a, agents, rule.as_ref())?);
         }
         let mut wanted: Vec<&B::Tensor> = Vec::new();
         for p in &predicted {

@@ -78,6 +78,88 @@ pub fn right_of_way(
     [f32::from(u8::from(gives_way)), f32::from(u8::from(has_way))]
 }
 
+/// With `ModelConfig::pair_rule`, ψ reads two flags per candidate pair ([`PairRule`]).
+pub const PAIR_RULE_FEATURES: usize = 2;
+
+/// The junction's rule between the two agents' ways, per pair of targets, as ψ reads
+/// it (`ModelConfig::pair_rule`): each target's link (the first junction lane of the
+/// way to it, `lanes::Route::junction`) as an index into its agent's distinct links,
+/// and the rule between every link of A and every link of B. A candidate pair (i, j)
+/// reads the flags of its two targets' links ([`pair_rule_flags`]). Who of a pair goes
+/// first is this relation between the two ways: a left turn gives way to the oncoming
+/// straight on, not to the oncoming left turn.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairRule {
+    /// Per agent, `[T]`: the index of each target's link among the agent's links, −1
+    /// for a target before no junction, a fallback target and padding.
+    pub target_links: [Vec<f32>; 2],
+    /// How many distinct links each agent's targets lead through.
+    pub links: [usize; 2],
+    /// `[links[0], links[1], PAIR_RULE_FEATURES]`: for A's link k and B's link l,
+    /// `[1 when k gives way to l, 1 when l gives way to k]` (`Lane::yields_to`; both 0
+    /// where the map does not say, and for links of different junctions).
+    pub flags: Vec<f32>,
+}
+
+impl PairRule {
+    /// The rule between the links of two agents' targets: `links[x][t]` the scenario
+    /// lane of agent x's target t's link, `count` targets per agent (padding −1).
+    pub fn new(scenario: &Scenario, links: [&[Option<usize>]; 2], count: usize) -> PairRule {
+        let mut distinct: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+        let target_links = [0, 1].map(|x| {
+            let mut out = vec![-1.0; count];
+            for (slot, link) in out.iter_mut().zip(links[x]) {
+                if let Some(lane) = *link {
+                    let k = distinct[x].iter().position(|&l| l == lane).unwrap_or_else(|| {
+                        distinct[x].push(lane);
+                        distinct[x].len() - 1
+                    });
+                    *slot = k as f32;
+                }
+            }
+            out
+        });
+        let lanes = &scenario.map.lanes;
+        let gives_way = |from: usize, to: usize| lanes[from].yields_to.as_ref().is_some_and(|ids| ids.contains(&lanes[to].id));
+        let mut flags = Vec::with_capacity(distinct[0].len() * distinct[1].len() * PAIR_RULE_FEATURES);
+        for &k in &distinct[0] {
+            for &l in &distinct[1] {
+                flags.extend([gives_way(k, l), gives_way(l, k)].map(|f| f32::from(u8::from(f))));
+            }
+        }
+        PairRule {
+            target_links,
+            links: [distinct[0].len(), distinct[1].len()],
+            flags,
+        }
+    }
+}
+
+/// The rule's flags of every candidate pair: `targets[x]` `[N]` the target index of
+/// each of agent x's candidates (as f32; negative for none), `target_links` and
+/// `flags` one pair's [`PairRule`] with its link tables padded to `links` → `[N, N,
+/// PAIR_RULE_FEATURES]`, pair (i, j) at i·N + j; 0 for a candidate without a link.
+/// The CPU reference of `pair_rule.wgsl`.
+pub fn pair_rule_flags(targets: [&[f32]; 2], target_links: [&[f32]; 2], flags: &[f32], links: [usize; 2]) -> Vec<f32> {
+    let link = |x: usize, t: f32| -> Option<usize> {
+        let slot = *target_links[x].get(usize::try_from(t as i64).ok()?)?;
+        (slot >= 0.0).then_some(slot as usize).filter(|&k| k < links[x])
+    };
+    let mut out = Vec::with_capacity(targets[0].len() * targets[1].len() * PAIR_RULE_FEATURES);
+    for &ti in targets[0] {
+        for &tj in targets[1] {
+            match (link(0, ti), link(1, tj)) {
+                (Some(k), Some(l)) => {
+                    let at = (k * links[1] + l) * PAIR_RULE_FEATURES;
+                    out.extend_from_slice(&flags[at..at + PAIR_RULE_FEATURES]);
+                }
+                _ => out.extend([0.0; PAIR_RULE_FEATURES]),
+            }
+        }
+    }
+    out
+}
+
 /// The agent's own state now (see [`agent_state`]).
 pub const STATE_FEATURES: usize = 6;
 /// The unit of the state's velocities, m/s.
@@ -152,6 +234,8 @@ impl Truth {
 pub struct PairInput {
     pub scenario_id: String,
     pub agents: [AgentInput; 2],
+    /// With `ModelConfig::pair_rule`, the junction's rule between the two agents' ways.
+    pub rule: Option<PairRule>,
 }
 
 /// What can stop a scenario from becoming model inputs.
@@ -167,12 +251,15 @@ impl PairInput {
         // One search of each agent's lanes ahead serves both agents' inputs.
         let (ahead_a, ahead_b) = (features::lanes_ahead(scenario, a)?, features::lanes_ahead(scenario, b)?);
         let other = |ahead| config.right_of_way.then_some(ahead);
+        let (input_a, links_a) = AgentInput::given(scenario, a, config, &ahead_a, other(&ahead_b))?;
+        let (input_b, links_b) = AgentInput::given(scenario, b, config, &ahead_b, other(&ahead_a))?;
+        let rule = config
+            .pair_rule
+            .then(|| PairRule::new(scenario, [&links_a, &links_b], config.features.targets.count));
         Ok(PairInput {
             scenario_id: scenario.scenario_id.clone(),
-            agents: [
-                AgentInput::given(scenario, a, config, &ahead_a, other(&ahead_b))?,
-                AgentInput::given(scenario, b, config, &ahead_b, other(&ahead_a))?,
-            ],
+            agents: [input_a, input_b],
+            rule,
         })
     }
 
@@ -192,18 +279,20 @@ impl AgentInput {
         } else {
             None
         };
-        Self::given(scenario, agent, config, &ahead, other.as_ref())
+        Ok(Self::given(scenario, agent, config, &ahead, other.as_ref())?.0)
     }
 
     /// [`AgentInput::new`] with the agent's lanes ahead already found, and the other
-    /// agent's where `config.right_of_way` reads them.
+    /// agent's where `config.right_of_way` reads them; with the link of each of its
+    /// lane targets (the first junction lane of the way to it, if any), which
+    /// [`PairRule`] reads.
     fn given(
         scenario: &Scenario,
         agent: i64,
         config: &ModelConfig,
         ahead: &features::LanesAhead,
         other: Option<&features::LanesAhead>,
-    ) -> Result<AgentInput, InputError> {
+    ) -> Result<(AgentInput, Vec<Option<usize>>), InputError> {
         let frame = features::agent_frame(scenario, agent)?;
         let track = scenario
             .track(agent)
@@ -272,7 +361,8 @@ impl AgentInput {
             f[END_FEATURES..].copy_from_slice(lane);
         }
         let truth = if scenario.has_future { truth(track, &frame, &points) } else { None };
-        Ok(AgentInput {
+        let links = lane_targets.iter().map(|t| ahead.junction.get(&t.lane).copied()).collect();
+        let input = AgentInput {
             track_id: agent,
             state: agent_state(track, &frame),
             size: [track.length[CURRENT_STEP], track.width[CURRENT_STEP]],
@@ -284,7 +374,8 @@ impl AgentInput {
             target_mask,
             constant_velocity_end,
             truth,
-        })
+        };
+        Ok((input, links))
     }
 
     /// Number of real targets (they come first).
@@ -648,6 +739,67 @@ mod tests {
             }
         }
         assert!(gave_way > 0 && had_way > 0, "{gave_way} targets give way, {had_way} have it");
+    }
+
+    #[test]
+    fn the_pair_rule_holds_the_junction_s_rule_between_the_links_of_every_two_targets() {
+        // A (track 1) comes from arm 0, B from arm 2 or 3. A's left turn (1003) gives way
+        // to B's straight on (1020) and crossing (1031); B's crossing gives way to A's
+        // 1002; every other link gives way to none.
+        let config = ModelConfig { pair_rule: true, ..ModelConfig::default() };
+        let flag = |f: bool| f32::from(u8::from(f));
+        let (mut gives, mut has, mut none) = (0, 0, 0);
+        for seed in 0..6 {
+            let mut s = junction_scenario(seed, &SyntheticConfig::default());
+            for lane in s.map.lanes.iter_mut().filter(|l| l.is_junction) {
+                lane.yields_to = Some(match lane.id {
+                    1003 => vec![1020, 1031],
+                    1031 => vec![1002],
+                    _ => vec![],
+                });
+            }
+            let input = PairInput::new(&s, &config).unwrap();
+            let plain = PairInput::new(&s, &ModelConfig::default()).unwrap();
+            assert_eq!(input.agents, plain.agents, "the agents' own inputs stay");
+            assert!(plain.rule.is_none());
+            let rule = input.rule.as_ref().unwrap();
+            // Each target's link (by lane id) from the agent's lanes ahead.
+            let links = [0, 1].map(|x| {
+                let id = s.interactive_pair[x];
+                let ahead = features::lanes_ahead(&s, id).unwrap();
+                let targets = features::targets(&s, id, &config.features.targets).unwrap();
+                targets.iter().map(|t| ahead.junction.get(&t.lane).map(|&i| s.map.lanes[i].id)).collect::<Vec<Option<i64>>>()
+            });
+            for x in 0..2 {
+                assert_eq!(rule.target_links[x].len(), config.features.targets.count);
+                assert!(rule.target_links[x][links[x].len()..].iter().all(|&v| v == -1.0), "fallback targets and padding");
+            }
+            for (k, la) in links[0].iter().enumerate().step_by(3) {
+                for (l, lb) in links[1].iter().enumerate().step_by(3) {
+                    let got = pair_rule_flags([&[k as f32], &[l as f32]], [&rule.target_links[0], &rule.target_links[1]], &rule.flags, rule.links);
+                    let want = [*la == Some(1003) && matches!(lb, Some(1020 | 1031)), *la == Some(1002) && *lb == Some(1031)];
+                    assert_eq!(got, want.map(flag), "A's target on link {la:?}, B's on {lb:?}");
+                    gives += usize::from(want[0]);
+                    has += usize::from(want[1]);
+                    none += usize::from(la.is_none() || lb.is_none());
+                }
+            }
+            // Without the rule in the map (WOMD, format 1) no pair reads one.
+            s.map.lanes.iter_mut().for_each(|l| l.yields_to = None);
+            let unknown = PairInput::new(&s, &config).unwrap();
+            assert!(unknown.rule.unwrap().flags.iter().all(|&f| f == 0.0));
+        }
+        assert!(gives > 0 && has > 0 && none > 0, "{gives} pairs give way, {has} have it, {none} lack a link");
+    }
+
+    #[test]
+    fn pair_rule_flags_read_nothing_for_candidates_without_a_linked_target() {
+        // Two links of A's, one of B's: A's link 1 gives way to B's link 0.
+        let target_links = [vec![0.0, 1.0, -1.0], vec![0.0, -1.0]];
+        let flags = [0.0, 0.0, 1.0, 0.0];
+        let got = pair_rule_flags([&[1.0, 2.0, -1.0, 7.0], &[0.0, 1.0]], [&target_links[0], &target_links[1]], &flags, [2, 1]);
+        let want = [[1.0, 0.0], [0.0, 0.0], [0.0; 2], [0.0; 2], [0.0; 2], [0.0; 2], [0.0; 2], [0.0; 2]];
+        assert_eq!(got, want.concat());
     }
 
     #[test]

@@ -185,7 +185,7 @@ pub fn build(config: &ModelConfig, source: &mut dyn TensorSource) -> ModelParams
         let layers = (0..config.joint_layers)
             .map(|i| w.attention(&format!("joint.layers.{i}"), h))
             .collect();
-        let pair = w.mlp("pair.mlp", 2 * (PAIR_SIDE + h), h, 1);
+        let pair = w.mlp("pair.mlp", config.pair_input_width(), h, 1);
         (Some(JointParams { gru, layers }), Some(pair))
     } else {
         (None, None)

@@ -1,8 +1,9 @@
 // ψ over all N × N pairs, decomposed: ψ's first layer split by rows into the part for
 // A's candidate and the part for B's, so U_i = side_A,i · W_top and V_j = side_B,j ·
 // W_bottom + b₁ are computed once (by `linear`); here, per pair, LN(U_i + V_j), ReLU,
-// and the output dot product — the N² × 2(1 + 2F) input is never materialised. One
-// invocation per pair; pair (i, j) at i·N + j.
+// and the output dot product — the N² × 2(1 + 2F) input is never materialised. With
+// `pair_rule` the pair's two flags of the junction's rule (`pair_rule`) add their rows
+// of ψ's first layer, the last two. One invocation per pair; pair (i, j) at i·N + j.
 
 const MAX_H: u32 = 128u;
 
@@ -14,7 +15,7 @@ struct Info {
     beta_offset: u32,
     w_offset: u32, // output weight [h, 1]
     b_offset: u32, // output bias [1]
-    _pad0: u32,
+    rule_offset: u32, // the rule's rows of the first layer [2, h]; 0xffffffff without
 }
 
 @group(0) @binding(0) var<uniform> info: Info;
@@ -22,6 +23,7 @@ struct Info {
 @group(0) @binding(2) var<storage, read> v: array<f32>; // [B·N, h]
 @group(0) @binding(3) var<storage, read> params: array<f32>;
 @group(0) @binding(4) var<storage, read_write> logits: array<f32>; // [B, N·N]
+@group(0) @binding(5) var<storage, read> rule: array<f32>; // [B·N·N, 2] (any buffer without)
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
@@ -38,8 +40,17 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let vj = (b * info.n + j) * h;
     var pre: array<f32, MAX_H>;
     var sum = 0.0;
+    var gives = 0.0;
+    var has = 0.0;
+    if (info.rule_offset != 0xffffffffu) {
+        gives = rule[2u * p];
+        has = rule[2u * p + 1u];
+    }
     for (var c = 0u; c < h; c = c + 1u) {
         pre[c] = u[ui + c] + v[vj + c];
+        if (info.rule_offset != 0xffffffffu) {
+            pre[c] = pre[c] + gives * params[info.rule_offset + c] + has * params[info.rule_offset + h + c];
+        }
         sum = sum + pre[c];
     }
     let mean = sum / f32(h);

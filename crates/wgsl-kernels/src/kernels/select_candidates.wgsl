@@ -30,6 +30,8 @@ struct Info {
 @group(0) @binding(3) var<storage, read_write> chosen: array<f32>; // [B, N, F, 2], metres
 @group(0) @binding(4) var<storage, read_write> probs: array<f32>;  // [B, N]
 @group(0) @binding(5) var<storage, read_write> margins: array<f32>; // [B, 2]
+@group(0) @binding(6) var<storage, read> targets: array<f32>;        // [B, M]: each one's target
+@group(0) @binding(7) var<storage, read_write> kept_targets: array<f32>; // [B, N]
 
 var<workgroup> order: array<u32, MAX_M>;
 var<workgroup> kept: array<u32, MAX_M>;
@@ -181,6 +183,7 @@ fn main(
         total = max(total, 1.17549435e-38);
         for (var k = 0u; k < want; k = k + 1u) {
             probs[b * info.n + k] = exp(logits[b * m + kept[k]] - top) / sum / total;
+            kept_targets[b * info.n + k] = targets[b * m + kept[k]];
         }
     }
     workgroupBarrier();

@@ -1,7 +1,7 @@
 // The M best targets of each agent (log-probability descending, index ascending: the
-// CPU's tie-break), moved by their offsets, with their lane features (the last of
-// their target features), and the margin of the decision at the
-// boundary (the M-th against the next). One workgroup per agent: M + 1 rounds of a
+// CPU's tie-break), moved by their offsets, with their indices (by which the score
+// rows find their lane features and a candidate its link), and the margin of the
+// decision at the boundary (the M-th against the next). One workgroup per agent: M + 1 rounds of a
 // parallel arg-max over the targets not yet taken, marked in a workgroup bitmask.
 
 const LANES: u32 = 64u;
@@ -12,8 +12,6 @@ struct Info {
     targets: u32,
     m: u32,
     inf: u32, // bits of +∞
-    features: u32, // ModelConfig::target_features
-    lane_features: u32, // ModelConfig::lane_features, the last of them
 }
 
 @group(0) @binding(0) var<uniform> info: Info;
@@ -23,8 +21,7 @@ struct Info {
 @group(0) @binding(4) var<storage, read_write> endpoints: array<f32>; // [B, M, 2]
 @group(0) @binding(5) var<storage, read_write> top: array<f32>;       // [B, M]
 @group(0) @binding(6) var<storage, read_write> margins: array<f32>;   // [B, 2]
-@group(0) @binding(7) var<storage, read> features: array<f32>;        // [B, T, features]
-@group(0) @binding(8) var<storage, read_write> lanes: array<f32>;     // [B, M, lane_features]
+@group(0) @binding(7) var<storage, read_write> chosen: array<f32>;    // [B, M]: target indices
 
 var<workgroup> taken: array<u32, 512>; // MAX_TARGETS bits
 var<workgroup> best_value: array<f32, LANES>;
@@ -84,10 +81,7 @@ fn main(
                 endpoints[2u * (b * info.m + round)] = targets[2u * at] + offsets[2u * at];
                 endpoints[2u * (b * info.m + round) + 1u] = targets[2u * at + 1u] + offsets[2u * at + 1u];
                 top[b * info.m + round] = value;
-                for (var f = 0u; f < info.lane_features; f = f + 1u) {
-                    lanes[(b * info.m + round) * info.lane_features + f] =
-                        features[(at + 1u) * info.features - info.lane_features + f];
-                }
+                chosen[b * info.m + round] = f32(i);
                 last = value;
             } else {
                 var gap = abs(last - value);

@@ -38,7 +38,7 @@ impl Kernel {
 
 /// Every kernel's WGSL source, by name: what [`Kernels`] compiles, and what the
 /// tests check against the WebGPU limits.
-pub const SOURCES: [(&str, &str); 15] = [
+pub const SOURCES: [(&str, &str); 16] = [
     ("linear", include_str!("../kernels/linear.wgsl")),
     ("linear_norm", concat!(include_str!("../kernels/shared/row_norm.wgsl"), include_str!("../kernels/linear_norm.wgsl"))),
     ("subgraph_layer", concat!(include_str!("../kernels/shared/row_norm.wgsl"), include_str!("../kernels/subgraph_layer.wgsl"))),
@@ -54,6 +54,7 @@ pub const SOURCES: [(&str, &str); 15] = [
     ("pair_sides", include_str!("../kernels/pair_sides.wgsl")),
     ("pair_scores", include_str!("../kernels/pair_scores.wgsl")),
     ("pair_inputs", include_str!("../kernels/pair_inputs.wgsl")),
+    ("pair_rule", include_str!("../kernels/pair_rule.wgsl")),
 ];
 
 /// Every pipeline, compiled once per device.

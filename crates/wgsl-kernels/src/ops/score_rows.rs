@@ -1,8 +1,9 @@
 //! `score_rows.wgsl`: the score head's input rows (trajectory, end features, target
-//! log-probability, with `score_lanes` the target's lane features). CPU reference: `CpuBackend::score_head` with
+//! log-probability, with `score_lanes` the lane features of the trajectory's target).
+//! CPU reference: `CpuBackend::score_head` with
 //! `prospect_core::model::input::point_features`.
 
-use prospect_core::model::backend::TopM;
+use prospect_core::model::backend::{AgentTensors, TopM};
 use prospect_core::scenario::FUTURE_STEPS;
 
 use crate::backend::GpuBackend;
@@ -17,27 +18,39 @@ impl GpuBackend {
         params: &GpuParams,
         trajectories: &GpuTensor,
         top: &TopM<GpuTensor>,
-        constant_velocity_end: &GpuTensor,
+        inputs: &AgentTensors<GpuTensor>,
         b: usize,
         m: usize,
     ) -> Result<GpuTensor, GpuError> {
-        let lanes = if params.config.score_lanes { params.config.lane_features() } else { 0 };
-        if top.log_probs.len != b * m || constant_velocity_end.len != b * 2 || (lanes > 0 && top.lanes.len != b * m * lanes) {
+        let config = &params.config;
+        let lanes = if config.score_lanes { config.lane_features() } else { 0 };
+        let (t, features) = (inputs.target_mask.shape.get(1).copied().unwrap_or(0), config.target_features());
+        let cv_end = &inputs.constant_velocity_end;
+        let lanes_fit = lanes == 0 || (top.targets.len == b * m && t > 0 && inputs.target_features.len == b * t * features);
+        if top.log_probs.len != b * m || cv_end.len != b * 2 || !lanes_fit {
             return Err(GpuError::Shape {
                 op: "score_rows",
                 message: format!(
-                    "log-probabilities {:?}, lane features {:?}, end points {:?}",
-                    top.log_probs.shape, top.lanes.shape, constant_velocity_end.shape
+                    "log-probabilities {:?}, targets {:?}, target features {:?}, end points {:?}",
+                    top.log_probs.shape, top.targets.shape, inputs.target_features.shape, cv_end.shape
                 ),
             });
         }
-        let width = params.config.score_row_width();
+        let width = config.score_row_width();
         let out = self.empty(&[b * m, width])?;
-        let info = [(b * m) as u32, m as u32, FUTURE_STEPS as u32, params.config.coordinate_scale.to_bits(), lanes as u32];
+        let info = [
+            (b * m) as u32,
+            m as u32,
+            FUTURE_STEPS as u32,
+            config.coordinate_scale.to_bits(),
+            lanes as u32,
+            t as u32,
+            features as u32,
+        ];
         self.dispatch(
             self.kernels.get("score_rows"),
             &info,
-            &[trajectories, &top.log_probs, constant_velocity_end, &top.lanes, &out],
+            &[trajectories, &top.log_probs, cv_end, &inputs.target_features, &top.targets, &out],
             threads(b * m),
         )?;
         Ok(out)

@@ -15,20 +15,25 @@ impl GpuBackend {
         &self,
         trajectories: &GpuTensor,
         score_logits: &GpuTensor,
+        targets: &GpuTensor,
         config: &ModelConfig,
     ) -> Result<CandidateSet<GpuTensor>, GpuError> {
         let b = score_logits.batch();
         let m = score_logits.shape.get(1).copied().unwrap_or(0);
         let n = config.n;
-        if trajectories.len != b * m * FUTURE_STEPS * 2 || m > MAX_TRAJECTORIES || n > m {
+        if trajectories.len != b * m * FUTURE_STEPS * 2 || targets.len != b * m || m > MAX_TRAJECTORIES || n > m {
             return Err(GpuError::Shape {
                 op: "select_candidates",
-                message: format!("{n} of {m} trajectories (at most {MAX_TRAJECTORIES}), trajectories {:?}", trajectories.shape),
+                message: format!(
+                    "{n} of {m} trajectories (at most {MAX_TRAJECTORIES}), trajectories {:?}, targets {:?}",
+                    trajectories.shape, targets.shape
+                ),
             });
         }
         let set = CandidateSet {
             trajectories: self.empty(&[b, n, FUTURE_STEPS, 2])?,
             probs: self.empty(&[b, n])?,
+            targets: self.empty(&[b, n])?,
             margins: self.empty(&[b, 2])?,
         };
         let d = config.duplicate_selection();
@@ -45,7 +50,7 @@ impl GpuBackend {
         self.dispatch(
             self.kernels.get("select_candidates"),
             &info,
-            &[trajectories, score_logits, &set.trajectories, &set.probs, &set.margins],
+            &[trajectories, score_logits, &set.trajectories, &set.probs, &set.margins, targets, &set.targets],
             b as u64,
         )?;
         Ok(set)

@@ -3,7 +3,6 @@
 //! `CpuBackend::top_m` uses it.
 
 use prospect_core::model::backend::{AgentTensors, TopM};
-use prospect_core::model::input::{END_FEATURES, LANE_FEATURES};
 
 use crate::backend::{GpuBackend, MAX_TARGETS};
 use crate::context::GpuError;
@@ -19,31 +18,27 @@ impl GpuBackend {
     ) -> Result<TopM<GpuTensor>, GpuError> {
         let b = log_probs.batch();
         let t = log_probs.shape.get(1).copied().unwrap_or(0);
-        let (targets, features) = (&inputs.targets, &inputs.target_features);
-        // A target's lane features are all of its features after its END_FEATURES.
-        let width = features.shape.last().copied().unwrap_or(0);
-        let lane_width = width.saturating_sub(END_FEATURES);
-        let widths_fit = width >= END_FEATURES + LANE_FEATURES && features.len == b * t * width;
-        if offsets.len != b * t * 2 || targets.len != b * t * 2 || !widths_fit || t > MAX_TARGETS || m > t {
+        let targets = &inputs.targets;
+        if offsets.len != b * t * 2 || targets.len != b * t * 2 || t > MAX_TARGETS || m > t {
             return Err(GpuError::Shape {
                 op: "top_m",
                 message: format!(
-                    "top {m} of {t} targets (offsets {:?}, targets {:?}, target features {:?}, at most {MAX_TARGETS})",
-                    offsets.shape, targets.shape, features.shape
+                    "top {m} of {t} targets (offsets {:?}, targets {:?}, at most {MAX_TARGETS})",
+                    offsets.shape, targets.shape
                 ),
             });
         }
         let out = TopM {
             endpoints: self.empty(&[b, m, 2])?,
             log_probs: self.empty(&[b, m])?,
-            lanes: self.empty(&[b, m, lane_width])?,
+            targets: self.empty(&[b, m])?,
             margins: self.empty(&[b, 2])?,
         };
-        let info = [b as u32, t as u32, m as u32, f32::INFINITY.to_bits(), width as u32, lane_width as u32];
+        let info = [b as u32, t as u32, m as u32, f32::INFINITY.to_bits()];
         self.dispatch(
             self.kernels.get("top_m"),
             &info,
-            &[log_probs, targets, offsets, &out.endpoints, &out.log_probs, &out.margins, features, &out.lanes],
+            &[log_probs, targets, offsets, &out.endpoints, &out.log_probs, &out.margins, &out.targets],
             b as u64,
         )?;
         Ok(out)
