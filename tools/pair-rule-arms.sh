@@ -25,15 +25,23 @@
 # minFDE interval does not lie above zero. Then a full run with it is worth its hours;
 # an arm this short is not shipped.
 #
-#   tools/pair-rule-arms.sh train [STEPS]   (default 800) into runs/pair-rule-arms/<arm>
+# By that rule it did not pay at 800 steps: (b) and (c) held, but (a) fell by 0.9
+# points (74.3 → 73.4 % of 222 pairs). The two new rows of ψ did move (mean |w| 0.06,
+# the size of a trajectory coordinate's row). Whether they need more steps: the same
+# two arms at STEPS=3000, by the same rule, set before they trained.
+#
+#   tools/pair-rule-arms.sh train   into runs/pair-rule-arms/<arm>
 #   tools/pair-rule-arms.sh eval heldout-cities|val
-#   tools/pair-rule-arms.sh order            tools/link-priority.py on Cologne and val
+#   tools/pair-rule-arms.sh order   tools/link-priority.py on Cologne and val
 set -e
 cd "$(dirname "$0")/.."
-# SEED=S (default 0) trains and scores the arms of another seed, in runs/pair-rule-arms-seedS.
+# SEED=S (default 0) and STEPS=N (default 800) train and score the arms of another seed
+# or length, in runs/pair-rule-arms-seedS or runs/pair-rule-arms-stepsN.
 SEED=${SEED:-0}
+STEPS=${STEPS:-800}
 OUT=runs/pair-rule-arms
 [ "$SEED" = 0 ] || OUT=$OUT-seed$SEED
+[ "$STEPS" = 800 ] || OUT=$OUT-steps$STEPS
 ARMS="plain rule"
 source tools/scored-sets.sh
 cargo build --release --package prospect-cli
@@ -41,7 +49,7 @@ P=${CARGO_TARGET_DIR:-target}/release/prospect
 
 case "$1" in
 train)
-  steps=${2:-800}
+  steps=$STEPS
   dataset full sumo
   dataset places places
   dataset signals signals
@@ -72,7 +80,7 @@ order)
   tools/link-priority.py datasets/heldout-cities datasets/sumo $models
   ;;
 *)
-  sed -n '2,33p' "$0" >&2
+  sed -n '2,42p' "$0" >&2
   exit 2
   ;;
 esac
