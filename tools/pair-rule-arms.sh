@@ -28,7 +28,8 @@
 # By that rule it did not pay at 800 steps: (b) and (c) held, but (a) fell by 0.9
 # points (74.3 → 73.4 % of 222 pairs). The two new rows of ψ did move (mean |w| 0.06,
 # the size of a trajectory coordinate's row). Whether they need more steps: the same
-# two arms at STEPS=3000, by the same rule, set before they trained.
+# two arms at STEPS=3000, by the same rule, set before they trained: it did not pay
+# either ((a) 69.8 → 68.0 %; (b) and (c) held; docs/training.md).
 #
 #   tools/pair-rule-arms.sh train   into runs/pair-rule-arms/<arm>
 #   tools/pair-rule-arms.sh eval heldout-cities|val
@@ -80,7 +81,7 @@ order)
   tools/link-priority.py datasets/heldout-cities datasets/sumo $models
   ;;
 *)
-  sed -n '2,42p' "$0" >&2
+  sed -n '2,36p' "$0" >&2
   exit 2
   ;;
 esac

@@ -145,9 +145,7 @@ fn every_stage_agrees_given_the_same_candidates() {
 #[test]
 fn every_stage_agrees_with_relative_sine_terms() {
     let config = ModelConfig { motion_relative: true, ..ModelConfig::default() };
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("fresh.safetensors");
-    export::save(&ProspectNet::new(&config, &Device::flex()), &config, &path).unwrap();
+    let (_dir, path) = fresh(&config);
     stages_agree(&path);
 }
 
@@ -156,9 +154,7 @@ fn every_stage_agrees_with_relative_sine_terms() {
 #[test]
 fn every_stage_agrees_with_lane_features_at_the_score_head() {
     let config = ModelConfig { score_lanes: true, ..ModelConfig::default() };
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("fresh.safetensors");
-    export::save(&ProspectNet::new(&config, &Device::flex()), &config, &path).unwrap();
+    let (_dir, path) = fresh(&config);
     stages_agree(&path);
 }
 
@@ -168,9 +164,7 @@ fn every_stage_agrees_with_lane_features_at_the_score_head() {
 #[test]
 fn every_stage_agrees_with_the_route_time_and_the_right_of_way() {
     let config = ModelConfig { score_lanes: true, route_time: true, right_of_way: true, ..ModelConfig::default() };
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("fresh.safetensors");
-    export::save(&ProspectNet::new(&config, &Device::flex()), &config, &path).unwrap();
+    let (_dir, path) = fresh(&config);
     stages_agree(&path);
 }
 
@@ -180,9 +174,7 @@ fn every_stage_agrees_with_the_route_time_and_the_right_of_way() {
 #[test]
 fn every_stage_agrees_with_the_rule_between_the_pairs_links() {
     let config = ModelConfig { score_lanes: true, right_of_way: true, pair_rule: true, ..ModelConfig::default() };
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("fresh.safetensors");
-    export::save(&ProspectNet::new(&config, &Device::flex()), &config, &path).unwrap();
+    let (_dir, path) = fresh(&config);
     stages_agree(&path);
     let burn = Predictor::load(&path, &Device::flex()).unwrap();
     let cpu = Model::from_safetensors(&std::fs::read(&path).unwrap()).unwrap();
@@ -194,6 +186,15 @@ fn every_stage_agrees_with_the_rule_between_the_pairs_links() {
     let rules: Vec<PairInput> = scenes.iter().map(|s| PairInput::new(s, &config).unwrap()).collect();
     let ruled = rules.iter().filter(|p| p.rule.as_ref().is_some_and(|r| r.flags.contains(&1.0))).count();
     assert!(ruled > 0, "no pair of the shard has a rule between its links");
+}
+
+/// A freshly initialised model of `config`, saved in a temporary directory (kept as
+/// long as the returned handle).
+fn fresh(config: &ModelConfig) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fresh.safetensors");
+    export::save(&ProspectNet::new(config, &Device::flex()), config, &path).unwrap();
+    (dir, path)
 }
 
 fn stages_agree(path: &std::path::Path) {
