@@ -634,6 +634,16 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
         "pair scores",
         "product",
     ]);
+    let mut rules = Table::new([
+        "model",
+        "network",
+        "pairs",
+        "with a flagged pair",
+        "flagged of N²",
+        "mass: target D",
+        "pair scores",
+        "best pair flagged",
+    ]);
     for spec in &args.models {
         let (name, file) = match spec.split_once('=') {
             Some((n, f)) if !n.is_empty() => (n.to_string(), f),
@@ -646,12 +656,12 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
             .collect::<Result<Vec<_>, _>>()
             .map_err(prospect_train::ModelError::from)?;
         let d = prospect_train::diagnose::diagnose(&predictor, &samples);
-        diagnosis_rows([&mut t, &mut per_agent, &mut by_motion, &mut reach, &mut collisions], [&name, "all"], &d);
+        diagnosis_rows([&mut t, &mut per_agent, &mut by_motion, &mut reach, &mut collisions, &mut rules], [&name, "all"], &d);
         report.insert(name.clone(), serde_json::to_value(&d).expect("serialisable"));
         for (network, indices) in &networks {
             let subset: Vec<PairInput> = indices.iter().map(|&i| samples[i].clone()).collect();
             let d = prospect_train::diagnose::diagnose(&predictor, &subset);
-            diagnosis_rows([&mut t, &mut per_agent, &mut by_motion, &mut reach, &mut collisions], [&name, network], &d);
+            diagnosis_rows([&mut t, &mut per_agent, &mut by_motion, &mut reach, &mut collisions, &mut rules], [&name, network], &d);
             by_network.entry(network).or_default().insert(name.clone(), serde_json::to_value(&d).expect("serialisable"));
         }
     }
@@ -679,6 +689,10 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
         print!("{}", reach.render());
         println!("\nThe final candidate pairs whose boxes overlap (joint models; firsts before the selection's overlap rule):");
         print!("{}", collisions.render());
+        if !rules.is_empty() {
+            println!("\nThe final candidate pairs the junction's rule between their targets' links flags (joint models with pair_rule):");
+            print!("{}", rules.render());
+        }
     }
     Ok(())
 }
@@ -686,9 +700,10 @@ pub fn diagnose(args: DiagnoseArgs) -> Result<(), CliError> {
 /// One diagnosis as rows: the scorers and the pair rankings in `t`, the per-agent
 /// candidate rankings in `per_agent` and per class of motion in `by_motion`, how near
 /// each step of the heads comes per class in `reach`, the colliding pairs in
-/// `collisions`; `label` is the model and the network.
+/// `collisions`, the pairs the junction's rule flags in `rules`; `label` is the model
+/// and the network.
 fn diagnosis_rows(
-    [t, per_agent, by_motion, reach, collisions]: [&mut crate::table::Table; 5],
+    [t, per_agent, by_motion, reach, collisions, rules]: [&mut crate::table::Table; 6],
     label: [&str; 2],
     d: &prospect_train::diagnose::Diagnosis,
 ) {
@@ -737,6 +752,12 @@ fn diagnosis_rows(
             [c.colliding, c.target_mass, c.joint_mass, c.product_mass, c.best_pair, c.top_joint, c.top_product].map(share),
         );
         collisions.row(row);
+    }
+    if let Some(r) = &d.pair_rule {
+        let share = |x: f64| format!("{:.1}%", 100.0 * x);
+        let mut row = vec![model.clone(), network.clone(), r.pairs.to_string()];
+        row.extend([r.any, r.flagged, r.target_mass, r.joint_mass, r.best_pair].map(share));
+        rules.row(row);
     }
     for (ranking, c) in [("probabilities", &d.best_candidate_rank), ("nearest constant velocity", &d.best_candidate_rank_constant_velocity)] {
         per_agent.row([

@@ -16,7 +16,7 @@ use prospect_core::cpu::ops::softmax;
 use prospect_core::model::candidates::{Candidates, PairCandidates, colliding_pairs};
 use prospect_core::model::config::{ModelConfig, Stage};
 pub use prospect_core::model::input::{MOVED_M, Motion, STOPPED_SPEED, TURN_RAD};
-use prospect_core::model::input::{AgentInput, LANE_REACHABLE, PairInput, Truth, state_speed};
+use prospect_core::model::input::{AgentInput, LANE_REACHABLE, PAIR_RULE_FEATURES, PairInput, Truth, pair_rule_flags, state_speed};
 use prospect_core::model::pairs::{l_inf, pair_loss};
 use prospect_core::model::selection::rank_order;
 use serde::Serialize;
@@ -99,6 +99,57 @@ pub struct PairCollisions {
     pub top_product: f64,
 }
 
+/// How often the junction's rule between two candidates' links is set among the final
+/// candidate pairs, and what weight it carries (joint models with `pair_rule`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairRuleReach {
+    pub pairs: usize,
+    /// The share of samples with at least one of the N² pairs flagged (either flag).
+    pub any: f64,
+    /// Mean share of the N² pairs flagged.
+    pub flagged: f64,
+    /// Mean mass on them of the pair target D.
+    pub target_mass: f64,
+    /// Of softmax(pair logits).
+    pub joint_mass: f64,
+    /// The share of samples whose best pair (the first under D) is flagged.
+    pub best_pair: f64,
+}
+
+#[derive(Default)]
+struct RuleSum {
+    pairs: usize,
+    any: usize,
+    flagged: f64,
+    masses: [f64; 2],
+    best: usize,
+}
+
+impl RuleSum {
+    /// One sample: which of its N² pairs are flagged, its target D and pair scores.
+    fn add(&mut self, flagged: &[bool], target: &[f32], scores: &[f32]) {
+        let on = |p: &[f32]| flagged.iter().zip(p).filter(|(f, _)| **f).map(|(_, &x)| f64::from(x)).sum::<f64>();
+        self.pairs += 1;
+        self.any += usize::from(flagged.contains(&true));
+        self.flagged += flagged.iter().filter(|&&f| f).count() as f64 / flagged.len().max(1) as f64;
+        self.masses[0] += on(target);
+        self.masses[1] += on(scores);
+        self.best += usize::from(flagged.get(rank_order(target)[0]).copied().unwrap_or(false));
+    }
+
+    fn summary(&self) -> PairRuleReach {
+        let n = self.pairs.max(1) as f64;
+        PairRuleReach {
+            pairs: self.pairs,
+            any: self.any as f64 / n,
+            flagged: self.flagged / n,
+            target_mass: self.masses[0] / n,
+            joint_mass: self.masses[1] / n,
+            best_pair: self.best as f64 / n,
+        }
+    }
+}
+
 #[derive(Default)]
 struct CollisionSum {
     pairs: usize,
@@ -158,6 +209,8 @@ pub struct Diagnosis {
     pub best_pair_rank_constant_velocity: Option<BestPairRank>,
     /// The candidate pairs that collide (joint models).
     pub collisions: Option<PairCollisions>,
+    /// The candidate pairs the junction's rule flags (joint models with `pair_rule`).
+    pub pair_rule: Option<PairRuleReach>,
     /// Each agent's final candidates: the joint block's for joint models, duplicate
     /// rejection's of the marginal heads for marginal ones.
     pub best_candidate_rank: CandidateRank,
@@ -518,6 +571,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
     let (mut joint_ranks, mut product_ranks, mut constant_velocity_ranks) = (Vec::new(), Vec::new(), Vec::new());
     let mut candidates = CandidateSum::default();
     let mut collisions = CollisionSum::default();
+    let mut rule = RuleSum::default();
     // The paper's D, whatever penalty the model was trained with.
     let paper = ModelConfig { pair_overlap_penalty: 0.0, ..config.clone() };
     let usable: Vec<&PairInput> = samples.iter().filter(|p| p.has_truth()).collect();
@@ -564,6 +618,12 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
             let colliding = colliding_pairs(&PairCandidates::new(sample, [&output.candidates[0][i], &output.candidates[1][i]]));
             let paper_target = forward::pair_target_of(&output, i, sample, &paper);
             collisions.add(&colliding, [&paper_target, &softmax(logits), &softmax(&product)]);
+            if let Some(r) = &sample.rule {
+                let [ta, tb] = [0, 1].map(|x| output.targets[x][i].iter().map(|&t| t as f32).collect::<Vec<f32>>());
+                let flags = pair_rule_flags([&ta, &tb], [&r.target_links[0], &r.target_links[1]], &r.flags, r.links);
+                let flagged: Vec<bool> = flags.chunks_exact(PAIR_RULE_FEATURES).map(|f| f.contains(&1.0)).collect();
+                rule.add(&flagged, &target, &softmax(logits));
+            }
             for x in 0..2 {
                 candidates.add(&output.candidates[x][i], &sample.agents[x], reach[x][i]);
             }
@@ -581,6 +641,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
         best_pair_rank_product: joint.then(|| ranks(product_ranks, n2)),
         best_pair_rank_constant_velocity: joint.then(|| ranks(constant_velocity_ranks, n2)),
         collisions: joint.then(|| collisions.summary()),
+        pair_rule: (joint && config.pair_rule).then(|| rule.summary()),
         best_candidate_rank: by_probability,
         best_candidate_rank_constant_velocity: by_constant_velocity,
         by_motion,
@@ -590,6 +651,18 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rule_reach_by_hand() {
+        let mut sum = RuleSum::default();
+        // Two of four pairs flagged, the best under D (0.4) among them.
+        sum.add(&[true, false, true, false], &[0.4, 0.3, 0.2, 0.1], &[0.25; 4]);
+        // None flagged.
+        sum.add(&[false; 4], &[0.1, 0.2, 0.3, 0.4], &[0.25; 4]);
+        let r = sum.summary();
+        assert_eq!((r.pairs, r.any, r.best_pair), (2, 0.5, 0.5));
+        assert!((r.flagged - 0.25).abs() < 1e-9 && (r.target_mass - 0.3).abs() < 1e-6 && (r.joint_mass - 0.25).abs() < 1e-6, "{r:?}");
+    }
 
     #[test]
     fn the_excess_is_zero_for_the_target_and_ln_n_minus_h_for_uniform() {
