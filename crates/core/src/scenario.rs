@@ -277,6 +277,14 @@ pub struct Lane {
     pub yields_to: Option<Vec<i64>>,
 }
 
+impl Lane {
+    /// Whether the junction's rule has this lane give way to `other` (false where the
+    /// map does not say).
+    pub fn gives_way_to(&self, other: &Lane) -> bool {
+        self.yields_to.as_ref().is_some_and(|ids| ids.contains(&other.id))
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LaneType {

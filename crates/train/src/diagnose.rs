@@ -16,7 +16,7 @@ use prospect_core::cpu::ops::softmax;
 use prospect_core::model::candidates::{Candidates, PairCandidates, colliding_pairs};
 use prospect_core::model::config::{ModelConfig, Stage};
 pub use prospect_core::model::input::{MOVED_M, Motion, STOPPED_SPEED, TURN_RAD};
-use prospect_core::model::input::{AgentInput, LANE_REACHABLE, PAIR_RULE_FEATURES, PairInput, Truth, pair_rule_flags, state_speed};
+use prospect_core::model::input::{AgentInput, LANE_REACHABLE, PAIR_RULE_FEATURES, PairInput, Truth, state_speed};
 use prospect_core::model::pairs::{l_inf, pair_loss};
 use prospect_core::model::selection::rank_order;
 use serde::Serialize;
@@ -619,8 +619,7 @@ pub fn diagnose(predictor: &Predictor, samples: &[PairInput]) -> Diagnosis {
             let paper_target = forward::pair_target_of(&output, i, sample, &paper);
             collisions.add(&colliding, [&paper_target, &softmax(logits), &softmax(&product)]);
             if let Some(r) = &sample.rule {
-                let [ta, tb] = [0, 1].map(|x| output.targets[x][i].iter().map(|&t| t as f32).collect::<Vec<f32>>());
-                let flags = pair_rule_flags([&ta, &tb], [&r.target_links[0], &r.target_links[1]], &r.flags, r.links);
+                let flags = r.flags_of([&output.targets[0][i], &output.targets[1][i]]);
                 let flagged: Vec<bool> = flags.chunks_exact(PAIR_RULE_FEATURES).map(|f| f.contains(&1.0)).collect();
                 rule.add(&flagged, &target, &softmax(logits));
             }

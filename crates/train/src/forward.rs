@@ -11,7 +11,7 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 pub use prospect_core::model::candidates::Candidates;
 use prospect_core::model::candidates::{PairCandidates, colliding_pairs, select_candidates_kept};
 use prospect_core::model::config::ModelConfig;
-use prospect_core::model::input::{END_FEATURES, PAIR_RULE_FEATURES, PairInput, pair_rule_flags, point_features};
+use prospect_core::model::input::{END_FEATURES, PAIR_RULE_FEATURES, PairInput, point_features};
 use prospect_core::model::pairs::{l_inf, pair_target, product_prior};
 use prospect_core::model::selection::{Margins, top_k};
 use prospect_core::scenario::FUTURE_STEPS;
@@ -370,13 +370,10 @@ pub fn pair_logits(
         let flags: Vec<f32> = pairs
             .iter()
             .enumerate()
-            .flat_map(|(i, pair)| {
-                let [ta, tb] = [0, 1].map(|x| targets[x][i].iter().map(|&t| t as f32).collect::<Vec<f32>>());
-                match &pair.rule {
-                    Some(r) => pair_rule_flags([&ta, &tb], [&r.target_links[0], &r.target_links[1]], &r.flags, r.links),
-                    // A pair made without the rule reads none (as core's forward).
-                    None => vec![0.0; n * n * PAIR_RULE_FEATURES],
-                }
+            .flat_map(|(i, pair)| match &pair.rule {
+                Some(r) => r.flags_of([&targets[0][i], &targets[1][i]]),
+                // A pair made without the rule reads none (as core's forward).
+                None => vec![0.0; n * n * PAIR_RULE_FEATURES],
             })
             .collect();
         Tensor::from_data(TensorData::new(flags, vec![pairs.len(), n, n, PAIR_RULE_FEATURES]), device)

@@ -73,8 +73,8 @@ pub fn right_of_way(
         return [0.0; RIGHT_OF_WAY_FEATURES];
     };
     let theirs = || other.driven.keys().map(|&i| &lanes[i]).filter(|l| l.is_junction);
-    let gives_way = link.yields_to.as_ref().is_some_and(|ids| theirs().any(|l| ids.contains(&l.id)));
-    let has_way = theirs().any(|l| l.yields_to.as_ref().is_some_and(|ids| ids.contains(&link.id)));
+    let gives_way = theirs().any(|l| link.gives_way_to(l));
+    let has_way = theirs().any(|l| l.gives_way_to(link));
     [f32::from(u8::from(gives_way)), f32::from(u8::from(has_way))]
 }
 
@@ -120,7 +120,7 @@ impl PairRule {
             out
         });
         let lanes = &scenario.map.lanes;
-        let gives_way = |from: usize, to: usize| lanes[from].yields_to.as_ref().is_some_and(|ids| ids.contains(&lanes[to].id));
+        let gives_way = |from: usize, to: usize| lanes[from].gives_way_to(&lanes[to]);
         let mut flags = Vec::with_capacity(distinct[0].len() * distinct[1].len() * PAIR_RULE_FEATURES);
         for &k in &distinct[0] {
             for &l in &distinct[1] {
@@ -132,6 +132,13 @@ impl PairRule {
             links: [distinct[0].len(), distinct[1].len()],
             flags,
         }
+    }
+
+    /// The flags of every pair of two agents' candidates, `targets[x]` the target each
+    /// of agent x's candidates was drawn to ([`pair_rule_flags`]).
+    pub fn flags_of(&self, targets: [&[usize]; 2]) -> Vec<f32> {
+        let [a, b] = targets.map(|t| t.iter().map(|&i| i as f32).collect::<Vec<f32>>());
+        pair_rule_flags([&a, &b], [&self.target_links[0], &self.target_links[1]], &self.flags, self.links)
     }
 }
 
