@@ -42,8 +42,10 @@ fn gpu_equals_cpu_on_the_shipped_sets() {
             assert!(result.agreed * 10 >= result.scenarios * 9, "most scenes agree outright: {}", result.summary());
         }
     }
-    // The ablation file too (no candidates in K/V).
-    let ablation = weights_of("joint-no-candidates");
+    // The ablation file too (no candidates in K/V), with the final selection that
+    // respects the junction's rule: it reads the targets of the GPU's candidates.
+    let mut ablation = weights_of("joint-no-candidates");
+    ablation.config.selection.respect_right_of_way = true;
     let Some(backend) = gpu_backend() else { return };
     let gpu = Model::new(backend, &ablation).unwrap();
     let scenarios = demo();

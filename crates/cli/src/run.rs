@@ -68,7 +68,24 @@ pub struct RunArgs {
     /// `selection.confidence`).
     #[arg(long, value_enum)]
     pub confidence: Option<ConfidenceArg>,
+    /// With a weights file: whether the final selection takes pairs that break the
+    /// junction's rule (the candidate that gives way first where the two paths meet)
+    /// only after all others (default: the file's `selection.respect_right_of_way`;
+    /// a `FILE:right-of-way` suffix sets it for one file).
+    #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
+    pub right_of_way: Option<bool>,
 }
+
+fn parse_on_off(s: &str) -> Result<bool, String> {
+    match s {
+        "on" => Ok(true),
+        "off" => Ok(false),
+        _ => Err(format!("`{s}`: `on` or `off`")),
+    }
+}
+
+/// The `FILE:…` suffix that turns [`RunArgs::right_of_way`] on for one file.
+const RIGHT_OF_WAY_SUFFIX: &str = "right-of-way";
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum ConfidenceArg {
@@ -119,6 +136,9 @@ impl RunArgs {
                 ConfidenceArg::FirstHit => Confidence::FirstHit,
             };
         }
+        if let Some(on) = self.right_of_way {
+            config.selection.respect_right_of_way = on;
+        }
     }
 
     pub fn threads(&self) -> usize {
@@ -161,10 +181,11 @@ pub fn predict_model(spec: &str, run: RunArgs, scenarios: &[Scenario]) -> Result
         "constant-velocity" => constant_velocity,
         "kinematic" => kinematic::predict,
         _ => {
-            let (file, mode, confidence) = split_spec(spec);
+            let (file, mode, confidence, right_of_way) = split_spec(spec);
             let run = RunArgs {
                 mode: mode.or(run.mode),
                 confidence: confidence.or(run.confidence),
+                right_of_way: right_of_way.or(run.right_of_way),
                 ..run
             };
             return predict_file(file.as_ref(), run, scenarios);
@@ -173,21 +194,24 @@ pub fn predict_model(spec: &str, run: RunArgs, scenarios: &[Scenario]) -> Result
     Ok(scenarios.iter().map(built_in).collect::<Result<_, _>>()?)
 }
 
-/// `FILE[:MODE][:CONFIDENCE]` → FILE and what its suffixes name (a mode's name, a
-/// confidence's, in either order); a suffix that names neither is part of the file.
-fn split_spec(spec: &str) -> (&str, Option<ModeArg>, Option<ConfidenceArg>) {
-    let (mut file, mut mode, mut confidence) = (spec, None, None);
+/// `FILE[:MODE][:CONFIDENCE][:right-of-way]` → FILE and what its suffixes name (a
+/// mode's name, a confidence's, the selection that respects the junction's rule, in
+/// any order); a suffix that names none of them is part of the file.
+fn split_spec(spec: &str) -> (&str, Option<ModeArg>, Option<ConfidenceArg>, Option<bool>) {
+    let (mut file, mut mode, mut confidence, mut right_of_way) = (spec, None, None, None);
     while let Some((rest, suffix)) = file.rsplit_once(':') {
         if let (None, Ok(m)) = (mode, ModeArg::from_str(suffix, false)) {
             mode = Some(m);
         } else if let (None, Ok(c)) = (confidence, ConfidenceArg::from_str(suffix, false)) {
             confidence = Some(c);
+        } else if right_of_way.is_none() && suffix == RIGHT_OF_WAY_SUFFIX {
+            right_of_way = Some(true);
         } else {
             break;
         }
         file = rest;
     }
-    (file, mode, confidence)
+    (file, mode, confidence, right_of_way)
 }
 
 /// Predictions of a weights file on the chosen backend.
@@ -266,19 +290,22 @@ mod tests {
     use super::*;
 
     #[test]
-    fn suffixes_are_split_off_only_when_they_name_a_mode_or_a_confidence() {
+    fn suffixes_are_split_off_only_when_they_name_a_mode_a_confidence_or_the_rule() {
         use ConfidenceArg::Hit;
         use ModeArg::{Joint, MarginalPool};
         let w = "w/joint.safetensors";
-        assert_eq!(split_spec("w/joint.safetensors:marginal-pool"), (w, Some(MarginalPool), None));
-        assert_eq!(split_spec("w/joint.safetensors:joint"), (w, Some(Joint), None));
-        assert_eq!(split_spec("w/joint.safetensors:hit"), (w, None, Some(Hit)));
-        assert_eq!(split_spec("w/joint.safetensors:marginal-pool:hit"), (w, Some(MarginalPool), Some(Hit)));
-        assert_eq!(split_spec("w/joint.safetensors:hit:joint"), (w, Some(Joint), Some(Hit)));
-        assert_eq!(split_spec("w/joint.safetensors:first-hit"), (w, None, Some(ConfidenceArg::FirstHit)));
-        assert_eq!(split_spec("w/joint.safetensors"), (w, None, None));
-        assert_eq!(split_spec("C:weights.safetensors"), ("C:weights.safetensors", None, None));
-        // A second mode is part of the file's name.
-        assert_eq!(split_spec("w:joint:joint"), ("w:joint", Some(Joint), None));
+        assert_eq!(split_spec("w/joint.safetensors:marginal-pool"), (w, Some(MarginalPool), None, None));
+        assert_eq!(split_spec("w/joint.safetensors:joint"), (w, Some(Joint), None, None));
+        assert_eq!(split_spec("w/joint.safetensors:hit"), (w, None, Some(Hit), None));
+        assert_eq!(split_spec("w/joint.safetensors:marginal-pool:hit"), (w, Some(MarginalPool), Some(Hit), None));
+        assert_eq!(split_spec("w/joint.safetensors:hit:joint"), (w, Some(Joint), Some(Hit), None));
+        assert_eq!(split_spec("w/joint.safetensors:first-hit"), (w, None, Some(ConfidenceArg::FirstHit), None));
+        assert_eq!(split_spec("w/joint.safetensors:right-of-way:joint"), (w, Some(Joint), None, Some(true)));
+        assert_eq!(split_spec("w/joint.safetensors:hit:right-of-way"), (w, None, Some(Hit), Some(true)));
+        assert_eq!(split_spec("w/joint.safetensors"), (w, None, None, None));
+        assert_eq!(split_spec("C:weights.safetensors"), ("C:weights.safetensors", None, None, None));
+        // A second mode, or a second rule suffix, is part of the file's name.
+        assert_eq!(split_spec("w:joint:joint"), ("w:joint", Some(Joint), None, None));
+        assert_eq!(split_spec("w:right-of-way:right-of-way"), ("w:right-of-way", None, None, Some(true)));
     }
 }

@@ -203,7 +203,7 @@ pub enum Order {
 
 impl Order {
     pub const ALL: [Order; 3] = [Order::GoesFirst, Order::GoesSecond, Order::PathsApart];
-    pub const MEET_M: f64 = 2.0;
+    pub const MEET_M: f64 = prospect_core::geometry::PATHS_MEET_M;
 
     pub fn name(self) -> &'static str {
         match self {
@@ -221,17 +221,8 @@ impl Order {
             Ok((HISTORY_STEPS..track.valid.len()).filter(|&k| track.is_valid_at(k)).map(|k| (k, track.position(k))).collect())
         };
         let (own, other) = (future(scenario.interactive_pair[slot])?, future(scenario.interactive_pair[1 - slot])?);
-        let mut nearest: Option<(f64, usize, usize)> = None;
-        for &(i, p) in &own {
-            for &(j, q) in &other {
-                let d = (p[0] - q[0]).hypot(p[1] - q[1]);
-                if nearest.is_none_or(|n| d < n.0) {
-                    nearest = Some((d, i, j));
-                }
-            }
-        }
-        Ok(match nearest {
-            Some((d, i, j)) if d <= Order::MEET_M => if i <= j { Order::GoesFirst } else { Order::GoesSecond },
+        Ok(match prospect_core::geometry::meeting(&own, &other) {
+            Some(m) if m.distance <= Order::MEET_M => if m.a_first() { Order::GoesFirst } else { Order::GoesSecond },
             _ => Order::PathsApart,
         })
     }

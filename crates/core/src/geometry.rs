@@ -166,6 +166,55 @@ pub fn path_gap(a: &[Point], b: &[Point]) -> (f64, usize, usize) {
     best
 }
 
+/// Two paths whose nearest approach is within this many metres meet (who of two agents
+/// goes first is who gets there at the earlier step).
+pub const PATHS_MEET_M: f64 = 2.0;
+
+/// Where two timed paths meet: the nearest approach of any point of `a` to any point of
+/// `b`, each point a (step, position); `None` when either is empty.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Meeting {
+    /// Metres between the two nearest points.
+    pub distance: f64,
+    /// The steps at which `a` and `b` are there.
+    pub steps: [usize; 2],
+    /// How far the call of who gets there first was from going the other way: the
+    /// nearest approach among the point pairs of the other order less `distance`.
+    pub order_margin: f64,
+}
+
+impl Meeting {
+    /// Whether `a` is there no later than `b`.
+    pub fn a_first(&self) -> bool {
+        self.steps[0] <= self.steps[1]
+    }
+}
+
+/// The [`Meeting`] of two timed paths (the first nearest pair in `a`'s then `b`'s
+/// order, so that ties fall the same way on every run).
+pub fn meeting(a: &[(usize, Point)], b: &[(usize, Point)]) -> Option<Meeting> {
+    let mut nearest: Option<(f64, usize, usize)> = None;
+    // The nearest approach of each order, squared: `a` there first (or together), `b` first.
+    let mut of_order = [f64::INFINITY; 2];
+    for &(i, p) in a {
+        for &(j, q) in b {
+            let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+            let order = usize::from(i > j);
+            of_order[order] = of_order[order].min(d2);
+            if nearest.is_none_or(|n| d2 < n.0) {
+                nearest = Some((d2, i, j));
+            }
+        }
+    }
+    let (d2, i, j) = nearest?;
+    let [first, second] = of_order.map(f64::sqrt);
+    Some(Meeting {
+        distance: d2.sqrt(),
+        steps: [i, j],
+        order_margin: (first - second).abs(),
+    })
+}
+
 /// The polyline with extra points so that no segment is longer than `spacing`.
 pub fn resample(points: &[Point], spacing: f64) -> Vec<Point> {
     let Some(&first) = points.first() else {
@@ -187,6 +236,27 @@ pub fn resample(points: &[Point], spacing: f64) -> Vec<Point> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn two_paths_meet_at_their_nearest_approach_and_the_earlier_is_first() {
+        let timed = |points: &[[f64; 2]], from: usize| -> Vec<(usize, Point)> { points.iter().copied().enumerate().map(|(k, p)| (from + k, p)).collect() };
+        // A east along y = 0, B north along x = 2: nearest at (2, 0), A there at step 2.
+        let a = timed(&[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]], 0);
+        let b = timed(&[[2.0, -3.0], [2.0, -1.5], [2.0, 0.5], [2.0, 2.0]], 1);
+        let m = meeting(&a, &b).unwrap();
+        assert_eq!(m.steps, [2, 3]);
+        assert!((m.distance - 0.5).abs() < 1e-12 && m.a_first());
+        // With B there earlier, the nearest is A at (3, 0), step 3, and B at (2, −1.5), step 2.
+        assert!((m.order_margin - (3.25f64.sqrt() - 0.5)).abs() < 1e-12, "{m:?}");
+        let swapped = meeting(&b, &a).unwrap();
+        assert_eq!(swapped.steps, [3, 2]);
+        assert!(!swapped.a_first() && (swapped.distance - m.distance).abs() < 1e-12);
+        assert!(meeting(&a, &[]).is_none() && meeting(&[], &b).is_none());
+        // Same place, same step: together counts as `a` first.
+        let at = timed(&[[5.0, 5.0]], 7);
+        assert!(meeting(&at, &at).unwrap().a_first());
+        assert_eq!(meeting(&at, &at).unwrap().order_margin, f64::INFINITY);
+    }
+
     use super::*;
 
     #[test]

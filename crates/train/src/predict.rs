@@ -80,19 +80,19 @@ impl Predictor {
             let agents: Vec<_> = pairs.iter().map(|p| &p.agents[x]).collect();
             AgentBatch::new(&agents, config, device)
         });
-        let (candidates, margins, logits) = match mode {
+        let (candidates, targets, margins, logits) = match mode {
             Mode::Marginal | Mode::MarginalPool => {
                 let [a, b] = [0, 1].map(|x| {
                     let encoded = self.model.encoder.forward(&batches[x]);
                     forward::candidates(&forward::heads(&self.model, encoded.agent, &batches[x], config), config)
                 });
                 let margins: Vec<Margins> = a.margins.iter().zip(&b.margins).map(|(x, y)| x.min(*y)).collect();
-                ([a.candidates, b.candidates], margins, None)
+                ([a.candidates, b.candidates], [a.targets, b.targets], margins, None)
             }
             Mode::Joint => {
                 let output = forward::joint(&self.model, pairs, &batches, config, false, device);
                 let logits = to_vec(output.pair_logits.clone());
-                (output.candidates, output.margins, Some(logits))
+                (output.candidates, output.targets, output.margins, Some(logits))
             }
         };
         let nn = config.n * config.n;
@@ -100,7 +100,7 @@ impl Predictor {
             .iter()
             .enumerate()
             .map(|(i, pair)| {
-                let view = PairCandidates::new(pair, [&candidates[0][i], &candidates[1][i]]);
+                let view = PairCandidates::new(pair, [&candidates[0][i], &candidates[1][i]]).drawn_to([&targets[0][i], &targets[1][i]]);
                 let (mut record, selection) = match (&logits, mode) {
                     (Some(l), _) => joint_selection(&view, &l[i * nn..(i + 1) * nn], config),
                     (None, Mode::MarginalPool) => marginal_pool_selection(&view, config),

@@ -16,6 +16,7 @@ use prospect_core::model::compare::{Tolerances, compare};
 use prospect_core::model::config::{ModelConfig, Stage};
 use prospect_core::model::forward::moves;
 use prospect_core::model::input::PairInput;
+use prospect_core::model::selection::SelectionConfig;
 use prospect_core::model::weights::expected_tensors;
 use prospect_core::model::{Mode, Model, Weights, block_on};
 use prospect_core::scenario::Scenario;
@@ -97,6 +98,33 @@ fn cpu_backend_equals_burn_on_the_shipped_sets() {
     }
 }
 
+/// The final selection that respects the junction's rule (`selection.respect_right_of_way`)
+/// reads each candidate's target on both sides: the shipped joint model with it, in
+/// both modes, agrees on the test shard, where it changes some pairs' selection.
+#[test]
+fn the_selection_that_respects_the_rule_agrees_on_the_shipped_joint() {
+    let path = root().join("weights/joint.safetensors");
+    let mut burn = Predictor::load(&path, &Device::flex()).unwrap();
+    burn.config.selection.respect_right_of_way = true;
+    let mut weights = Weights::from_safetensors(&std::fs::read(&path).unwrap()).unwrap();
+    let plain = Model::on_cpu(&weights);
+    weights.config.selection.respect_right_of_way = true;
+    let cpu = Model::on_cpu(&weights);
+    let scenes = test_shard();
+    for mode in [Mode::Joint, Mode::MarginalPool] {
+        let ours = cpu.predict_many(&scenes, mode, 2).unwrap();
+        let result = compare(&burn.predict(&scenes, mode).unwrap(), &ours, &Tolerances::default());
+        eprintln!("respecting the rule, {} on the test shard: {}", mode.name(), result.summary());
+        assert!(result.passed() && result.agreed > 0, "{}", result.summary());
+        let before = plain.predict_many(&scenes, mode, 2).unwrap();
+        let differing = before.iter().zip(&ours).filter(|(b, o)| b.pairs != o.pairs).count();
+        eprintln!("… it changes the selection of {differing} of {} pairs", ours.len());
+        if mode == Mode::Joint {
+            assert!(differing > 0, "no pair of the shard breaks the rule");
+        }
+    }
+}
+
 /// An agent valid now but not a step before (one zero-length vector heads its
 /// polylines) and a map out of reach (fallback targets): burn and core still agree.
 #[test]
@@ -173,7 +201,9 @@ fn every_stage_agrees_with_the_route_time_and_the_right_of_way() {
 /// candidate's target through top-M and duplicate rejection on both sides.
 #[test]
 fn every_stage_agrees_with_the_rule_between_the_pairs_links() {
-    let config = ModelConfig { score_lanes: true, right_of_way: true, pair_rule: true, ..ModelConfig::default() };
+    // The selection respects the rule too: it reads the candidates' targets on both sides.
+    let selection = SelectionConfig { respect_right_of_way: true, ..SelectionConfig::default() };
+    let config = ModelConfig { score_lanes: true, right_of_way: true, pair_rule: true, selection, ..ModelConfig::default() };
     let (_dir, path) = fresh(&config);
     stages_agree(&path);
     let burn = Predictor::load(&path, &Device::flex()).unwrap();
@@ -182,6 +212,7 @@ fn every_stage_agrees_with_the_rule_between_the_pairs_links() {
     let result = compare(&burn.predict(&scenes, Mode::Joint).unwrap(), &cpu.predict_many(&scenes, Mode::Joint, 2).unwrap(), &Tolerances::default());
     eprintln!("pair rule, joint on the test shard: {}", result.summary());
     assert!(result.passed() && result.agreed > 0, "{}", result.summary());
+
     // The shard's pairs do meet at junctions with a rule between their links.
     let rules: Vec<PairInput> = scenes.iter().map(|s| PairInput::new(s, &config).unwrap()).collect();
     let ruled = rules.iter().filter(|p| p.rule.as_ref().is_some_and(|r| r.flags.contains(&1.0))).count();

@@ -4,12 +4,12 @@
 //! pairs (joint scores, or the marginal product) as a world-frame `PredictionRecord`.
 
 use crate::cpu::ops::softmax;
-use crate::geometry::{Frame, box_corners, polygon_clearance};
+use crate::geometry::{self, Frame, box_corners, polygon_clearance};
 use crate::metrics::group::{miss_threshold_margin, speed_scale_at, within_miss_thresholds};
 use crate::metrics::{MetricsConfig, at_2hz};
 use crate::metrics::eval::{AgentCandidates, PredictionRecord, ScoredPair};
 use crate::model::config::ModelConfig;
-use crate::model::input::{PairInput, state_speed};
+use crate::model::input::{PAIR_RULE_FEATURES, PairInput, PairRule, state_speed};
 use crate::model::selection::{Confidence, SelectionConfig};
 use crate::model::selection::{Demotion, Margins, Selected, select_distinct, select_pairs, top_k, trajectory_distance};
 use crate::scenario::Point;
@@ -102,6 +102,10 @@ pub struct PairCandidates<'a> {
     /// Each agent's speed now, m/s (the miss thresholds scale with it).
     pub speeds: [f32; 2],
     pub candidates: [&'a Candidates; 2],
+    /// The junction's rule between the agents' links, where the pair's input has it.
+    pub rule: Option<&'a PairRule>,
+    /// The target each candidate was drawn to, per agent (what the rule is read by).
+    pub targets: Option<[&'a [usize]; 2]>,
 }
 
 impl<'a> PairCandidates<'a> {
@@ -115,6 +119,16 @@ impl<'a> PairCandidates<'a> {
             sizes: [a.size, b.size],
             speeds: [a, b].map(|x| state_speed(&x.state)),
             candidates,
+            rule: pair.rule.as_ref(),
+            targets: None,
+        }
+    }
+
+    /// The view with the target each candidate was drawn to.
+    pub fn drawn_to(self, targets: [&'a [usize]; 2]) -> PairCandidates<'a> {
+        PairCandidates {
+            targets: Some(targets),
+            ..self
         }
     }
 }
@@ -322,7 +336,7 @@ fn select_and_record(
         .iter()
         .map(|&(i, j)| [a.trajectories[i].as_slice(), b_in_a.trajectories[j].as_slice()])
         .collect();
-    let demoted = if let Some(allowed) = config.avoid_overlap_m {
+    let overlapping = config.avoid_overlap_m.map(|allowed| {
         let [boxes_a, boxes_b] = candidate_boxes(pair, &b_in_a);
         // How far each pair is from the overlap that demotes it.
         let room: Vec<f64> = pairs
@@ -333,8 +347,11 @@ fn select_and_record(
             demoted: room.iter().map(|&r| r < 0.0).collect(),
             margin: room.iter().map(|&r| r.abs() as f32).collect(),
         }
-    } else {
-        Demotion::default()
+    });
+    let breaking = config.respect_right_of_way.then(|| rule_breaks(pair, &b_in_a, pairs)).flatten();
+    let demoted = match (overlapping, breaking) {
+        (Some(o), Some(r)) => o.or(&r),
+        (o, r) => o.or(r).unwrap_or_default(),
     };
     let selected = select_pairs(rank, &trajectories, &demoted, config);
     let mut margins = selected.margins;
@@ -401,6 +418,39 @@ fn select_and_record(
     (record, margins)
 }
 
+/// The pairs that break the junction's rule (`SelectionConfig::respect_right_of_way`):
+/// those whose candidate that gives way (its target's link gives way to the other's,
+/// [`PairRule`]) is first where the two trajectories meet ([`geometry::meeting`] within
+/// [`geometry::PATHS_MEET_M`]), with each call's margin in metres. `None` without the
+/// rule or the candidates' targets.
+fn rule_breaks(pair: &PairCandidates, b_in_a: &Candidates, pairs: &[(usize, usize)]) -> Option<Demotion> {
+    let (rule, targets) = (pair.rule?, pair.targets?);
+    let flags = rule.flags_of(targets);
+    let timed = |c: &Candidates| -> Vec<Vec<(usize, Point)>> {
+        let point = |p: &[f32; 2]| [f64::from(p[0]), f64::from(p[1])];
+        c.trajectories.iter().map(|t| t.iter().map(point).enumerate().collect()).collect()
+    };
+    let (a, b) = (timed(pair.candidates[0]), timed(b_in_a));
+    let mut out = Demotion {
+        demoted: vec![false; pairs.len()],
+        margin: vec![f32::INFINITY; pairs.len()],
+    };
+    for (p, &(i, j)) in pairs.iter().enumerate() {
+        let at = (i * targets[1].len() + j) * PAIR_RULE_FEATURES;
+        let Some(&[a_gives_way, b_gives_way]) = flags.get(at..at + PAIR_RULE_FEATURES) else { continue };
+        if a_gives_way == 0.0 && b_gives_way == 0.0 {
+            continue;
+        }
+        let Some(m) = geometry::meeting(&a[i], &b[j]) else { continue };
+        let meet = m.distance <= geometry::PATHS_MEET_M;
+        let first_gives_way = if m.a_first() { a_gives_way } else { b_gives_way };
+        out.demoted[p] = meet && first_gives_way != 0.0;
+        let order = if meet { m.order_margin } else { f64::INFINITY };
+        out.margin[p] = (m.distance - geometry::PATHS_MEET_M).abs().min(order) as f32;
+    }
+    Some(out)
+}
+
 /// A trajectory of an agent's frame in world coordinates (`f64`).
 pub fn world(frame: &Frame, t: &[[f32; 2]]) -> Vec<[f64; 2]> {
     t.iter().map(|p| frame.to_world([f64::from(p[0]), f64::from(p[1])])).collect()
@@ -458,6 +508,8 @@ mod tests {
             sizes: [[4.5, 1.8]; 2],
             speeds: [5.0; 2],
             candidates: [&two, &two],
+            rule: None,
+            targets: None,
         };
         assert_eq!(colliding_pairs(&pair), [true, false, false, false]);
         // B two seconds behind: A has cleared the crossing when B gets there.
@@ -475,6 +527,8 @@ mod tests {
             sizes: [[4.5, 1.8]; 2],
             speeds: [5.0; 2],
             candidates: [&a, &b],
+            rule: None,
+            targets: None,
         };
         // Both start at the origin and every pair's boxes overlap there: no demotion.
         let mut config = ModelConfig::default();
@@ -515,6 +569,8 @@ mod tests {
             sizes: [[4.5, 1.8]; 2],
             speeds: [speed; 2],
             candidates: [a, b],
+            rule: None,
+            targets: None,
         }
     }
 
@@ -606,6 +662,52 @@ mod tests {
     }
 
     #[test]
+    fn a_pair_whose_candidate_that_gives_way_goes_first_is_chosen_last() {
+        // A drives east from the origin and reaches the crossing (20, 0) at step 20
+        // (80 m in 8 s), or stands; B drives north from 20 m south of it and gets there at
+        // step 10 (160 m) or step 40 (40 m).
+        let (a, b) = (straight(&[80.0, 0.0], &[0.9, 0.1]), straight(&[40.0, 160.0], &[0.6, 0.4]));
+        let rule = |a_gives_way: f32, b_gives_way: f32| PairRule {
+            target_links: [vec![0.0, -1.0], vec![0.0, 0.0]],
+            links: [1, 1],
+            flags: vec![a_gives_way, b_gives_way],
+        };
+        let (a_yields, b_yields) = (rule(1.0, 0.0), rule(0.0, 1.0));
+        let frames = [Frame::world(), Frame::new([20.0, -20.0], std::f64::consts::FRAC_PI_2)];
+        let base = view(&a, &b, 5.0, frames).drawn_to([&[0, 1], &[0, 1]]);
+        // Pair (i, j) at i·2 + j: A's crossing with B's slow candidate ranks first.
+        let logits = [3.0, 2.0, 1.0, 0.0];
+        let mut config = ModelConfig::default();
+        config.selection.k = 1;
+        config.selection.avoid_overlap_m = None;
+        let b_end = |r: &PredictionRecord| r.pairs[0].trajectories[1][FUTURE_STEPS - 1][1];
+        let chosen = |rule: Option<&PairRule>, config: &ModelConfig| b_end(&joint_selection(&PairCandidates { rule, ..base }, &logits, config).0);
+        // Without the selection that respects it, the rule changes nothing.
+        assert!((chosen(Some(&a_yields), &config) - 20.0).abs() < 1e-3);
+        config.selection.respect_right_of_way = true;
+        // A gives way and is first at the crossing with B's slow candidate: that pair goes
+        // after B's fast one, which is there first.
+        assert!((chosen(Some(&a_yields), &config) - 140.0).abs() < 1e-3);
+        // B gives way: the fast B breaks the rule instead, and the slow one stays first.
+        assert!((chosen(Some(&b_yields), &config) - 20.0).abs() < 1e-3);
+        // Without the map's rule nothing is demoted.
+        assert!((chosen(None, &config) - 20.0).abs() < 1e-3);
+
+        let b_in_a = b.in_frame(&frames[1], &frames[0]);
+        let pairs = [(0, 0), (0, 1), (1, 0), (1, 1)];
+        let a_yielding = PairCandidates { rule: Some(&a_yields), ..base };
+        let breaks = rule_breaks(&a_yielding, &b_in_a, &pairs).expect("rule and targets");
+        // A's standing candidate has no link (its target's slot is −1) and never meets B.
+        assert_eq!(breaks.demoted, [true, false, false, false]);
+        assert!(breaks.margin[0] > 1.0 && breaks.margin[1] > 1.0, "{:?}", breaks.margin);
+        assert_eq!(&breaks.margin[2..], [f32::INFINITY; 2]);
+        // A candidate whose target is not known reads no link.
+        let unknown = PairCandidates { targets: Some([&[usize::MAX, 1], &[0, 1]]), ..a_yielding };
+        assert_eq!(rule_breaks(&unknown, &b_in_a, &pairs).unwrap().demoted, [false; 4]);
+        assert!(rule_breaks(&PairCandidates { targets: None, ..a_yielding }, &b_in_a, &pairs).is_none());
+    }
+
+    #[test]
     fn a_pair_whose_boxes_meet_at_the_crossing_is_chosen_last() {
         // A drives east from the origin, B north from 20 m south of A's path; at their
         // fastest candidates (40 m in 8 s) both reach the crossing (20, 0) at 4 s.
@@ -618,6 +720,8 @@ mod tests {
             sizes: [[4.5, 1.8]; 2],
             speeds: [5.0; 2],
             candidates: [&a, &b],
+            rule: None,
+            targets: None,
         };
         let boxes = |c: &Candidates, heading: f64| -> Vec<Vec<[Point; 4]>> {
             c.trajectories.iter().map(|t| boxes_along(t, heading, [4.5, 1.8])).collect()

@@ -306,6 +306,7 @@ impl ModelConfig {
             decay: self.duplicate.decay,
             avoid_overlap_m: None,
             confidence: Confidence::Probability,
+            respect_right_of_way: false,
         }
     }
 

@@ -256,7 +256,13 @@ impl<B: Backend> Forward<'_, B> {
         }
         let mut wanted: Vec<&B::Tensor> = Vec::new();
         for p in &predicted {
-            wanted.extend([&p.candidates.trajectories, &p.candidates.probs, &p.top_margins, &p.candidates.margins]);
+            wanted.extend([
+                &p.candidates.trajectories,
+                &p.candidates.probs,
+                &p.candidates.targets,
+                &p.top_margins,
+                &p.candidates.margins,
+            ]);
         }
         wanted.extend(margins.iter());
         wanted.extend(pair_logits.iter());
@@ -272,9 +278,9 @@ impl<B: Backend> Forward<'_, B> {
     /// The final selection of every pair from the values [`Forward::run`] read back.
     fn records(&self, pairs: &[&PairInput], mode: Mode, values: &[Vec<f32>], earlier_margins: usize) -> Vec<PredictionRecord> {
         let n = self.config.n;
-        let [a_traj, a_probs, a_top, a_dup, b_traj, b_probs, b_top, b_dup] = std::array::from_fn(|i| &values[i]);
-        let earlier = &values[8..8 + earlier_margins];
-        let logits = values.get(8 + earlier_margins);
+        let [a_traj, a_probs, a_targets, a_top, a_dup, b_traj, b_probs, b_targets, b_top, b_dup] = std::array::from_fn(|i| &values[i]);
+        let earlier = &values[10..10 + earlier_margins];
+        let logits = values.get(10 + earlier_margins);
         let per_pair = n * FUTURE_STEPS * 2;
         pairs
             .iter()
@@ -297,7 +303,8 @@ impl<B: Backend> Forward<'_, B> {
                     .chain(earlier)
                     .map(row)
                     .fold(Margins::NONE, Margins::min);
-                let view = PairCandidates::new(pair, [&a, &b]);
+                let [ta, tb] = [a_targets, b_targets].map(|t| drawn_targets(&t[i * n..(i + 1) * n]));
+                let view = PairCandidates::new(pair, [&a, &b]).drawn_to([&ta, &tb]);
                 let (mut record, selection) = match (mode, logits) {
                     (Mode::Joint, Some(l)) => {
                         let mut l = l[i * n * n..(i + 1) * n * n].to_vec();
@@ -317,6 +324,12 @@ impl<B: Backend> Forward<'_, B> {
             })
             .collect()
     }
+}
+
+/// The target indices of one agent's candidates as read back (f32; a negative one, a
+/// target not known, reads as one past every target: no link).
+fn drawn_targets(values: &[f32]) -> Vec<usize> {
+    values.iter().map(|&t| if t >= 0.0 { t as usize } else { usize::MAX }).collect()
 }
 
 /// The frame moves of agent `from`'s candidates into agent `to`'s frame, per pair.

@@ -137,7 +137,8 @@ impl PairRule {
     /// The flags of every pair of two agents' candidates, `targets[x]` the target each
     /// of agent x's candidates was drawn to ([`pair_rule_flags`]).
     pub fn flags_of(&self, targets: [&[usize]; 2]) -> Vec<f32> {
-        let [a, b] = targets.map(|t| t.iter().map(|&i| i as f32).collect::<Vec<f32>>());
+        // An index beyond f32's exact integers (`usize::MAX`: not known) reads as none.
+        let [a, b] = targets.map(|t| t.iter().map(|&i| u16::try_from(i).map_or(-1.0, f32::from)).collect::<Vec<f32>>());
         pair_rule_flags([&a, &b], [&self.target_links[0], &self.target_links[1]], &self.flags, self.links)
     }
 }
@@ -260,8 +261,8 @@ impl PairInput {
         let other = |ahead| config.right_of_way.then_some(ahead);
         let (input_a, links_a) = AgentInput::given(scenario, a, config, &ahead_a, other(&ahead_b))?;
         let (input_b, links_b) = AgentInput::given(scenario, b, config, &ahead_b, other(&ahead_a))?;
-        let rule = config
-            .pair_rule
+        // ψ reads the rule, and so does the selection that respects it.
+        let rule = (config.pair_rule || config.selection.respect_right_of_way)
             .then(|| PairRule::new(scenario, [&links_a, &links_b], config.features.targets.count));
         Ok(PairInput {
             scenario_id: scenario.scenario_id.clone(),

@@ -26,6 +26,15 @@ pub struct SelectionConfig {
     /// get the default rule.
     #[serde(default = "Confidence::default_rule")]
     pub confidence: Confidence,
+    /// Whether a pair that breaks the junction's rule is chosen only after every pair
+    /// that does not (and that `avoid_overlap_m` does not demote): a pair whose
+    /// candidate that gives way — its target's link gives way to the other candidate's
+    /// (`input::PairRule`) — is first where the two trajectories meet (their nearest
+    /// approach, within `geometry::PATHS_MEET_M`). Where the map does not say (WOMD)
+    /// it changes nothing. Nothing is trained with it: files written before it read
+    /// `false`.
+    #[serde(default)]
+    pub respect_right_of_way: bool,
 }
 
 /// The confidence of a kept pair.
@@ -68,6 +77,7 @@ impl Default for SelectionConfig {
             decay: 0.5,
             avoid_overlap_m: default_avoid_overlap_m(),
             confidence: Confidence::default_rule(),
+            respect_right_of_way: false,
         }
     }
 }
@@ -164,6 +174,16 @@ pub struct Demotion {
 impl Demotion {
     pub fn of(&self, item: usize) -> bool {
         self.demoted.get(item).copied().unwrap_or(false)
+    }
+
+    /// Demoted by either: an item is demoted by `self` or by `other`, its margin the
+    /// narrower of the two calls (either call going the other way could matter).
+    pub fn or(&self, other: &Demotion) -> Demotion {
+        let items = self.demoted.len().max(other.demoted.len());
+        Demotion {
+            demoted: (0..items).map(|k| self.of(k) || other.of(k)).collect(),
+            margin: (0..items).map(|k| self.margin_of(k).min(other.margin_of(k))).collect(),
+        }
     }
 
     /// How far item's call was from going the other way (no call: infinitely far).
@@ -362,6 +382,7 @@ mod tests {
                 decay: 0.5,
                 avoid_overlap_m: None,
                 confidence: Confidence::Probability,
+                respect_right_of_way: false,
             },
         );
         assert_eq!(picked.kept, vec![0, 2]);
@@ -379,6 +400,7 @@ mod tests {
                 decay: 0.5,
                 avoid_overlap_m: None,
                 confidence: Confidence::Probability,
+                respect_right_of_way: false,
             },
         )
         .kept;
@@ -401,6 +423,7 @@ mod tests {
             decay: 0.5,
             avoid_overlap_m: Some(0.0),
             confidence: Confidence::Probability,
+            respect_right_of_way: false,
         };
         let picked = select_pairs(&scores, &trajectories, &demoted, &config(2));
         assert_eq!(picked.kept, vec![1, 3]);
