@@ -1,6 +1,7 @@
 # Sourced by the run scripts (tools/places-run.sh, tools/signals-arms.sh, tools/cities-arms.sh,
 # tools/confidence-arms.sh, tools/penalty-arms.sh, tools/score-lanes-arms.sh,
-# tools/route-time-arms.sh, tools/right-of-way-arms.sh, tools/pair-rule-arms.sh): the
+# tools/route-time-arms.sh, tools/right-of-way-arms.sh, tools/pair-rule-arms.sh,
+# tools/turnaround-arms.sh): the
 # datasets they train on, the
 # sets they score on, and
 # arms trained side by side.

@@ -76,6 +76,15 @@ pub fn places_plan() -> Vec<(&'static str, u64, f64, &'static str)> {
     (1001..=1036).map(|seed| ("generated:random", seed, 0.15, "train")).collect()
 }
 
+/// The places plan's 36 layouts with their turnarounds (`cargo xtask dataset --plan
+/// places-turnarounds`): the same netgenerate seeds and hours, the turnaround
+/// connections kept (`generated:random-turnarounds`). The real networks keep theirs,
+/// and on a real city no run trains on a sixth of the agents turn around
+/// (docs/training.md, "The agents that turn around"); the places hold none.
+pub fn places_turnarounds_plan() -> Vec<(&'static str, u64, f64, &'static str)> {
+    (1001..=1036).map(|seed| ("generated:random-turnarounds", seed, 0.15, "train")).collect()
+}
+
 /// Signalised places for training (`cargo xtask dataset --plan signals`): the places
 /// plan's layouts are unsignalised, the test network is not (40 % of its scenes have a
 /// signal state). 24 random layouts whose busier junctions are signalised (netgenerate
@@ -139,6 +148,8 @@ pub enum Plan {
     Heldout,
     /// `places_plan`: many random layouts for training.
     Places,
+    /// `places_turnarounds_plan`: the places' layouts with their turnarounds.
+    PlacesTurnarounds,
     /// `signals_plan`: signalised layouts and designs for training.
     Signals,
     /// `HELDOUT_SIGNALS_PLAN`: signalised places no training run saw, to choose by.
@@ -155,6 +166,7 @@ impl Plan {
             Plan::Full => PLAN.to_vec(),
             Plan::Heldout => HELDOUT_PLAN.to_vec(),
             Plan::Places => places_plan(),
+            Plan::PlacesTurnarounds => places_turnarounds_plan(),
             Plan::Signals => signals_plan(),
             Plan::HeldoutSignals => HELDOUT_SIGNALS_PLAN.to_vec(),
             Plan::Cities => cities_plan(),
@@ -167,6 +179,7 @@ impl Plan {
             Plan::Full => "datasets/sumo",
             Plan::Heldout => "datasets/heldout",
             Plan::Places => "datasets/places",
+            Plan::PlacesTurnarounds => "datasets/places-turnarounds",
             Plan::Signals => "datasets/signals",
             Plan::HeldoutSignals => "datasets/heldout-signals",
             Plan::Cities => "datasets/cities",

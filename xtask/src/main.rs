@@ -66,8 +66,9 @@ enum Task {
     Dataset {
         #[arg(long, value_enum, default_value = "full")]
         plan: dataset::Plan,
-        /// Default: datasets/sumo, datasets/heldout, datasets/places, datasets/signals,
-        /// datasets/cities, datasets/heldout-signals or datasets/heldout-cities, by plan.
+        /// Default: datasets/sumo, datasets/heldout, datasets/places,
+        /// datasets/places-turnarounds, datasets/signals, datasets/cities,
+        /// datasets/heldout-signals or datasets/heldout-cities, by plan.
         #[arg(long)]
         out: Option<PathBuf>,
         /// Also rewrite the shipped sets (data/test, data/demo) from the full plan's

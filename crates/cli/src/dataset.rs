@@ -56,9 +56,10 @@ pub enum DatasetCommand {
     /// the real berlin, braunschweig, ingolstadt, berlin-a10, braunschweig-fokr; the
     /// signalised designs cross, corridor, square, grid6, ramp, rilsa-1 … rilsa-4) or
     /// `generated:NAME` (netgenerate: grid-priority, grid-rbl, grid-tls, grid-stop, spider,
-    /// spider-tls, random, random-tls, grid-3x3) or `resco:NAME` (the real signalised
-    /// networks of the RESCO benchmark, from the sumo-rl package: cologne1, cologne3,
-    /// cologne8, ingolstadt21).
+    /// spider-tls, random, random-turnarounds — random's layouts with their turnarounds
+    /// kept —, random-tls, grid-3x3) or `resco:NAME` (the real signalised networks of the
+    /// RESCO benchmark, from the sumo-rl package: cologne1, cologne3, cologne8,
+    /// ingolstadt21).
     /// SUMO 1.28.0 is installed into the cache directory on first use.
     Sumo {
         #[arg(long)]

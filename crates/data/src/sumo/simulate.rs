@@ -68,6 +68,10 @@ const RANDOM_LAYOUT: &[&str] = &[
     "220",
 ];
 
+/// The generated families built with netgenerate's turnarounds; every other one is
+/// built `--no-turnarounds`.
+const KEEPS_TURNAROUNDS: &[&str] = &["random-turnarounds"];
+
 /// Synthetic layouts: (name, netgenerate arguments in groups, joined in order).
 pub const GENERATED_NETS: &[(&str, &[&[&str]])] = &[
     (
@@ -136,6 +140,9 @@ pub const GENERATED_NETS: &[(&str, &[&[&str]])] = &[
         ]],
     ),
     ("random", &[RANDOM_LAYOUT]),
+    // The same layouts (seed for seed) with their turnaround connections kept, as the
+    // real networks keep theirs: routes then turn around where SUMO's routing would.
+    ("random-turnarounds", &[RANDOM_LAYOUT]),
     // Random layouts whose busier junctions are signalised (netgenerate's guess: about
     // 85 % of them), with 1 or 2 lanes per road.
     (
@@ -218,8 +225,11 @@ impl NetSource {
                 let args: Vec<&str> = entry_of(GENERATED_NETS, name).concat();
                 let out = workdir.join(format!("{name}.net.xml"));
                 let mut cmd = sumo.command("netgenerate");
-                cmd.args(args.iter())
-                    .args(["--no-turnarounds", "--seed"])
+                cmd.args(args.iter());
+                if !KEEPS_TURNAROUNDS.contains(name) {
+                    cmd.arg("--no-turnarounds");
+                }
+                cmd.arg("--seed")
                     .arg(seed.to_string())
                     .arg("-o")
                     .arg(&out);
