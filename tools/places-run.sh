@@ -70,7 +70,9 @@
 # signalised places, the held-out places and val (`choose`), neither its minFDE nor its
 # mAP interval (mean over 3/5/8 s, run − shipped) excludes zero against it, and on the
 # held-out cities its joint minFDE interval excludes zero in its favour. The test split
-# only reports it.
+# only reports it. By that rule it did not replace them: no interval lies against it,
+# but on the held-out cities its minFDE interval reaches zero ([−0.230, +0.172];
+# experiments/score-lanes/reports/choose-heldout-cities.txt).
 set -e
 cd "$(dirname "$0")/.."
 RUN=${RUN:-places}
