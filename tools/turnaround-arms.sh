@@ -26,6 +26,11 @@
 # a full run with places-turnarounds in place of the places is worth its hours; an arm
 # this short is not shipped.
 #
+# By that rule they pay: (a) on Cologne a turnaround among the candidates of 68.8 % of
+# the agents that turn around (52.6 % plain), their mean best-of-K error at 8 s 20.80 m
+# (29.02 m); (b) Cologne's minFDE interval [−0.896, −0.432], mAP [−0.014, +0.011]; (c)
+# the held-out places' [−0.055, +0.175], val's [−0.089, +0.117] (docs/training.md).
+#
 #   tools/turnaround-arms.sh train         into runs/turnaround-arms/<arm>
 #   tools/turnaround-arms.sh eval heldout-cities|heldout|val
 #   tools/turnaround-arms.sh turnarounds   tools/turnarounds.py on Cologne and val
@@ -70,7 +75,7 @@ turnarounds)
   tools/turnarounds.py datasets/heldout-cities datasets/sumo $models
   ;;
 *)
-  sed -n '2,31p' "$0" >&2
+  sed -n '2,36p' "$0" >&2
   exit 2
   ;;
 esac
