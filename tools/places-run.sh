@@ -73,10 +73,24 @@
 # only reports it. By that rule it did not replace them: no interval lies against it,
 # but on the held-out cities its minFDE interval reaches zero ([−0.230, +0.172];
 # experiments/score-lanes/reports/choose-heldout-cities.txt).
+# RUN=places-turnarounds is signals-long's recipe with the places built with their
+# turnarounds (`cargo xtask dataset --plan places-turnarounds`) in place of the places:
+# on a real city a sixth of the agents turn around, and two fine-tunes of the shipped
+# joint model (tools/turnaround-arms.sh) found by a rule of their own that these places
+# pay on Cologne (docs/training.md, "The agents that turn around"). Its `eval` puts
+# signals-long beside it. The rule that decides whether it replaces the shipped
+# weights, set before it trains: on each of the held-out cities, the held-out
+# signalised places, the held-out places and val (`choose`), neither its minFDE nor its
+# mAP interval (mean over 3/5/8 s, run − shipped) excludes zero against it, and on the
+# held-out cities its joint minFDE interval excludes zero in its favour. The test split
+# only reports it.
 set -e
 cd "$(dirname "$0")/.."
 RUN=${RUN:-places}
 STEPS=8000
+# The generated places each run trains on beside datasets/sumo (a plan's name and its
+# directory's).
+PLACES=places
 case $RUN in
 places) RECIPE=(--max-polylines 64) PREVIOUS=experiments/training-split ;;
 polylines128) RECIPE=(--max-polylines 128) PREVIOUS=experiments/places ;;
@@ -92,7 +106,10 @@ cities)
 score-lanes)
   RECIPE=(--max-polylines 128 --data datasets/signals --train-features per-batch --score-lanes)
   STEPS=12000 PREVIOUS=experiments/signals-long ;;
-*) echo "RUN=$RUN: the runs are places, polylines128, signals-full, signals-long, cities and score-lanes" >&2; exit 2 ;;
+places-turnarounds)
+  RECIPE=(--max-polylines 128 --data datasets/signals --train-features per-batch)
+  STEPS=12000 PLACES=places-turnarounds PREVIOUS=experiments/signals-long ;;
+*) echo "RUN=$RUN: the runs are places, polylines128, signals-full, signals-long, cities, score-lanes and places-turnarounds" >&2; exit 2 ;;
 esac
 OUT=runs/$RUN
 KEEP=experiments/$RUN
@@ -108,11 +125,11 @@ case "$1" in
 train)
   shift
   dataset full sumo
-  dataset places places
-  case $RUN in signals-* | cities | score-lanes) dataset signals signals ;; esac
+  dataset $PLACES $PLACES
+  case $RUN in signals-* | cities | score-lanes | places-turnarounds) dataset signals signals ;; esac
   case $RUN in cities) dataset cities cities ;; esac
   stages=${*:-$STAGES}
-  train=(train --data datasets/sumo --data datasets/places --out $OUT
+  train=(train --data datasets/sumo --data datasets/$PLACES --out $OUT
     --marginal-steps $STEPS --joint-steps $STEPS --eval-every 500 --seed 0 "${RECIPE[@]}")
   keep() {
     keep_stages $OUT $KEEP "$@"
