@@ -349,10 +349,8 @@ fn select_and_record(
         }
     });
     let breaking = config.respect_right_of_way.then(|| rule_breaks(pair, &b_in_a, pairs)).flatten();
-    let demoted = match (overlapping, breaking) {
-        (Some(o), Some(r)) => o.or(&r),
-        (o, r) => o.or(r).unwrap_or_default(),
-    };
+    // No demotion (the default, empty) demotes nothing: `or` with it changes nothing.
+    let demoted = overlapping.unwrap_or_default().or(&breaking.unwrap_or_default());
     let selected = select_pairs(rank, &trajectories, &demoted, config);
     let mut margins = selected.margins;
     let own: Vec<f32> = match config.confidence {
