@@ -167,12 +167,12 @@ pub fn run(args: TargetsArgs) -> Result<(), CliError> {
 /// straight on through it.
 fn turn_cue_table(scenarios: &[prospect_core::Scenario], models: &[String], run: &crate::run::RunArgs) -> Result<(), CliError> {
     use crate::turn_cues::{branch_table, candidate_branches, order_table, samples, speed_table, tables};
-    let samples = samples(scenarios)?;
+    let all = samples(scenarios)?;
     let mut masses = Vec::new();
     for spec in models {
         let records = crate::run::predict_model(spec, *run, scenarios)?;
         let by_id: std::collections::HashMap<&str, _> = records.iter().map(|r| (r.scenario_id.as_str(), r)).collect();
-        let mass = samples
+        let mass = all
             .iter()
             .map(|s| {
                 let scenario = &scenarios[s.scenario];
@@ -187,15 +187,30 @@ fn turn_cue_table(scenarios: &[prospect_core::Scenario], models: &[String], run:
             .collect::<Result<Vec<_>, CliError>>()?;
         masses.push((spec.clone(), mass));
     }
+    let [turns, sides, turnarounds] = tables(&all, &masses);
+    // The turn's questions and the tables below ask about those that turn or go
+    // straight on; the turnaround's about every sample.
+    let keep: Vec<bool> = all.iter().map(|s| s.turns_or_goes_straight()).collect();
+    let samples: Vec<_> = all.iter().zip(&keep).filter(|&(_, &k)| k).map(|(s, _)| s.clone()).collect();
+    let masses: Vec<_> = masses
+        .into_iter()
+        .map(|(name, read)| (name, read.into_iter().zip(&keep).filter(|&(_, &k)| k).map(|(r, _)| r).collect::<Vec<_>>()))
+        .collect();
     let turning = samples.iter().filter(|s| s.turns).count();
     println!(
         "a junction ahead on the own lane: {turning} agents turn at it, {} go straight on through it; what tells them apart:",
         samples.len() - turning
     );
-    let [turns, sides] = tables(&samples, &masses);
     print!("{}", turns.render());
     println!("of those that turn, {} turn left: what tells the side:", samples.iter().filter(|s| s.left).count());
     print!("{}", sides.render());
+    println!(
+        "of the {} that turn, go straight on or stop on the way, {} turn around (their last second more than {} rad off their heading now): what tells a turnaround:",
+        all.len(),
+        all.iter().filter(|s| s.turns_around).count(),
+        crate::turn_cues::TURNED_AROUND_RAD
+    );
+    print!("{}", turnarounds.render());
     if !masses.is_empty() {
         println!("each model's N candidates by branch (left, straight on, right by the last second):");
         print!("{}", branch_table(&samples, &masses).render());

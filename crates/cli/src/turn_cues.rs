@@ -9,7 +9,10 @@
 //! - the candidates by the truth's branch (left, straight on, right): the probability
 //!   on it, the rank of its nearest candidate, and that candidate's error across and
 //!   along the truth's path, also split by who of the pair goes first;
-//! - how fast the agents go through the junction, against the junction lane's limit.
+//! - how fast the agents go through the junction, against the junction lane's limit;
+//! - which cues tell that an agent will turn around (those too that slow down or stop
+//!   on the way): the same cues and a few of the turnaround connections ahead, and the
+//!   probability the model's candidates put on turning around.
 
 use crate::CliError;
 use crate::table::Table;
@@ -40,13 +43,32 @@ pub const CUES: [&str; 13] = [
     "left-turning targets' share of the own lane's turning ones",
 ];
 
-/// One agent that moves throughout its future with a junction ahead on its own lane.
+/// The turnaround cues, beside [`CUES`].
+pub const TURNAROUND_CUES: [&str; 3] = [
+    "turning-around targets' share of the own lane's",
+    "a turnaround connection on the own lane's way (1, else 0)",
+    "to the nearest turnaround connection along the own lane (m)",
+];
+
+/// A last second heading further off the heading now than this, radians (143°), is a
+/// turnaround (as `tools/turnarounds.py` counts them).
+pub const TURNED_AROUND_RAD: f64 = 2.5;
+/// A last second shorter than this, metres, has no direction.
+pub const LAST_SECOND_MOVES_M: f64 = 1.0;
+
+/// One agent that moves now with a junction ahead on its own lane, and turns at it,
+/// goes straight on through it, or slows to a stop on the way (`Motion`).
 #[derive(Debug, Clone)]
 pub struct TurnSample {
     pub scenario: usize,
     pub slot: usize,
     pub network: String,
+    pub motion: Motion,
+    /// `motion` is `Motion::Turns`.
     pub turns: bool,
+    /// Its last second (moving at least [`LAST_SECOND_MOVES_M`]) heads more than
+    /// [`TURNED_AROUND_RAD`] off its heading now.
+    pub turns_around: bool,
     /// A turn to the left (its last second heads left of its heading now).
     pub left: bool,
     /// Where it is at its last valid future step, in its frame, metres.
@@ -70,14 +92,33 @@ pub struct TurnSample {
     pub endpoint_route_time_s: f64,
     /// [`CUES`]; NaN where the map does not tell (a lane without a speed limit).
     pub cues: [f64; CUES.len()],
+    /// [`TURNAROUND_CUES`]; the distance NaN where no turnaround connection lies ahead.
+    pub turnaround_cues: [f64; TURNAROUND_CUES.len()],
+}
+
+impl TurnSample {
+    /// Whether it turns at the junction or goes straight on through it: the agents of
+    /// the turn's questions.
+    pub fn turns_or_goes_straight(&self) -> bool {
+        matches!(self.motion, Motion::Turns | Motion::Straight)
+    }
+
+    /// The turnaround question's inputs: every cue.
+    fn all_cues(&self) -> Vec<f64> {
+        self.cues.iter().chain(&self.turnaround_cues).copied().collect()
+    }
+
+    fn turn_cues(&self) -> Vec<f64> {
+        self.cues.to_vec()
+    }
 }
 
 /// How near, on average, a junction lane's points lie to an agent's future path for
 /// the agent to have driven it, metres.
 pub const ON_PATH_M: f64 = 1.5;
 
-/// The agents of `scenarios` that turn or go straight on (`Motion`) and whose own lane
-/// leads to a junction within the reach of their 8 s.
+/// The agents of `scenarios` that turn, go straight on or stop (`Motion`) and whose own
+/// lane leads to a junction within the reach of their 8 s.
 pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
     // The default config's inputs, the route time appended to the targets' features.
     let config = ModelConfig { route_time: true, ..ModelConfig::default() };
@@ -89,12 +130,13 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
             let input = AgentInput::new(s, agent, &config)?;
             let Some(truth) = &input.truth else { continue };
             let speed = state_speed(&input.state);
-            let turns = match Motion::of(speed, truth) {
-                Motion::Turns => true,
-                Motion::Straight => false,
-                _ => continue,
-            };
+            let motion = Motion::of(speed, truth);
+            if !matches!(motion, Motion::Turns | Motion::Straight | Motion::Stops) {
+                continue;
+            }
+            let turns = motion == Motion::Turns;
             let left = turns && truth.last_second_heading().is_some_and(|h| h > 0.0);
+            let turns_around = last_second(truth).is_some_and(|h| h.abs() > TURNED_AROUND_RAD);
             let lanes = &s.map.lanes;
             let (origin, heading) = (input.frame.origin, input.frame.heading);
             let speed = f64::from(speed);
@@ -157,12 +199,22 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
             let direction = |t: &&&prospect_core::features::Target| f64::from(t.direction[1]).atan2(f64::from(t.direction[0]));
             let turning: Vec<_> = on_own.iter().filter(|t| direction(t).abs() > f64::from(TURN_RAD)).collect();
             let turning_left = turning.iter().filter(|t| direction(t) > 0.0).count();
+            let turning_around = on_own.iter().filter(|t| direction(t).abs() > TURNED_AROUND_RAD).count();
+            // A junction lane on the own lane's way that ends heading back: a
+            // turnaround connection (or its last piece, where SUMO splits one).
+            let to_turnaround = own
+                .iter()
+                .filter(|&(&l, _)| lanes[l].is_junction && ends_heading_back(&lanes[l], heading))
+                .map(|(_, &driven)| driven.max(0.0))
+                .min_by(f64::total_cmp);
             let share = |part: usize, of: usize| if of == 0 { f64::NAN } else { part as f64 / of as f64 };
             out.push(TurnSample {
                 scenario: index,
                 slot,
                 network: s.source.network.clone(),
+                motion,
                 turns,
+                turns_around,
                 left,
                 endpoint: truth.endpoint.map(f64::from),
                 order: Order::of(s, slot)?,
@@ -186,10 +238,35 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
                     share(turning.len(), on_own.len()),
                     share(turning_left, turning.len()),
                 ],
+                turnaround_cues: [
+                    share(turning_around, on_own.len()),
+                    f64::from(u8::from(to_turnaround.is_some())),
+                    to_turnaround.unwrap_or(f64::NAN),
+                ],
             });
         }
     }
     Ok(out)
+}
+
+/// The heading of a future's last whole second off the heading now (radians, left
+/// positive), where it moves at least [`LAST_SECOND_MOVES_M`]; None else.
+fn last_second(truth: &prospect_core::model::input::Truth) -> Option<f64> {
+    let second = STEP_HZ as usize;
+    let k = (0..truth.valid.len().saturating_sub(second)).rev().find(|&k| truth.valid[k] && truth.valid[k + second])?;
+    let points = truth.future_points();
+    let (a, b) = (points[k], points[k + second]);
+    let (dx, dy) = (f64::from(b[0] - a[0]), f64::from(b[1] - a[1]));
+    (dx.hypot(dy) >= LAST_SECOND_MOVES_M).then(|| dy.atan2(dx))
+}
+
+/// Whether a lane's last segment heads more than [`TURNED_AROUND_RAD`] off `heading`.
+fn ends_heading_back(lane: &Lane, heading: f64) -> bool {
+    let n = lane.points.len();
+    n >= 2 && {
+        let (a, b) = (lane.points[n - 2], lane.points[n - 1]);
+        wrap_angle((b[1] - a[1]).atan2(b[0] - a[0]) - heading).abs() > TURNED_AROUND_RAD
+    }
 }
 
 /// Who of the pair gets first to where their futures meet: the nearest approach of the
@@ -280,12 +357,13 @@ struct Standardise {
 }
 
 impl Standardise {
-    fn fit(rows: &[&[f64; CUES.len()]]) -> Standardise {
+    fn fit(rows: &[Vec<f64>]) -> Standardise {
+        let width = rows.first().map_or(0, Vec::len);
         let column = |c: usize| rows.iter().map(move |r| r[c]).filter(|v| !v.is_nan());
-        let mean: Vec<f64> = (0..CUES.len())
+        let mean: Vec<f64> = (0..width)
             .map(|c| column(c).sum::<f64>() / column(c).count().max(1) as f64)
             .collect();
-        let sd = (0..CUES.len())
+        let sd = (0..width)
             .map(|c| {
                 let n = column(c).count().max(1) as f64;
                 (column(c).map(|v| (v - mean[c]).powi(2)).sum::<f64>() / n).sqrt().max(1e-9)
@@ -294,8 +372,8 @@ impl Standardise {
         Standardise { mean, sd }
     }
 
-    fn apply(&self, cues: &[f64; CUES.len()]) -> Vec<f64> {
-        let z: Vec<f64> = (0..CUES.len())
+    fn apply(&self, cues: &[f64]) -> Vec<f64> {
+        let z: Vec<f64> = (0..self.mean.len())
             .map(|c| if cues[c].is_nan() { 0.0 } else { (cues[c] - self.mean[c]) / self.sd[c] })
             .collect();
         z.iter().copied().chain(z.iter().map(|v| v * v)).collect()
@@ -343,8 +421,13 @@ pub fn folds(samples: &[TurnSample]) -> (Vec<usize>, &'static str) {
     }
 }
 
-/// Each sample's probability of `label` from a regression fitted on the other folds.
-pub fn held_out_probabilities(samples: &[TurnSample], label: fn(&TurnSample) -> bool) -> (Vec<f64>, &'static str) {
+/// Each sample's probability of `label` from a regression on the cues `inputs` gives,
+/// fitted on the other folds.
+pub fn held_out_probabilities(
+    samples: &[TurnSample],
+    label: fn(&TurnSample) -> bool,
+    inputs: fn(&TurnSample) -> Vec<f64>,
+) -> (Vec<f64>, &'static str) {
     let (fold, how) = folds(samples);
     let mut out = vec![f64::NAN; samples.len()];
     for k in 0..=fold.iter().copied().max().unwrap_or(0) {
@@ -352,12 +435,13 @@ pub fn held_out_probabilities(samples: &[TurnSample], label: fn(&TurnSample) -> 
         if fitting.is_empty() {
             continue;
         }
-        let standardise = Standardise::fit(&fitting.iter().map(|s| &s.cues).collect::<Vec<_>>());
-        let x: Vec<Vec<f64>> = fitting.iter().map(|s| standardise.apply(&s.cues)).collect();
+        let rows: Vec<Vec<f64>> = fitting.iter().map(|s| inputs(s)).collect();
+        let standardise = Standardise::fit(&rows);
+        let x: Vec<Vec<f64>> = rows.iter().map(|r| standardise.apply(r)).collect();
         let y: Vec<bool> = fitting.iter().map(|s| label(s)).collect();
         let w = fit_logistic(&x, &y);
         for (i, _) in fold.iter().enumerate().filter(|&(_, &f)| f == k) {
-            out[i] = logistic(&w, &standardise.apply(&samples[i].cues));
+            out[i] = logistic(&w, &standardise.apply(&inputs(&samples[i])));
         }
     }
     (out, how)
@@ -413,6 +497,8 @@ pub struct CandidateBranches {
     pub turns: f64,
     /// The share of that on turns to the left.
     pub left_of_turns: f64,
+    /// The probability on trajectories that turn around (by [`TURNED_AROUND_RAD`]).
+    pub turns_around: f64,
     /// The probability on the truth's branch.
     pub on_truth_branch: f64,
     /// The rank by probability of the truth's branch's candidate nearest the truth's
@@ -436,6 +522,7 @@ pub fn candidate_branches(scenario: &Scenario, sample: &TurnSample, record: &Pre
     let none = CandidateBranches {
         turns: nan,
         left_of_turns: nan,
+        turns_around: nan,
         on_truth_branch: nan,
         nearest_rank_in_branch: nan,
         nearest_in_branch_m: nan,
@@ -449,29 +536,34 @@ pub fn candidate_branches(scenario: &Scenario, sample: &TurnSample, record: &Pre
     let own = &candidates[sample.slot];
     let second = STEP_HZ as usize;
     let truth_branch = Branch::of_sample(sample);
-    // (probability, branch, endpoint error, its place against the truth's path) of each candidate.
-    let read: Vec<(f64, Branch, f64, PathOffset)> = own
+    // (probability, branch, endpoint error, its place against the truth's path, whether
+    // it turns around) of each candidate.
+    let read: Vec<(f64, Branch, f64, PathOffset, bool)> = own
         .probs
         .iter()
         .zip(&own.trajectories)
         .filter(|(_, t)| t.len() > second)
         .map(|(&p, t)| {
             let n = t.len();
-            let end = frame.to_local(t[n - 1]);
-            let branch = Branch::of_last_second(frame.to_local(t[n - 1 - second]), end);
-            (p, branch, (end[0] - sample.endpoint[0]).hypot(end[1] - sample.endpoint[1]), PathOffset::of(&sample.path, end))
+            let (from, end) = (frame.to_local(t[n - 1 - second]), frame.to_local(t[n - 1]));
+            let branch = Branch::of_last_second(from, end);
+            let (dx, dy) = (end[0] - from[0], end[1] - from[1]);
+            let back = dx.hypot(dy) >= LAST_SECOND_MOVES_M && dy.atan2(dx).abs() > TURNED_AROUND_RAD;
+            (p, branch, (end[0] - sample.endpoint[0]).hypot(end[1] - sample.endpoint[1]), PathOffset::of(&sample.path, end), back)
         })
         .collect();
     let mass = |keep: &dyn Fn(Branch) -> bool| read.iter().filter(|c| keep(c.1)).map(|c| c.0).sum::<f64>();
+    let back: f64 = read.iter().filter(|c| c.4).map(|c| c.0).sum();
     let (total, left, right) = (mass(&|_| true), mass(&|b| b == Branch::Left), mass(&|b| b == Branch::Right));
     let share = |part: f64, of: f64| if of > 0.0 { part / of } else { nan };
-    let mut branch: Vec<&(f64, Branch, f64, PathOffset)> = read.iter().filter(|c| c.1 == truth_branch).collect();
+    let mut branch: Vec<&(f64, Branch, f64, PathOffset, bool)> = read.iter().filter(|c| c.1 == truth_branch).collect();
     branch.sort_by(|x, y| y.0.total_cmp(&x.0));
     let nearest = (0..branch.len()).min_by(|&i, &j| branch[i].2.total_cmp(&branch[j].2));
     let first = read.iter().max_by(|x, y| x.0.total_cmp(&y.0));
     Ok(CandidateBranches {
         turns: share(left + right, total),
         left_of_turns: share(left, left + right),
+        turns_around: share(back, total),
         on_truth_branch: share(mass(&|b| b == truth_branch), total),
         nearest_rank_in_branch: match nearest {
             Some(i) if branch.len() >= 2 => i as f64 / (branch.len() - 1) as f64,
@@ -683,16 +775,55 @@ fn nan_cell() -> String {
     "–".to_string()
 }
 
-/// The two tables: what tells a turn from straight on (every sample), and a turn to
-/// the left from one to the right (the turning samples); one row per cue, the
+/// A question the cues answer: its heading, the samples it asks about, their label, the
+/// model's answer, what that answer is, and the cues it reads.
+struct Question {
+    heading: &'static str,
+    rows: Vec<usize>,
+    label: fn(&TurnSample) -> bool,
+    mass: fn(&CandidateBranches) -> f64,
+    what: &'static str,
+    cues: Vec<&'static str>,
+    inputs: fn(&TurnSample) -> Vec<f64>,
+}
+
+/// The three tables: what tells a turn from straight on (the samples that do either),
+/// a turn to the left from one to the right (the turning samples), and a turnaround
+/// from the rest (every sample, the turnaround cues added); one row per cue, the
 /// regression's, and each model's.
-pub fn tables(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)]) -> [Table; 2] {
+pub fn tables(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)]) -> [Table; 3] {
+    let turning_or_straight: Vec<usize> = (0..samples.len()).filter(|&i| samples[i].turns_or_goes_straight()).collect();
     let turning: Vec<usize> = (0..samples.len()).filter(|&i| samples[i].turns).collect();
-    let questions: [(&str, Vec<usize>, fn(&TurnSample) -> bool, fn(&CandidateBranches) -> f64, &str); 2] = [
-        ("AUC (turns high)", (0..samples.len()).collect(), |s| s.turns, |m| m.turns, "mass on turns"),
-        ("AUC (left turns high)", turning, |s| s.left, |m| m.left_of_turns, "share of that mass to the left"),
+    let questions = [
+        Question {
+            heading: "AUC (turns high)",
+            rows: turning_or_straight,
+            label: |s| s.turns,
+            mass: |m| m.turns,
+            what: "mass on turns",
+            cues: CUES.to_vec(),
+            inputs: TurnSample::turn_cues,
+        },
+        Question {
+            heading: "AUC (left turns high)",
+            rows: turning,
+            label: |s| s.left,
+            mass: |m| m.left_of_turns,
+            what: "share of that mass to the left",
+            cues: CUES.to_vec(),
+            inputs: TurnSample::turn_cues,
+        },
+        Question {
+            heading: "AUC (turnarounds high)",
+            rows: (0..samples.len()).collect(),
+            label: |s| s.turns_around,
+            mass: |m| m.turns_around,
+            what: "mass on turning around",
+            cues: CUES.iter().chain(&TURNAROUND_CUES).copied().collect(),
+            inputs: TurnSample::all_cues,
+        },
     ];
-    questions.map(|(heading, rows, label, mass, what)| {
+    questions.map(|Question { heading, rows, label, mass, what, cues, inputs }| {
         let chosen: Vec<TurnSample> = rows.iter().map(|&i| samples[i].clone()).collect();
         let positive: Vec<bool> = chosen.iter().map(label).collect();
         let mut table = Table::new(["cue", heading, "± 95 %"]);
@@ -700,10 +831,11 @@ pub fn tables(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)
             let (a, se) = auc(scores, &positive).map_or((f64::NAN, f64::NAN), |(a, se)| (a, 1.96 * se));
             table.row([name.to_string(), format!("{a:.3}"), format!("{se:.3}")]);
         };
-        for (c, name) in CUES.iter().enumerate() {
-            row(name, &chosen.iter().map(|s| s.cues[c]).collect::<Vec<_>>());
+        let values: Vec<Vec<f64>> = chosen.iter().map(inputs).collect();
+        for (c, name) in cues.iter().enumerate() {
+            row(name, &values.iter().map(|v| v[c]).collect::<Vec<_>>());
         }
-        let (fitted, how) = held_out_probabilities(&chosen, label);
+        let (fitted, how) = held_out_probabilities(&chosen, label, inputs);
         row(&format!("logistic regression on all ({how})"), &fitted);
         for (name, masses) in models {
             row(&format!("{name}: its N candidates' {what}"), &rows.iter().map(|&i| mass(&masses[i])).collect::<Vec<_>>());
@@ -747,10 +879,58 @@ mod tests {
         assert_eq!(PathOffset::of(&[[1.0, 1.0]], [4.0, 5.0]), PathOffset { across_m: 5.0, along_m: 0.0 });
     }
 
+    #[test]
+    fn a_last_second_that_heads_back_is_a_turnaround() {
+        use prospect_core::model::input::Truth;
+        use prospect_core::scenario::FUTURE_STEPS;
+        // East at 5 m/s for 7 s, then back west at `back` m/s over the last second.
+        let truth = |back: f32| {
+            let mut future = Vec::new();
+            let mut x = 0.0;
+            for k in 0..FUTURE_STEPS {
+                x += if k < FUTURE_STEPS - 10 { 0.5 } else { -back / 10.0 };
+                future.extend([x, 0.0]);
+            }
+            Truth { endpoint: [x, 0.0], future, valid: vec![true; FUTURE_STEPS], label: 0 }
+        };
+        let heading = last_second(&truth(3.0)).expect("it moves 3 m");
+        assert!(heading.abs() > TURNED_AROUND_RAD, "{heading}");
+        // Under a metre in the last second: no direction, so no turnaround.
+        assert_eq!(last_second(&truth(0.5)), None);
+        // Invalid at the end: the last whole valid second counts, here still eastward.
+        let mut cut = truth(3.0);
+        cut.valid[FUTURE_STEPS - 5..].iter_mut().for_each(|v| *v = false);
+        assert!(last_second(&cut).expect("valid until 7.5 s").abs() < 0.1);
+    }
+
+    #[test]
+    fn a_junction_lane_that_ends_heading_back_is_a_turnaround_connection() {
+        let lane = |points: Vec<[f64; 2]>| Lane {
+            id: 1,
+            lane_type: prospect_core::scenario::LaneType::SurfaceStreet,
+            points,
+            predecessors: vec![],
+            successors: vec![],
+            left_neighbors: vec![],
+            right_neighbors: vec![],
+            is_junction: true,
+            speed_limit_mps: None,
+            yields_to: None,
+        };
+        let u_turn = lane(vec![[0.0, 0.0], [3.0, 1.0], [3.0, 4.0], [0.0, 5.0]]);
+        assert!(ends_heading_back(&u_turn, 0.0));
+        // Against an agent heading west it ends along that heading.
+        assert!(!ends_heading_back(&u_turn, std::f64::consts::PI));
+        // A left turn ends 90° off: a turn, not a turnaround.
+        assert!(!ends_heading_back(&lane(vec![[0.0, 0.0], [3.0, 0.0], [4.0, 3.0], [4.0, 6.0]]), 0.0));
+        assert!(!ends_heading_back(&lane(vec![[1.0, 1.0]]), 0.0));
+    }
+
     fn sample(scenario: usize, network: &str, turns: bool, cue: f64) -> TurnSample {
         let mut cues = [0.0; CUES.len()];
         cues[0] = cue;
-        TurnSample { scenario, slot: 0, network: network.into(), turns, left: false, endpoint: [0.0; 2], path: vec![], order: Order::PathsApart, speed_now: 0.0, future_speed: 0.0, junction_limit: f64::NAN, endpoint_route_time_s: f64::NAN, cues }
+        let motion = if turns { Motion::Turns } else { Motion::Straight };
+        TurnSample { scenario, slot: 0, network: network.into(), motion, turns, turns_around: false, left: false, endpoint: [0.0; 2], path: vec![], order: Order::PathsApart, speed_now: 0.0, future_speed: 0.0, junction_limit: f64::NAN, endpoint_route_time_s: f64::NAN, cues, turnaround_cues: [f64::NAN; TURNAROUND_CUES.len()] }
     }
 
     #[test]
@@ -759,13 +939,13 @@ mod tests {
         let samples: Vec<TurnSample> = (0..60)
             .map(|i| sample(i, ["a", "b", "c"][i % 3], i % 2 == 0, if i % 2 == 0 { 2.0 } else { 9.0 } + (i % 7) as f64 * 0.1))
             .collect();
-        let (p, how) = held_out_probabilities(&samples, |s| s.turns);
+        let (p, how) = held_out_probabilities(&samples, |s| s.turns, TurnSample::turn_cues);
         assert_eq!(how, "one network left out at a time");
         let positive: Vec<bool> = samples.iter().map(|s| s.turns).collect();
         assert!(auc(&p, &positive).unwrap().0 > 0.99, "{p:?}");
         // A cue that tells nothing (the class alternates within each value) scores near chance.
         let noise: Vec<TurnSample> = (0..200).map(|i| sample(i, "a", (i / 2) % 2 == 0, (i % 2) as f64)).collect();
-        let (p, how) = held_out_probabilities(&noise, |s| s.turns);
+        let (p, how) = held_out_probabilities(&noise, |s| s.turns, TurnSample::turn_cues);
         assert_eq!(how, "five folds by scenario");
         let positive: Vec<bool> = noise.iter().map(|s| s.turns).collect();
         assert!((auc(&p, &positive).unwrap().0 - 0.5).abs() < 0.15, "{p:?}");

@@ -493,16 +493,26 @@ fn targets_prints_the_bmd_table() {
     };
     let (turning, left) = (count_after("a junction ahead on the own lane: "), count_after("of those that turn, "));
     assert!(turning > 0 && left <= turning, "{text}");
-    for heading in ["AUC (turns high)", "AUC (left turns high)"] {
+    // The turnaround's question asks about those too that stop on the way, with three
+    // cues more.
+    let after_of = |prefix: &str, word: &str| -> usize {
+        let line = text.lines().find(|l| l.starts_with(prefix)).expect(prefix);
+        let words: Vec<&str> = line.split_whitespace().collect();
+        let at = words.iter().position(|w| *w == word).expect(line);
+        words[at - 1].parse().expect(line)
+    };
+    let (asked, around) = (count_after("of the "), after_of("of the ", "turn"));
+    assert!(asked >= turning && around > 0 && around < asked, "{text}");
+    for (heading, cues) in [("AUC (turns high)", 13), ("AUC (left turns high)", 13), ("AUC (turnarounds high)", 16)] {
         let rows: Vec<&str> = text
             .lines()
             .skip_while(|l| !(l.starts_with("cue") && l.contains(heading)))
             .skip(2)
-            .take_while(|l| !l.is_empty() && !l.starts_with("of those") && !l.starts_with("each model's"))
+            .take_while(|l| !l.is_empty() && !l.starts_with("of ") && !l.starts_with("each model's"))
             .collect();
-        assert_eq!(rows.len(), 13 + 2, "{heading}: {text}");
-        assert!(rows[13].starts_with("logistic regression on all (five folds by scenario)"), "{text}");
-        assert!(rows[14].starts_with("kinematic: its N candidates'"), "{text}");
+        assert_eq!(rows.len(), cues + 2, "{heading}: {text}");
+        assert!(rows[cues].starts_with("logistic regression on all (five folds by scenario)"), "{text}");
+        assert!(rows[cues + 1].starts_with("kinematic: its N candidates'"), "{text}");
         for row in rows {
             let cells: Vec<f64> = row.split_whitespace().rev().take(2).map(|c| c.parse().expect(row)).collect();
             let (interval, auc) = (cells[0], cells[1]);
