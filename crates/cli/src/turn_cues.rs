@@ -103,14 +103,17 @@ impl TurnSample {
         matches!(self.motion, Motion::Turns | Motion::Straight)
     }
 
-    /// The turnaround question's inputs: every cue.
-    fn all_cues(&self) -> Vec<f64> {
-        self.cues.iter().chain(&self.turnaround_cues).copied().collect()
+    /// The cues a question reads: [`CUES`], and with `turnaround` [`TURNAROUND_CUES`].
+    fn read(&self, turnaround: bool) -> Vec<f64> {
+        let more: &[f64] = if turnaround { &self.turnaround_cues } else { &[] };
+        self.cues.iter().chain(more).copied().collect()
     }
+}
 
-    fn turn_cues(&self) -> Vec<f64> {
-        self.cues.to_vec()
-    }
+/// The names of [`TurnSample::read`]'s cues.
+fn cue_names(turnaround: bool) -> Vec<&'static str> {
+    let more: &[&str] = if turnaround { &TURNAROUND_CUES } else { &[] };
+    CUES.iter().chain(more).copied().collect()
 }
 
 /// How near, on average, a junction lane's points lie to an agent's future path for
@@ -421,13 +424,9 @@ pub fn folds(samples: &[TurnSample]) -> (Vec<usize>, &'static str) {
     }
 }
 
-/// Each sample's probability of `label` from a regression on the cues `inputs` gives,
-/// fitted on the other folds.
-pub fn held_out_probabilities(
-    samples: &[TurnSample],
-    label: fn(&TurnSample) -> bool,
-    inputs: fn(&TurnSample) -> Vec<f64>,
-) -> (Vec<f64>, &'static str) {
+/// Each sample's probability of `label` from a regression on its cues (with
+/// `turnaround`, the turnaround's too), fitted on the other folds.
+pub fn held_out_probabilities(samples: &[TurnSample], label: fn(&TurnSample) -> bool, turnaround: bool) -> (Vec<f64>, &'static str) {
     let (fold, how) = folds(samples);
     let mut out = vec![f64::NAN; samples.len()];
     for k in 0..=fold.iter().copied().max().unwrap_or(0) {
@@ -435,13 +434,13 @@ pub fn held_out_probabilities(
         if fitting.is_empty() {
             continue;
         }
-        let rows: Vec<Vec<f64>> = fitting.iter().map(|s| inputs(s)).collect();
+        let rows: Vec<Vec<f64>> = fitting.iter().map(|s| s.read(turnaround)).collect();
         let standardise = Standardise::fit(&rows);
         let x: Vec<Vec<f64>> = rows.iter().map(|r| standardise.apply(r)).collect();
         let y: Vec<bool> = fitting.iter().map(|s| label(s)).collect();
         let w = fit_logistic(&x, &y);
         for (i, _) in fold.iter().enumerate().filter(|&(_, &f)| f == k) {
-            out[i] = logistic(&w, &standardise.apply(&inputs(&samples[i])));
+            out[i] = logistic(&w, &standardise.apply(&samples[i].read(turnaround)));
         }
     }
     (out, how)
@@ -776,15 +775,14 @@ fn nan_cell() -> String {
 }
 
 /// A question the cues answer: its heading, the samples it asks about, their label, the
-/// model's answer, what that answer is, and the cues it reads.
+/// model's answer, what that answer is, and whether it reads the turnaround cues.
 struct Question {
     heading: &'static str,
     rows: Vec<usize>,
     label: fn(&TurnSample) -> bool,
     mass: fn(&CandidateBranches) -> f64,
     what: &'static str,
-    cues: Vec<&'static str>,
-    inputs: fn(&TurnSample) -> Vec<f64>,
+    turnaround: bool,
 }
 
 /// The three tables: what tells a turn from straight on (the samples that do either),
@@ -801,8 +799,7 @@ pub fn tables(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)
             label: |s| s.turns,
             mass: |m| m.turns,
             what: "mass on turns",
-            cues: CUES.to_vec(),
-            inputs: TurnSample::turn_cues,
+            turnaround: false,
         },
         Question {
             heading: "AUC (left turns high)",
@@ -810,8 +807,7 @@ pub fn tables(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)
             label: |s| s.left,
             mass: |m| m.left_of_turns,
             what: "share of that mass to the left",
-            cues: CUES.to_vec(),
-            inputs: TurnSample::turn_cues,
+            turnaround: false,
         },
         Question {
             heading: "AUC (turnarounds high)",
@@ -819,11 +815,10 @@ pub fn tables(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)
             label: |s| s.turns_around,
             mass: |m| m.turns_around,
             what: "mass on turning around",
-            cues: CUES.iter().chain(&TURNAROUND_CUES).copied().collect(),
-            inputs: TurnSample::all_cues,
+            turnaround: true,
         },
     ];
-    questions.map(|Question { heading, rows, label, mass, what, cues, inputs }| {
+    questions.map(|Question { heading, rows, label, mass, what, turnaround }| {
         let chosen: Vec<TurnSample> = rows.iter().map(|&i| samples[i].clone()).collect();
         let positive: Vec<bool> = chosen.iter().map(label).collect();
         let mut table = Table::new(["cue", heading, "± 95 %"]);
@@ -831,11 +826,11 @@ pub fn tables(samples: &[TurnSample], models: &[(String, Vec<CandidateBranches>)
             let (a, se) = auc(scores, &positive).map_or((f64::NAN, f64::NAN), |(a, se)| (a, 1.96 * se));
             table.row([name.to_string(), format!("{a:.3}"), format!("{se:.3}")]);
         };
-        let values: Vec<Vec<f64>> = chosen.iter().map(inputs).collect();
-        for (c, name) in cues.iter().enumerate() {
+        let values: Vec<Vec<f64>> = chosen.iter().map(|s| s.read(turnaround)).collect();
+        for (c, name) in cue_names(turnaround).iter().enumerate() {
             row(name, &values.iter().map(|v| v[c]).collect::<Vec<_>>());
         }
-        let (fitted, how) = held_out_probabilities(&chosen, label, inputs);
+        let (fitted, how) = held_out_probabilities(&chosen, label, turnaround);
         row(&format!("logistic regression on all ({how})"), &fitted);
         for (name, masses) in models {
             row(&format!("{name}: its N candidates' {what}"), &rows.iter().map(|&i| mass(&masses[i])).collect::<Vec<_>>());
@@ -939,13 +934,13 @@ mod tests {
         let samples: Vec<TurnSample> = (0..60)
             .map(|i| sample(i, ["a", "b", "c"][i % 3], i % 2 == 0, if i % 2 == 0 { 2.0 } else { 9.0 } + (i % 7) as f64 * 0.1))
             .collect();
-        let (p, how) = held_out_probabilities(&samples, |s| s.turns, TurnSample::turn_cues);
+        let (p, how) = held_out_probabilities(&samples, |s| s.turns, false);
         assert_eq!(how, "one network left out at a time");
         let positive: Vec<bool> = samples.iter().map(|s| s.turns).collect();
         assert!(auc(&p, &positive).unwrap().0 > 0.99, "{p:?}");
         // A cue that tells nothing (the class alternates within each value) scores near chance.
         let noise: Vec<TurnSample> = (0..200).map(|i| sample(i, "a", (i / 2) % 2 == 0, (i % 2) as f64)).collect();
-        let (p, how) = held_out_probabilities(&noise, |s| s.turns, TurnSample::turn_cues);
+        let (p, how) = held_out_probabilities(&noise, |s| s.turns, false);
         assert_eq!(how, "five folds by scenario");
         let positive: Vec<bool> = noise.iter().map(|s| s.turns).collect();
         assert!((auc(&p, &positive).unwrap().0 - 0.5).abs() < 0.15, "{p:?}");
