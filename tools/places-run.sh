@@ -113,7 +113,9 @@ places-turnarounds)
 esac
 OUT=runs/$RUN
 KEEP=experiments/$RUN
-cargo build --release --package prospect-cli
+# `keep` only copies files: it needs no build, and must not replace the binary a
+# running `train` goes on with.
+[ "$1" = keep ] || cargo build --release --package prospect-cli
 P=${CARGO_TARGET_DIR:-target}/release/prospect
 source tools/kept-run.sh
 source tools/scored-sets.sh
