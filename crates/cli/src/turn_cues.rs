@@ -139,7 +139,7 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
             }
             let turns = motion == Motion::Turns;
             let left = turns && truth.last_second_heading().is_some_and(|h| h > 0.0);
-            let turns_around = last_second(truth).is_some_and(|h| h.abs() > TURNED_AROUND_RAD);
+            let turns_around = truth.last_second().is_some_and(|d| heads_back(d.map(f64::from)));
             let lanes = &s.map.lanes;
             let (origin, heading) = (input.frame.origin, input.frame.heading);
             let speed = f64::from(speed);
@@ -252,15 +252,11 @@ pub fn samples(scenarios: &[Scenario]) -> Result<Vec<TurnSample>, CliError> {
     Ok(out)
 }
 
-/// The heading of a future's last whole second off the heading now (radians, left
-/// positive), where it moves at least [`LAST_SECOND_MOVES_M`]; None else.
-fn last_second(truth: &prospect_core::model::input::Truth) -> Option<f64> {
-    let second = STEP_HZ as usize;
-    let k = (0..truth.valid.len().saturating_sub(second)).rev().find(|&k| truth.valid[k] && truth.valid[k + second])?;
-    let points = truth.future_points();
-    let (a, b) = (points[k], points[k + second]);
-    let (dx, dy) = (f64::from(b[0] - a[0]), f64::from(b[1] - a[1]));
-    (dx.hypot(dy) >= LAST_SECOND_MOVES_M).then(|| dy.atan2(dx))
+/// Whether a last second that goes `d` (metres in the agent's frame) turns around: it
+/// moves at least [`LAST_SECOND_MOVES_M`] and heads more than [`TURNED_AROUND_RAD`] off
+/// the heading now.
+fn heads_back(d: [f64; 2]) -> bool {
+    d[0].hypot(d[1]) >= LAST_SECOND_MOVES_M && d[1].atan2(d[0]).abs() > TURNED_AROUND_RAD
 }
 
 /// Whether a lane's last segment heads more than [`TURNED_AROUND_RAD`] off `heading`.
@@ -546,8 +542,7 @@ pub fn candidate_branches(scenario: &Scenario, sample: &TurnSample, record: &Pre
             let n = t.len();
             let (from, end) = (frame.to_local(t[n - 1 - second]), frame.to_local(t[n - 1]));
             let branch = Branch::of_last_second(from, end);
-            let (dx, dy) = (end[0] - from[0], end[1] - from[1]);
-            let back = dx.hypot(dy) >= LAST_SECOND_MOVES_M && dy.atan2(dx).abs() > TURNED_AROUND_RAD;
+            let back = heads_back([end[0] - from[0], end[1] - from[1]]);
             (p, branch, (end[0] - sample.endpoint[0]).hypot(end[1] - sample.endpoint[1]), PathOffset::of(&sample.path, end), back)
         })
         .collect();
@@ -888,14 +883,16 @@ mod tests {
             }
             Truth { endpoint: [x, 0.0], future, valid: vec![true; FUTURE_STEPS], label: 0 }
         };
-        let heading = last_second(&truth(3.0)).expect("it moves 3 m");
-        assert!(heading.abs() > TURNED_AROUND_RAD, "{heading}");
+        let last = |t: &Truth| t.last_second().expect("a whole valid second").map(f64::from);
+        let heading = { let d = last(&truth(3.0)); d[1].atan2(d[0]) };
+        assert!(heads_back(last(&truth(3.0))) && heading.abs() > TURNED_AROUND_RAD, "{heading}");
         // Under a metre in the last second: no direction, so no turnaround.
-        assert_eq!(last_second(&truth(0.5)), None);
+        assert!(!heads_back(last(&truth(0.5))));
         // Invalid at the end: the last whole valid second counts, here still eastward.
         let mut cut = truth(3.0);
         cut.valid[FUTURE_STEPS - 5..].iter_mut().for_each(|v| *v = false);
-        assert!(last_second(&cut).expect("valid until 7.5 s").abs() < 0.1);
+        let d = last(&cut);
+        assert!(!heads_back(d) && d[1].atan2(d[0]).abs() < 0.1, "{d:?}");
     }
 
     #[test]

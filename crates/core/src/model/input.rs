@@ -229,11 +229,17 @@ impl Truth {
     /// The heading of the last whole second of the future (both ends valid) off the
     /// heading now, radians, left positive; None without one.
     pub fn last_second_heading(&self) -> Option<f32> {
+        self.last_second().map(|d| d[1].atan2(d[0]))
+    }
+
+    /// Where the last whole second of the future (both ends valid) goes, metres in the
+    /// agent's frame; None without one.
+    pub fn last_second(&self) -> Option<[f32; 2]> {
         let second = STEP_HZ as usize;
         let valid = |k: usize| self.valid.get(k).copied().unwrap_or(false);
         let k = (0..self.valid.len().saturating_sub(second)).rev().find(|&k| valid(k) && valid(k + second))?;
         let (a, b) = (&self.future[2 * k..2 * k + 2], &self.future[2 * (k + second)..2 * (k + second) + 2]);
-        Some((b[1] - a[1]).atan2(b[0] - a[0]))
+        Some([b[0] - a[0], b[1] - a[1]])
     }
 }
 
